@@ -1,0 +1,7 @@
+//! One module per subcommand; each has `Args` (clap) and `run`.
+
+pub mod inspect;
+pub mod lod;
+pub mod pose;
+pub mod render;
+pub mod validate;
