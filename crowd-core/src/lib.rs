@@ -3,6 +3,7 @@
 #![warn(missing_docs)]
 
 pub mod anim;
+pub mod assets;
 pub mod character;
 pub mod clip;
 pub mod error;
