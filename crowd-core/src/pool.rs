@@ -222,10 +222,19 @@ impl CharacterPool {
                 "LOD tables do not match the mesh's vertex count",
             ));
         }
-        if e.baked.len() != c.clips.len() {
+        // A character without clips (OBJ) may come with the one bake of the rest clip that
+        // `anim::bake_all` makes for it: it then gets that clip, named `rest`, so every instance can
+        // play clip 0.
+        let rest = [crate::anim::rest_clip()];
+        let clips = if c.clips.is_empty() && e.baked.len() == 1 {
+            &rest[..]
+        } else {
+            &c.clips[..]
+        };
+        if e.baked.len() != clips.len() {
             return Err(CoreError::invalid(
                 name,
-                format!("{} bakes for {} clips", e.baked.len(), c.clips.len()),
+                format!("{} bakes for {} clips", e.baked.len(), clips.len()),
             ));
         }
         let joint_count = c.skeleton.joint_count();
@@ -240,7 +249,7 @@ impl CharacterPool {
             lod_offset: to_u32(name, "pool LOD table size", self.tri_count.len())?,
             joint_count: to_u32(name, "joint count", joint_count)?,
             clip_offset: to_u32(name, "pool clip count", self.clips.len())?,
-            clip_count: to_u32(name, "clip count", c.clips.len())?,
+            clip_count: to_u32(name, "clip count", clips.len())?,
             material_offset,
             material_count: to_u32(name, "material count", c.materials.len())?,
             flags,
@@ -268,7 +277,7 @@ impl CharacterPool {
         self.tri_count.extend_from_slice(&e.lod.tri_count);
         self.lod_error.extend_from_slice(&e.lod.error);
         self.level_up.extend_from_slice(&e.lod.level_up);
-        for (clip, baked) in c.clips.iter().zip(e.baked) {
+        for (clip, baked) in clips.iter().zip(e.baked) {
             if baked.joint_count as usize != joint_count
                 || baked.matrices.len() != (baked.frame_count * baked.joint_count) as usize
             {
@@ -315,7 +324,7 @@ impl CharacterPool {
         self.characters.push(record);
         self.names.push(c.name.clone());
         self.clip_names
-            .push(c.clips.iter().map(|c| c.name.clone()).collect());
+            .push(clips.iter().map(|c| c.name.clone()).collect());
         Ok(())
     }
 

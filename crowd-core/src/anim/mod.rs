@@ -1,4 +1,22 @@
 //! Animation: clip sampling, skinning matrices, the baked palette table and animated bounds.
+//!
+//! - [`sample`]: glTF clip sampling (STEP, LINEAR with shortest-path slerp, CUBICSPLINE), looping.
+//! - [`pose`]: joint order, global matrices (in `f64`), skinning matrices.
+//! - [`dq`]: dual quaternions and the rigid/stretch split used by DQS.
+//! - [`skin`]: per-vertex LBS and DQS of positions and normals (the reference functions).
+//! - [`bake`]: the palette table per clip, its measured error, animated bounds, [`frame_blend`].
+
+pub mod bake;
+pub mod dq;
+pub mod pose;
+pub mod sample;
+pub mod skin;
+
+pub use bake::{bake_all, bake_clip, frame_blend, rest_clip, BakeOptions, REST_CLIP_NAME};
+pub use dq::{DqsJoint, DualQuat};
+pub use pose::{rest_skinning_matrices, skinning_matrices, Poser};
+pub use sample::{sample_local, sample_local_into};
+pub use skin::{dqs_vertex, lbs_vertex, skin_mesh, SkinMethod};
 
 use crate::math::Sphere;
 use glam::Mat4;
