@@ -8,11 +8,13 @@ pub mod character;
 pub mod clip;
 pub mod error;
 pub mod frame;
+pub mod import;
 pub mod lod;
 pub mod material;
 pub mod math;
 pub mod mesh;
 pub mod pool;
+pub mod seam;
 pub mod skeleton;
 pub mod validate;
 
