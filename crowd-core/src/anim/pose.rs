@@ -164,6 +164,18 @@ impl<'a> Poser<'a> {
     }
 }
 
+impl Poser<'_> {
+    /// The skinning matrices for arbitrary local transforms (one per joint), into `out`.
+    pub fn skinning_from_locals(&mut self, locals: &[Transform], out: &mut Vec<Mat4>) {
+        self.globals(locals);
+        out.clear();
+        let ib = &self.skeleton.inverse_bind;
+        out.extend(self.globals.iter().enumerate().map(|(j, g)| {
+            (*g * ib.get(j).copied().unwrap_or(Mat4::IDENTITY).as_dmat4()).as_mat4()
+        }));
+    }
+}
+
 /// The global matrix of every joint for `locals`, in `f64` (see [`Poser::globals`]).
 pub fn global_matrices(skeleton: &Skeleton, locals: &[Transform]) -> Vec<DMat4> {
     Poser::new(skeleton).globals(locals).to_vec()
