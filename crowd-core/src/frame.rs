@@ -44,7 +44,8 @@ pub struct FrameVertex {
     pub material: u32,
     /// Texture coordinates.
     pub uv: [f32; 2],
-    /// Padding to 16 bytes.
+    /// `_pad[0]`: vertex flags (`crowd_core::shading::VERTEX_FLAT`, `VERTEX_GROUND`; read with
+    /// [`FrameVertex::flags`]); `_pad[1]`: 0. Pads the vertex to 48 bytes.
     pub _pad: [u32; 2],
 }
 

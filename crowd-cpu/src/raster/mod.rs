@@ -1,0 +1,592 @@
+//! The reference software rasterizer: draws a frame's vertex and index buffers (and the ground) into
+//! colour, depth and instance-id images with the rules a Vulkan/D3D GPU follows (DESIGN.md
+//! "Conventions", METHODS.md "Rasterization rules to match a GPU"), so that the wgpu backend's image
+//! can be compared with it pixel for pixel.
+//!
+//! ```no_run
+//! # use crowd_cpu::raster::*;
+//! # fn demo(vertices: &[crowd_core::frame::FrameVertex], indices: &[u32],
+//! #         pool: &crowd_core::CharacterPool, tints: &[[f32; 4]], view_proj: glam::Mat4,
+//! #         camera: glam::Vec3) -> Result<(), RasterError> {
+//! let mut target = RenderTarget::new(1280, 720)?;
+//! let ground = GroundMesh::around_camera(camera, &Ground::default());
+//! let mut input = FrameInput::new(vertices, indices, &pool.materials, &pool.textures, tints, view_proj);
+//! input.ground = Some(&ground);
+//! target.clear_to(&input.lighting);
+//! let stats = Rasterizer::new().draw(&mut target, &input)?;
+//! target.save_png(std::path::Path::new("frame.png"))?;
+//! # let _ = stats; Ok(()) }
+//! ```
+//!
+//! The stages, each in its own module:
+//! 1. transform every vertex by `view_proj` (rayon over vertices);
+//! 2. per triangle (rayon over fixed chunks): check the input, clip in homogeneous space
+//!    ([`clip`](self) module `clip.rs`), project, snap and set up edge functions, cull back faces
+//!    (`setup.rs`);
+//! 3. bin the triangles into tiles, rows of 16 pixels (`tiles.rs`);
+//! 4. per tile (rayon over tiles): depth test every covered pixel centre in primitive order, keeping
+//!    the winning triangle per pixel, then shade each visible pixel once (`shade.rs`).
+//!
+//! Rules both backends follow, beyond DESIGN.md:
+//! - per-triangle values (material, slot, flags) come from the triangle's first index (the provoking
+//!   vertex); `FrameVertex::_pad[0]` holds the flags (see `crowd_core::shading`);
+//! - back faces are culled per triangle from the sign of the snapped area unless the material is
+//!   double-sided (the GPU: cull mode none, and `discard` back faces of single-sided materials in the
+//!   fragment shader, which covers the same pixels); a back face is lit with its normal negated;
+//! - the ground (vertices flagged `VERTEX_GROUND`) is drawn before the crowd, single-sided, with the
+//!   checker colours of [`Lighting`] chosen by `floor(u) + floor(v)` parity, id `GROUND_ID`;
+//! - with [`TintMode::Replace`] (`--debug lod`), the slot's tint replaces the base colour and texture.
+//!
+//! The result does not depend on the number of threads: see `tiles.rs`.
+
+mod clip;
+mod png;
+mod setup;
+mod shade;
+mod target;
+mod tiles;
+
+pub use crowd_core::shading::{
+    Ground, GroundMesh, Lighting, EMPTY_ID, GROUND_ID, VERTEX_FLAT, VERTEX_GROUND,
+};
+pub use png::{decode_png, encode_png, load_png, save_png};
+pub use setup::SUBPIXEL_BITS;
+pub use shade::{encode_pixel, sample_bilinear, srgb_decode, srgb_encode};
+pub use target::{RenderTarget, MAX_TARGET_SIZE};
+pub use tiles::TILE_ROWS;
+
+use clip::{clip_triangle, outcode, ClipVertex};
+use crowd_core::frame::FrameVertex;
+use crowd_core::material::Texture;
+use crowd_core::pool::MaterialRecord;
+use glam::{Mat4, Vec2, Vec3, Vec4};
+use rayon::prelude::*;
+use setup::{guard_band, Face, SetupOutcome, SetupTri, Viewport, EXTRA};
+use shade::ShadeContext;
+use std::path::PathBuf;
+use tiles::Bins;
+
+/// How the per-slot tints colour an instance.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TintMode {
+    /// Base colour (material colour times texture) times the tint: the instance's own tint.
+    #[default]
+    Multiply,
+    /// The tint replaces the base colour and texture (still lit): `--debug lod` colours by level.
+    Replace,
+}
+
+/// One draw's input: the frame's buffers (crowd_core::frame), the pool's materials and textures, the
+/// per-slot tints, the camera and the light.
+#[derive(Clone, Copy, Debug)]
+pub struct FrameInput<'a> {
+    /// Frame vertices, camera-relative.
+    pub vertices: &'a [FrameVertex],
+    /// Triangle list into `vertices`, three per triangle.
+    pub indices: &'a [u32],
+    /// Materials, indexed by `FrameVertex::material`.
+    pub materials: &'a [MaterialRecord],
+    /// Textures, indexed by `MaterialRecord::texture_layer`.
+    pub textures: &'a [Texture],
+    /// Linear RGBA tint per slot (the frame plan's entries), indexed by `FrameVertex::slot`.
+    pub tints: &'a [[f32; 4]],
+    /// How `tints` apply.
+    pub tint_mode: TintMode,
+    /// The ground, drawn before the frame's triangles; `None` draws none.
+    pub ground: Option<&'a GroundMesh>,
+    /// Camera-relative position to wgpu clip space (x, y in [-w, w], z in [0, w]): projection times
+    /// the view's rotation (no translation: positions are already relative to the camera).
+    pub view_proj: Mat4,
+    /// The light.
+    pub lighting: Lighting,
+}
+
+impl<'a> FrameInput<'a> {
+    /// An input with the default light, tints multiplied, and no ground.
+    pub fn new(
+        vertices: &'a [FrameVertex],
+        indices: &'a [u32],
+        materials: &'a [MaterialRecord],
+        textures: &'a [Texture],
+        tints: &'a [[f32; 4]],
+        view_proj: Mat4,
+    ) -> Self {
+        FrameInput {
+            vertices,
+            indices,
+            materials,
+            textures,
+            tints,
+            tint_mode: TintMode::Multiply,
+            ground: None,
+            view_proj,
+            lighting: Lighting::default(),
+        }
+    }
+}
+
+/// What a draw did. Counts of source triangles (`triangles`, `rejected`, `clipped`) and of the pieces
+/// set up for rasterization (the rest; clipping can make several pieces of one triangle).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RasterStats {
+    /// Source triangles (frame and ground).
+    pub triangles: u64,
+    /// Source triangles entirely outside one clip plane, or with a non-finite clip position.
+    pub rejected: u64,
+    /// Source triangles that crossed the near, far or guard-band planes and were clipped.
+    pub clipped: u64,
+    /// Pieces culled as back faces.
+    pub culled: u64,
+    /// Pieces of zero area after snapping.
+    pub degenerate: u64,
+    /// Pieces whose bounds hold no pixel centre of the target.
+    pub offscreen: u64,
+    /// Pieces rasterized.
+    pub drawn: u64,
+    /// Covered pixel centres depth-tested.
+    pub fragments: u64,
+    /// Pixels this draw left covered by a character.
+    pub covered_pixels: u64,
+    /// Pixels this draw left covered by the ground.
+    pub ground_pixels: u64,
+}
+
+/// Why a draw or an image operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RasterError {
+    /// The target size is zero or too large.
+    #[error("render target {width}x{height}: sizes must be 1..={MAX_TARGET_SIZE}")]
+    TargetSize {
+        /// Width asked for.
+        width: u32,
+        /// Height asked for.
+        height: u32,
+    },
+    /// An index buffer's length is not a multiple of three.
+    #[error("{buffer} index buffer: {len} indices is not a multiple of 3")]
+    IndexCount {
+        /// "frame" or "ground".
+        buffer: &'static str,
+        /// Its length.
+        len: usize,
+    },
+    /// A vertex buffer has too many vertices for the 31-bit vertex references.
+    #[error("{buffer} vertex buffer: {len} vertices exceeds the limit of 2^31 - 1")]
+    TooManyVertices {
+        /// "frame" or "ground".
+        buffer: &'static str,
+        /// Its length.
+        len: usize,
+    },
+    /// An index points past the vertex buffer.
+    #[error("{buffer} triangle {triangle}: index {index} is out of range ({vertices} vertices)")]
+    IndexOutOfRange {
+        /// "frame" or "ground".
+        buffer: &'static str,
+        /// Triangle number in that buffer.
+        triangle: usize,
+        /// The bad index.
+        index: u32,
+        /// Vertex count.
+        vertices: usize,
+    },
+    /// A triangle's material is not in the material table.
+    #[error(
+        "frame triangle {triangle}: material {material} is out of range ({materials} materials)"
+    )]
+    Material {
+        /// Triangle number.
+        triangle: usize,
+        /// The bad material index.
+        material: u32,
+        /// Material count.
+        materials: usize,
+    },
+    /// A triangle's slot has no tint.
+    #[error("frame triangle {triangle}: slot {slot} is out of range ({tints} tints)")]
+    Slot {
+        /// Triangle number.
+        triangle: usize,
+        /// The bad slot.
+        slot: u32,
+        /// Tint count.
+        tints: usize,
+    },
+    /// A material names a texture that is missing or malformed.
+    #[error("material {material}: texture layer {layer}: {what}")]
+    Texture {
+        /// Material index.
+        material: usize,
+        /// Its texture layer.
+        layer: i32,
+        /// What is wrong.
+        what: String,
+    },
+    /// PNG encoding or decoding failed.
+    #[error("PNG: {0}")]
+    Png(String),
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Source triangles per setup chunk (fixed, so the result does not depend on the thread count).
+const SETUP_CHUNK: usize = 4096;
+
+/// The rasterizer, holding buffers reused from draw to draw.
+#[derive(Debug, Default)]
+pub struct Rasterizer {
+    clip: Vec<Vec4>,
+    ground_clip: Vec<Vec4>,
+    tris: Vec<SetupTri>,
+    faces: Vec<Face>,
+    extra: Vec<FrameVertex>,
+    bins: Bins,
+    vis: Vec<u32>,
+}
+
+/// What setting up one chunk of triangles produced; vertex references are chunk-local (see `merge`).
+#[derive(Default)]
+struct ChunkOut {
+    tris: Vec<SetupTri>,
+    faces: Vec<Face>,
+    extra: Vec<FrameVertex>,
+    stats: RasterStats,
+}
+
+/// One vertex and index buffer to set up.
+struct Source<'a> {
+    buffer: &'static str,
+    vertices: &'a [FrameVertex],
+    clip: &'a [Vec4],
+}
+
+/// What triangle setup checks against and projects with.
+struct SetupContext<'a> {
+    viewport: Viewport,
+    guard_x: f32,
+    guard_y: f32,
+    materials: &'a [MaterialRecord],
+    tints: usize,
+}
+
+impl Rasterizer {
+    /// A rasterizer with empty buffers.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Draws `input` onto `target` (which is not cleared: call [`RenderTarget::clear_to`] first for a
+    /// new frame), depth-testing against what it holds. Uses the current rayon thread pool.
+    pub fn draw(
+        &mut self,
+        target: &mut RenderTarget,
+        input: &FrameInput<'_>,
+    ) -> Result<RasterStats, RasterError> {
+        let (width, height) = (target.width(), target.height());
+        check_buffers("frame", input.vertices, input.indices)?;
+        if let Some(g) = input.ground {
+            check_buffers("ground", &g.vertices, &g.indices)?;
+        }
+        check_textures(input.materials, input.textures)?;
+        let ctx = SetupContext {
+            viewport: Viewport { width, height },
+            guard_x: guard_band(width),
+            guard_y: guard_band(height),
+            materials: input.materials,
+            tints: input.tints.len(),
+        };
+        let vp = input.view_proj;
+        let transform = |v: &FrameVertex| vp * Vec3::from(v.position).extend(1.0);
+
+        self.tris.clear();
+        self.faces.clear();
+        self.extra.clear();
+        let mut stats = RasterStats::default();
+
+        // The ground first: its vertices become extra vertices, its triangles the first primitives.
+        if let Some(g) = input.ground {
+            self.ground_clip.clear();
+            self.ground_clip.extend(g.vertices.iter().map(transform));
+            let src = Source {
+                buffer: "ground",
+                vertices: &g.vertices,
+                clip: &self.ground_clip,
+            };
+            let out = setup_chunk(&src, 0, &g.indices, &ctx)?;
+            let base = self.extra.len() as u32;
+            self.extra.extend_from_slice(&g.vertices);
+            self.merge(out, Some(base), &mut stats);
+        }
+
+        input
+            .vertices
+            .par_iter()
+            .map(transform)
+            .collect_into_vec(&mut self.clip);
+        let src = Source {
+            buffer: "frame",
+            vertices: input.vertices,
+            clip: &self.clip,
+        };
+        let outs: Vec<Result<ChunkOut, RasterError>> = input
+            .indices
+            .par_chunks(3 * SETUP_CHUNK)
+            .enumerate()
+            .map(|(k, idx)| setup_chunk(&src, k * SETUP_CHUNK, idx, &ctx))
+            .collect();
+        for out in outs {
+            self.merge(out?, None, &mut stats);
+        }
+
+        let tiles = height.div_ceil(TILE_ROWS) as usize;
+        self.bins.build(&self.tris, tiles);
+
+        let shade = ShadeContext {
+            tris: &self.tris,
+            faces: &self.faces,
+            frame: input.vertices,
+            extra: &self.extra,
+            materials: input.materials,
+            textures: input.textures,
+            tints: input.tints,
+            tint_mode: input.tint_mode,
+            lighting: input.lighting.normalized(),
+        };
+        let band = (TILE_ROWS * width) as usize;
+        self.vis
+            .resize(width as usize * height as usize, tiles::NO_TRIANGLE);
+        let (color, depth, ids) = target.buffers_mut();
+        let (tris, bins) = (&self.tris, &self.bins);
+        let (fragments, crowd, ground) = color
+            .par_chunks_mut(band)
+            .zip(depth.par_chunks_mut(band))
+            .zip(ids.par_chunks_mut(band))
+            .zip(self.vis.par_chunks_mut(band))
+            .enumerate()
+            .map(|(b, (((color, depth), ids), vis))| {
+                vis.fill(tiles::NO_TRIANGLE);
+                let y0 = b as u32 * TILE_ROWS;
+                let mut fragments = 0;
+                for list in bins.tile(b) {
+                    for &t in list {
+                        fragments +=
+                            tiles::raster_triangle(&tris[t as usize], t, y0, width, depth, vis);
+                    }
+                }
+                let (crowd, ground) = shade.shade_band(y0, width, vis, color, ids);
+                (fragments, crowd, ground)
+            })
+            .reduce(|| (0, 0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
+        stats.fragments = fragments;
+        stats.covered_pixels = crowd;
+        stats.ground_pixels = ground;
+        stats.drawn = self.tris.len() as u64;
+        Ok(stats)
+    }
+
+    /// Appends a chunk's output, turning its references global: faces offset, chunk-local extra
+    /// vertices offset, and (for the ground, whose own vertices sit in `extra` from `source_base`)
+    /// source references made extra references.
+    fn merge(&mut self, out: ChunkOut, source_base: Option<u32>, stats: &mut RasterStats) {
+        let face_base = self.faces.len() as u32;
+        let extra_base = self.extra.len() as u32;
+        self.tris.extend(out.tris.into_iter().map(|mut t| {
+            t.face += face_base;
+            t.v = t.v.map(|r| {
+                if r & EXTRA != 0 {
+                    EXTRA | ((r & !EXTRA) + extra_base)
+                } else if let Some(base) = source_base {
+                    EXTRA | (r + base)
+                } else {
+                    r
+                }
+            });
+            t
+        }));
+        self.faces.extend_from_slice(&out.faces);
+        self.extra.extend_from_slice(&out.extra);
+        let s = out.stats;
+        stats.triangles += s.triangles;
+        stats.rejected += s.rejected;
+        stats.clipped += s.clipped;
+        stats.culled += s.culled;
+        stats.degenerate += s.degenerate;
+        stats.offscreen += s.offscreen;
+    }
+}
+
+fn check_buffers(
+    buffer: &'static str,
+    vertices: &[FrameVertex],
+    indices: &[u32],
+) -> Result<(), RasterError> {
+    if indices.len() % 3 != 0 {
+        return Err(RasterError::IndexCount {
+            buffer,
+            len: indices.len(),
+        });
+    }
+    if vertices.len() >= EXTRA as usize {
+        return Err(RasterError::TooManyVertices {
+            buffer,
+            len: vertices.len(),
+        });
+    }
+    Ok(())
+}
+
+fn check_textures(materials: &[MaterialRecord], textures: &[Texture]) -> Result<(), RasterError> {
+    for (i, m) in materials.iter().enumerate() {
+        if m.texture_layer < 0 {
+            continue;
+        }
+        let err = |what: String| RasterError::Texture {
+            material: i,
+            layer: m.texture_layer,
+            what,
+        };
+        let Some(t) = textures.get(m.texture_layer as usize) else {
+            return Err(err(format!("only {} textures", textures.len())));
+        };
+        let want = t.width as u64 * t.height as u64 * 4;
+        if t.width == 0 || t.height == 0 || t.rgba8.len() as u64 != want {
+            return Err(err(format!(
+                "{}x{} texture with {} bytes",
+                t.width,
+                t.height,
+                t.rgba8.len()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Sets up the triangles `indices` (source triangles `first..`) of `src`.
+fn setup_chunk(
+    src: &Source<'_>,
+    first: usize,
+    indices: &[u32],
+    ctx: &SetupContext<'_>,
+) -> Result<ChunkOut, RasterError> {
+    let mut out = ChunkOut::default();
+    let ground_buffer = src.buffer == "ground";
+    for (k, tri) in indices.chunks_exact(3).enumerate() {
+        let triangle = first + k;
+        out.stats.triangles += 1;
+        let idx = [tri[0], tri[1], tri[2]];
+        for &i in &idx {
+            if i as usize >= src.vertices.len() {
+                return Err(RasterError::IndexOutOfRange {
+                    buffer: src.buffer,
+                    triangle,
+                    index: i,
+                    vertices: src.vertices.len(),
+                });
+            }
+        }
+        let pv = &src.vertices[idx[0] as usize];
+        let flags = pv.flags();
+        let ground = ground_buffer || flags & VERTEX_GROUND != 0;
+        let double_sided = if ground {
+            false
+        } else {
+            let m = ctx
+                .materials
+                .get(pv.material as usize)
+                .ok_or(RasterError::Material {
+                    triangle,
+                    material: pv.material,
+                    materials: ctx.materials.len(),
+                })?;
+            if pv.slot as usize >= ctx.tints {
+                return Err(RasterError::Slot {
+                    triangle,
+                    slot: pv.slot,
+                    tints: ctx.tints,
+                });
+            }
+            m.double_sided != 0
+        };
+        let clip = idx.map(|i| src.clip[i as usize]);
+        if !clip.iter().all(|c| c.is_finite()) {
+            out.stats.rejected += 1;
+            continue;
+        }
+        let codes = clip.map(|c| outcode(c, ctx.guard_x, ctx.guard_y));
+        if codes[0] & codes[1] & codes[2] != 0 {
+            out.stats.rejected += 1;
+            continue;
+        }
+        let p = idx.map(|i| Vec3::from(src.vertices[i as usize].position));
+        let face = Face {
+            material: pv.material,
+            slot: if ground { GROUND_ID } else { pv.slot },
+            flags: if ground { flags | VERTEX_GROUND } else { flags },
+            normal: (p[1] - p[0])
+                .cross(p[2] - p[0])
+                .normalize_or_zero()
+                .to_array(),
+        };
+        let face_index = out.faces.len() as u32;
+        let before = out.tris.len();
+        let emit = |out: &mut ChunkOut, sv: [Option<setup::ScreenVertex>; 3]| {
+            let [Some(a), Some(b), Some(c)] = sv else {
+                out.stats.offscreen += 1;
+                return;
+            };
+            match setup::setup(&ctx.viewport, [a, b, c], !double_sided, face_index) {
+                Ok(t) => out.tris.push(t),
+                Err(SetupOutcome::Culled) => out.stats.culled += 1,
+                Err(SetupOutcome::Degenerate) => out.stats.degenerate += 1,
+                Err(_) => out.stats.offscreen += 1,
+            }
+        };
+        if codes[0] | codes[1] | codes[2] == 0 {
+            let sv = [0, 1, 2].map(|j| ctx.viewport.project(clip[j], idx[j]));
+            emit(&mut out, sv);
+        } else {
+            out.stats.clipped += 1;
+            let cv = [0, 1, 2].map(|j| {
+                let v = &src.vertices[idx[j] as usize];
+                ClipVertex {
+                    clip: clip[j],
+                    position: p[j],
+                    normal: Vec3::from(v.normal),
+                    uv: Vec2::from(v.uv),
+                }
+            });
+            let poly = clip_triangle(
+                &cv,
+                codes[0] | codes[1] | codes[2],
+                ctx.guard_x,
+                ctx.guard_y,
+            );
+            let base = out.extra.len() as u32;
+            for v in &poly.vertices[..poly.len] {
+                let mut fv = *pv;
+                fv.position = v.position.to_array();
+                fv.normal = v.normal.to_array();
+                fv.uv = v.uv.to_array();
+                out.extra.push(fv);
+            }
+            let project = |j: usize| {
+                ctx.viewport
+                    .project(poly.vertices[j].clip, EXTRA | (base + j as u32))
+            };
+            for j in 1..poly.len.saturating_sub(1) {
+                emit(&mut out, [project(0), project(j), project(j + 1)]);
+            }
+        }
+        if out.tris.len() > before {
+            out.faces.push(face);
+        }
+    }
+    Ok(out)
+}
