@@ -19,6 +19,7 @@ pub mod policy;
 pub mod pool;
 pub mod scene;
 pub mod seam;
+pub mod shading;
 pub mod skeleton;
 pub mod validate;
 
