@@ -1,0 +1,11 @@
+//! The adapter is found and has what the pipeline needs.
+
+#[test]
+fn adapter_is_found_and_described() {
+    let Some(ctx) = crowd_gpu::device::test_context("adapter_is_found_and_described") else {
+        return;
+    };
+    eprintln!("adapter: {}", ctx.describe());
+    assert!(!ctx.info.name.is_empty());
+    crowd_gpu::device::check_device(&ctx.device).unwrap();
+}

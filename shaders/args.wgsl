@@ -1,0 +1,46 @@
+// One-thread kernels that reset the frame's counters and turn GPU-computed counts into dispatch and
+// draw arguments, so that no count ever goes back to the CPU within a frame.
+
+@group(0) @binding(0) var<uniform> frame: FrameUniform;
+@group(0) @binding(1) var<storage, read_write> state: array<u32>;
+
+fn write_grid(word: u32, threads: u32) {
+    let g = grid_for(threads);
+    state[word] = g.x;
+    state[word + 1u] = g.y;
+    state[word + 2u] = g.z;
+}
+
+// Clears every counter (the scans' totals included) and records the frame's instance count.
+@compute @workgroup_size(1)
+fn begin() {
+    for (var w = 0u; w < A_SCAN; w++) {
+        state[w] = 0u;
+    }
+    state[S_INSTANCES] = min(frame.instance_count, frame.max_planned);
+}
+
+// After compaction: the dispatch over the visible list.
+@compute @workgroup_size(1)
+fn args_visible() {
+    write_grid(A_VISIBLE, state[T_VISIBLE]);
+}
+
+// After allocation: the dispatches over the drawn triangles and vertices, and the draw itself.
+@compute @workgroup_size(1)
+fn args_draw() {
+    let indices = min(state[S_DRAWN_INDICES], frame.max_indices);
+    let vertices = min(state[S_DRAWN_VERTICES], frame.max_vertices);
+    write_grid(A_TRIANGLES, indices / 3u);
+    write_grid(A_VERTICES, vertices);
+    state[A_DRAW] = indices;       // index_count
+    state[A_DRAW + 1u] = 1u;       // instance_count
+    state[A_DRAW + 2u] = 0u;       // first_index
+    state[A_DRAW + 3u] = 0u;       // base_vertex
+    state[A_DRAW + 4u] = 0u;       // first_instance
+    // the stats record the app reads a frame late (crowd_gpu::layout::FrameStats)
+    state[S_STATS] = state[T_VISIBLE];
+    state[S_STATS + 1u] = vertices;
+    state[S_STATS + 2u] = indices / 3u;
+    state[S_STATS + 3u] = state[S_OVERFLOW];
+}
