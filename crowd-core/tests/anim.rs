@@ -742,7 +742,7 @@ fn far_from_origin_keeps_millimetres() {
     let to = Mat4::from_translation(offset);
     tube.skeleton.root_parent[0] = to;
     for ib in &mut tube.skeleton.inverse_bind {
-        *ib = *ib * to.inverse();
+        *ib *= to.inverse();
     }
     let mut locals = tube.skeleton.rest.clone();
     locals[0].rotation = Quat::from_rotation_x(0.7);
@@ -757,7 +757,7 @@ fn far_from_origin_keeps_millimetres() {
     {
         let (mut p, mut n) = (vec![], vec![]);
         skin_mesh(&tube.mesh, &m, method, &mut p, &mut n);
-        for v in 0..p.len() {
+        for (v, out) in p.iter().enumerate() {
             let (j, w) = (tube.mesh.joints[v], tube.mesh.weights[v]);
             let src = tube.mesh.positions[v].as_dvec3();
             // f64 reference: LBS, exact for one bone; two-bone DQS differs from LBS by its own blend,
@@ -770,7 +770,7 @@ fn far_from_origin_keeps_millimetres() {
             if method == SkinMethod::DualQuat && w[0] < 1.0 {
                 continue;
             }
-            worst[i] = worst[i].max(p[v].as_dvec3().distance(r));
+            worst[i] = worst[i].max(out.as_dvec3().distance(r));
         }
     }
     println!(

@@ -1,2 +1,2 @@
-pub mod placeholder {}
+pub mod skin;
 pub mod raster;

@@ -1,0 +1,372 @@
+//! The fast CPU skinning loop against crowd-core's scalar reference, the frame-level job layout, and
+//! the pool path (bake, frame blend, placement relative to the camera) on a real character.
+
+use crowd_core::anim::{bake_all, BakeOptions, Poser, SkinMethod};
+use crowd_core::frame::FrameVertex;
+use crowd_core::lod::LodMesh;
+use crowd_core::pool::{CharacterPool, PoolEntry, PoolVertex};
+use crowd_cpu::skin::{
+    blend_dq_palette, blend_linear_palette, pose_palette, skin_frame, skin_frame_soa, skin_range,
+    skin_reference, DqJoint, DqsTable, Palette, PaletteScratch, Placement, SkinError, SkinJob,
+};
+use glam::{Affine3A, DVec3, Mat3, Mat4, Quat, Vec3};
+use proptest::prelude::*;
+
+fn vertex(p: [f32; 3], n: [f32; 3], j: [u16; 4], w: [f32; 4]) -> PoolVertex {
+    PoolVertex {
+        position: p,
+        material: 7,
+        normal: n,
+        flags: 0,
+        uv: [0.25, 0.75],
+        joints: [
+            j[0] as u32 | (j[1] as u32) << 16,
+            j[2] as u32 | (j[3] as u32) << 16,
+        ],
+        weights: w,
+    }
+}
+
+fn vertex_strategy(joints: u16) -> impl Strategy<Value = PoolVertex> {
+    (
+        prop::array::uniform3(-2.0f32..2.0),
+        prop::array::uniform3(-1.0f32..1.0),
+        prop::array::uniform4(0..joints),
+        prop::array::uniform4(0.0f32..1.0),
+        1usize..5,
+    )
+        .prop_map(|(p, n, j, w, count)| {
+            let mut w = w;
+            for x in w.iter_mut().skip(count) {
+                *x = 0.0;
+            }
+            w[0] += 0.05;
+            w.sort_by(|a, b| b.total_cmp(a));
+            let s: f32 = w.iter().sum();
+            let n = Vec3::from(n).normalize_or(Vec3::Y).to_array();
+            vertex(p, n, j, w.map(|x| x / s))
+        })
+}
+
+/// Random joint matrices: rotation, translation and (when `stretch`) non-uniform scale.
+fn palette_strategy(joints: usize, stretch: bool) -> impl Strategy<Value = Vec<Mat4>> {
+    proptest::collection::vec(
+        (
+            prop::array::uniform3(-1.0f32..1.0),
+            -3.0f32..3.0,
+            prop::array::uniform3(-3.0f32..3.0),
+            prop::array::uniform3(0.5f32..2.0),
+        ),
+        joints,
+    )
+    .prop_map(move |js| {
+        js.into_iter()
+            .map(|(axis, angle, t, s)| {
+                let q = Quat::from_axis_angle(Vec3::from(axis).normalize_or(Vec3::X), angle);
+                let s = if stretch { Vec3::from(s) } else { Vec3::ONE };
+                // Scale in a rotated frame, so that the stretch has shear in model space.
+                Mat4::from_rotation_translation(q, Vec3::from(t))
+                    * Mat4::from_quat(Quat::from_rotation_z(0.4))
+                    * Mat4::from_scale(s)
+                    * Mat4::from_quat(Quat::from_rotation_z(-0.4))
+            })
+            .collect()
+    })
+}
+
+fn dq_palette_of(m: &[Mat4], placement: &Placement) -> (Vec<DqJoint>, Option<f32>) {
+    let dqs: Vec<_> = m.iter().map(crowd_core::anim::dq::decompose).collect();
+    let mut out = vec![];
+    let u = blend_dq_palette(&dqs, &dqs, 0.0, placement, &mut out);
+    (out, u)
+}
+
+fn check_against_reference(job: &SkinJob<'_>, tol_p: f32) -> Result<(), TestCaseError> {
+    let mut out = vec![FrameVertex::default(); job.vertices.len()];
+    skin_range(job.vertices, &mut out, job.palette, job.slot);
+    let reference = skin_reference(job);
+    for (i, (o, (p, n))) in out.iter().zip(&reference).enumerate() {
+        prop_assert!(
+            Vec3::from(o.position).distance(*p) <= tol_p,
+            "vertex {i}: {:?} vs {p}",
+            o.position
+        );
+        prop_assert!(
+            Vec3::from(o.normal).distance(*n) <= 1e-4,
+            "normal {i}: {:?} vs {n}",
+            o.normal
+        );
+        prop_assert_eq!(o.slot, job.slot);
+        prop_assert_eq!(o.material, job.vertices[i].material);
+        prop_assert_eq!(o.uv, job.vertices[i].uv);
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 40, ..ProptestConfig::default() })]
+
+    #[test]
+    fn fast_lbs_matches_reference(
+        verts in proptest::collection::vec(vertex_strategy(12), 1..300),
+        m in palette_strategy(12, true),
+    ) {
+        let pal: Vec<Affine3A> = m.iter().map(|m| Affine3A::from_mat4(*m)).collect();
+        let job = SkinJob { vertices: &verts, palette: Palette::Linear(&pal), out_offset: 0, slot: 3 };
+        check_against_reference(&job, 1e-5 * 8.0)?;
+    }
+
+    #[test]
+    fn fast_dqs_matches_reference(
+        verts in proptest::collection::vec(vertex_strategy(12), 1..300),
+        m in palette_strategy(12, false),
+        stretched in palette_strategy(12, true),
+        scale in 0.5f32..3.0,
+    ) {
+        let place = Placement { rotation: Quat::from_rotation_y(0.3), scale, translation: Vec3::new(1.0, 2.0, 3.0) };
+        // Rigid joints: the uniform-scale fast path.
+        let (dq, u) = dq_palette_of(&m, &place);
+        prop_assert_eq!(u, Some(scale));
+        let job = SkinJob { vertices: &verts, palette: Palette::DualQuat { joints: &dq, uniform_scale: u }, out_offset: 0, slot: 1 };
+        check_against_reference(&job, 1e-5 * 20.0)?;
+        // Stretched joints: the general path.
+        let (dq, u) = dq_palette_of(&stretched, &place);
+        prop_assert_eq!(u, None);
+        let job = SkinJob { vertices: &verts, palette: Palette::DualQuat { joints: &dq, uniform_scale: u }, out_offset: 0, slot: 1 };
+        check_against_reference(&job, 1e-5 * 40.0)?;
+    }
+
+    /// With rigid joints and equal weights on one joint, DQS and LBS agree (both exact).
+    #[test]
+    fn dqs_and_lbs_agree_on_one_bone(m in palette_strategy(4, false), p in prop::array::uniform3(-2.0f32..2.0)) {
+        let v = [vertex(p, [0.0, 1.0, 0.0], [2, 0, 0, 0], [1.0, 0.0, 0.0, 0.0])];
+        let lin: Vec<Affine3A> = m.iter().map(|m| Affine3A::from_mat4(*m)).collect();
+        let (dq, u) = dq_palette_of(&m, &Placement::IDENTITY);
+        let (mut a, mut b) = ([FrameVertex::default()], [FrameVertex::default()]);
+        skin_range(&v, &mut a, Palette::Linear(&lin), 0);
+        skin_range(&v, &mut b, Palette::DualQuat { joints: &dq, uniform_scale: u }, 0);
+        prop_assert!(Vec3::from(a[0].position).distance(Vec3::from(b[0].position)) < 1e-4);
+        prop_assert!(Vec3::from(a[0].normal).distance(Vec3::from(b[0].normal)) < 1e-4);
+    }
+}
+
+#[test]
+fn frame_jobs_write_their_ranges_and_reject_bad_layouts() {
+    let verts: Vec<PoolVertex> = (0..5000)
+        .map(|i| {
+            let f = i as f32 * 1e-3;
+            vertex(
+                [f, -f, 0.5],
+                [0.0, 0.0, 1.0],
+                [0, 1, 0, 0],
+                [0.7, 0.3, 0.0, 0.0],
+            )
+        })
+        .collect();
+    let pal = [
+        Affine3A::from_translation(Vec3::X),
+        Affine3A::from_rotation_y(0.5),
+    ];
+    let palette = Palette::Linear(&pal);
+    let jobs = [
+        SkinJob {
+            vertices: &verts[..10],
+            palette,
+            out_offset: 0,
+            slot: 0,
+        },
+        SkinJob {
+            vertices: &verts[..4500],
+            palette,
+            out_offset: 20,
+            slot: 1,
+        },
+        SkinJob {
+            vertices: &verts[100..110],
+            palette,
+            out_offset: 4520,
+            slot: 2,
+        },
+    ];
+    let sentinel = FrameVertex {
+        slot: 99,
+        ..FrameVertex::default()
+    };
+    let mut out = vec![sentinel; 4530];
+    skin_frame(&jobs, &mut out).unwrap();
+    assert!(out[10..20].iter().all(|v| *v == sentinel), "gaps untouched");
+    for job in &jobs {
+        let mut one = vec![FrameVertex::default(); job.vertices.len()];
+        skin_range(job.vertices, &mut one, job.palette, job.slot);
+        assert_eq!(&out[job.out_offset..job.out_offset + one.len()], &one[..]);
+    }
+    let (mut p, mut n) = (vec![[0.0; 3]; 4530], vec![[0.0; 3]; 4530]);
+    skin_frame_soa(&jobs, &mut p, &mut n).unwrap();
+    assert_eq!(p[4519], out[4519].position);
+    assert_eq!(n[4529], out[4529].normal);
+
+    let overlap = [jobs[1], jobs[0]];
+    assert_eq!(
+        skin_frame(&overlap, &mut out),
+        Err(SkinError::Overlap { job: 1 })
+    );
+    let mut short = vec![FrameVertex::default(); 100];
+    assert!(matches!(
+        skin_frame(&jobs, &mut short),
+        Err(SkinError::OutOfRange { job: 1, .. })
+    ));
+}
+
+#[test]
+fn bad_joint_indices_and_empty_palettes_do_not_panic() {
+    let v = [vertex(
+        [1.0, 2.0, 3.0],
+        [0.0, 1.0, 0.0],
+        [9, 65535, 3, 0],
+        [0.5, 0.3, 0.2, 0.0],
+    )];
+    let mut out = [FrameVertex::default()];
+    skin_range(&v, &mut out, Palette::Linear(&[]), 0);
+    assert_eq!(out[0].position, [1.0, 2.0, 3.0]);
+    skin_range(&v, &mut out, Palette::Linear(&[Affine3A::IDENTITY]), 0);
+    assert!(Vec3::from(out[0].position).distance(Vec3::new(1.0, 2.0, 3.0)) < 1e-6);
+    skin_range(
+        &v,
+        &mut out,
+        Palette::DualQuat {
+            joints: &[],
+            uniform_scale: None,
+        },
+        0,
+    );
+    assert_eq!(out[0].position, [1.0, 2.0, 3.0]);
+}
+
+/// The pool path on CesiumMan: at a baked frame time the blend weight is 0, so the fast loop on the
+/// pool's palette must reproduce exact sampling skinned by the reference, for LBS and DQS, placed
+/// 1,000 m from the origin and seen from 3 m away (camera-relative output).
+#[test]
+fn pool_palette_far_from_origin_matches_exact_sampling() {
+    let Some(path) = crowd_core::assets::fixture_for_test("CesiumMan.glb") else {
+        return;
+    };
+    let c = crowd_core::import::load(&path).unwrap();
+    let lod = LodMesh::full_only(&c.mesh);
+    let baked = bake_all(&c, &BakeOptions::default());
+    let pool = CharacterPool::build(&[PoolEntry {
+        character: &c,
+        lod: &lod,
+        baked: &baked,
+    }])
+    .unwrap();
+    let dqs = DqsTable::new(&pool);
+    let clip = pool.clips_of(0)[0];
+    let verts = pool.vertices_of(0);
+    let world = DVec3::new(1000.0, 0.0, -1000.0);
+    let camera = world + DVec3::new(0.0, 1.5, 3.0);
+    let heading = 0.7f32;
+    let placement = Placement::new(world, heading, 1.0, camera);
+    let mut scratch = PaletteScratch::default();
+    let mut poser = Poser::new(&c.skeleton);
+    let mut exact = vec![];
+    let h = c.height();
+    for frame in [0u32, 17, clip.frame_count / 2] {
+        let t = frame as f32 / clip.rate_hz;
+        poser.skinning(Some(&c.clips[0]), t, &mut exact);
+        for method in [SkinMethod::Linear, SkinMethod::DualQuat] {
+            pose_palette(
+                &pool,
+                Some(&dqs),
+                &clip,
+                t,
+                &placement,
+                method,
+                &mut scratch,
+            );
+            let job = SkinJob {
+                vertices: verts,
+                palette: scratch.palette(method),
+                out_offset: 0,
+                slot: 5,
+            };
+            let mut out = vec![FrameVertex::default(); verts.len()];
+            skin_frame(std::slice::from_ref(&job), &mut out).unwrap();
+            // Reference: exact matrices, core per-vertex function, placed in f64.
+            let dq: Vec<_> = exact.iter().map(crowd_core::anim::dq::decompose).collect();
+            let mut worst = 0.0f64;
+            for (i, v) in verts.iter().enumerate() {
+                let j = [0, 1, 2, 3].map(|k| v.joint(k));
+                let (p, _) = match method {
+                    SkinMethod::Linear => crowd_core::anim::lbs_vertex(
+                        &exact,
+                        j,
+                        v.weights,
+                        v.position.into(),
+                        v.normal.into(),
+                    ),
+                    SkinMethod::DualQuat => crowd_core::anim::dqs_vertex(
+                        &dq,
+                        j,
+                        v.weights,
+                        v.position.into(),
+                        v.normal.into(),
+                    ),
+                };
+                let rot = glam::DQuat::from_rotation_y(heading as f64);
+                let expect = rot * p.as_dvec3() + (world - camera);
+                worst = worst.max(Vec3::from(out[i].position).as_dvec3().distance(expect));
+            }
+            println!("CesiumMan frame {frame} {method:?}: worst {worst:.2e} m (height {h:.2})");
+            assert!(
+                worst <= 1e-5 * h as f64 + 2e-6,
+                "{method:?} frame {frame}: {worst}"
+            );
+        }
+    }
+    // Mid-frame: LBS from the bake stays within the bake's measured error of exact sampling.
+    let t = 7.5 / clip.rate_hz;
+    poser.skinning(Some(&c.clips[0]), t, &mut exact);
+    pose_palette(
+        &pool,
+        None,
+        &clip,
+        t,
+        &Placement::IDENTITY,
+        SkinMethod::Linear,
+        &mut scratch,
+    );
+    let job = SkinJob {
+        vertices: verts,
+        palette: scratch.palette(SkinMethod::Linear),
+        out_offset: 0,
+        slot: 0,
+    };
+    let mut out = vec![FrameVertex::default(); verts.len()];
+    skin_frame(std::slice::from_ref(&job), &mut out).unwrap();
+    for (i, v) in verts.iter().enumerate() {
+        let j = [0, 1, 2, 3].map(|k| v.joint(k));
+        let (p, _) =
+            crowd_core::anim::lbs_vertex(&exact, j, v.weights, v.position.into(), v.normal.into());
+        assert!(Vec3::from(out[i].position).distance(p) <= clip.bake_error * 1.25 + 1e-5 * h);
+    }
+}
+
+#[test]
+fn linear_palette_blend_is_linear_and_placed() {
+    let a = [crowd_core::pool::PaletteMatrix::from_mat4(
+        &Mat4::from_translation(Vec3::X),
+    )];
+    let b = [crowd_core::pool::PaletteMatrix::from_mat4(
+        &Mat4::from_translation(Vec3::Y * 3.0),
+    )];
+    let mut out = vec![];
+    let place = Placement {
+        rotation: Quat::IDENTITY,
+        scale: 2.0,
+        translation: Vec3::Z,
+    };
+    blend_linear_palette(&a, &b, 0.25, &place, &mut out);
+    let t = Vec3::from(out[0].translation);
+    assert!(t.distance(Vec3::new(1.5, 1.5, 1.0)) < 1e-6, "{t}");
+    assert!(Mat3::from(out[0].matrix3).abs_diff_eq(Mat3::IDENTITY * 2.0, 1e-6));
+}
