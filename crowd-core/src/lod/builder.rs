@@ -1,0 +1,439 @@
+//! The collapse loop: repeatedly the cheapest legal half-edge collapse of a welded point onto a
+//! neighbour, with a heap of each point's best collapse (lazy deletion by version), until no legal
+//! collapse remains. The result is an [`Order`]: the steps, each moving every copy of one point.
+
+use super::cost::CollapseCost;
+use super::options::{LodOptions, StopReasons};
+use super::topology::{Live, VertexKind, Welded};
+use crate::mesh::SourceMesh;
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+/// One collapse: welded point `group` onto `onto`, each copy `(vertex, target)` of it onto a copy of
+/// `onto`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Step {
+    /// The welded point removed.
+    pub group: u32,
+    /// The welded point it moves onto.
+    pub onto: u32,
+    /// Each source vertex of `group` and the source vertex of `onto` it moves onto.
+    pub members: Vec<(u32, u32)>,
+}
+
+/// The collapse order of a mesh.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Order {
+    /// The steps, first collapse first.
+    pub steps: Vec<Step>,
+    /// For each face of the welded mesh, the step at which it dies (`u32::MAX`: never).
+    pub face_death: Vec<u32>,
+    /// Steps taken past the skin-weight limit.
+    pub weight_limit_broken: usize,
+    /// Steps that left a seam.
+    pub seam_breaks: usize,
+    /// Why the remaining points did not collapse.
+    pub stop: StopReasons,
+}
+
+/// Why a point's last evaluation found no legal collapse.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Reject {
+    None,
+    Locked,
+    Border,
+    Topology,
+    Flip,
+    Material,
+    LastFace,
+}
+
+/// Heap entry: a point's best collapse when it was evaluated.
+#[derive(Clone, Copy, Debug)]
+struct Entry {
+    tier: u8,
+    cost: f64,
+    group: u32,
+    version: u32,
+}
+
+impl PartialEq for Entry {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == Ordering::Equal
+    }
+}
+impl Eq for Entry {}
+impl PartialOrd for Entry {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Entry {
+    /// Reversed, so that `BinaryHeap` pops the lowest (tier, cost) first; ties by point index.
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.tier
+            .cmp(&self.tier)
+            .then(o.cost.total_cmp(&self.cost))
+            .then(o.group.cmp(&self.group))
+    }
+}
+
+/// A candidate collapse found by [`Builder::evaluate`].
+#[derive(Clone, Copy, Debug)]
+struct Best {
+    onto: u32,
+    tier: u8,
+    cost: f64,
+    weight_broken: bool,
+    seam_break: bool,
+}
+
+/// Builder state: the welded mesh as it shrinks, and the source vertices' triangles as they move.
+struct Builder<'a> {
+    mesh: &'a SourceMesh,
+    w: &'a Welded,
+    live: Live,
+    cost: Box<dyn CollapseCost + 'a>,
+    options: &'a LodOptions,
+    /// Current corners (source vertices) of every source triangle.
+    corners: Vec<[u32; 3]>,
+    /// Source triangles that currently use each source vertex (may hold dead ones).
+    vertex_tris: Vec<Vec<u32>>,
+    best: Vec<Option<Best>>,
+    reject: Vec<Reject>,
+    version: Vec<u32>,
+    heap: BinaryHeap<Entry>,
+    scratch_u: Vec<u32>,
+    scratch_v: Vec<u32>,
+    scratch_c: Vec<(u8, f64, u32, bool, bool)>,
+}
+
+/// Orders the collapses of `w` (welded from `mesh`) with `cost`.
+pub fn order(
+    mesh: &SourceMesh,
+    w: &Welded,
+    cost: Box<dyn CollapseCost + '_>,
+    options: &LodOptions,
+) -> Order {
+    let mut vertex_tris = vec![Vec::new(); mesh.vertex_count()];
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        if w.triangle_face[t] != u32::MAX {
+            for &i in tri {
+                vertex_tris[i as usize].push(t as u32);
+            }
+        }
+    }
+    let groups = w.group_count();
+    let mut b = Builder {
+        mesh,
+        w,
+        live: Live::new(w, w.positions.clone()),
+        cost,
+        options,
+        corners: mesh.triangles.clone(),
+        vertex_tris,
+        best: vec![None; groups],
+        reject: vec![Reject::None; groups],
+        version: vec![0; groups],
+        heap: BinaryHeap::with_capacity(groups),
+        scratch_u: Vec::new(),
+        scratch_v: Vec::new(),
+        scratch_c: Vec::new(),
+    };
+    for g in 0..groups as u32 {
+        b.refresh(g);
+    }
+    let mut out = Order {
+        face_death: vec![u32::MAX; w.faces.len()],
+        ..Order::default()
+    };
+    let (mut dead, mut changed, mut nbrs) = (Vec::new(), Vec::new(), Vec::new());
+    while let Some(e) = b.heap.pop() {
+        let g = e.group;
+        if e.version != b.version[g as usize] || !b.live.group_alive[g as usize] {
+            continue;
+        }
+        let Some(best) = b.best[g as usize] else {
+            continue;
+        };
+        let v = best.onto;
+        let Some(members) = b.member_targets(g, v) else {
+            // Cannot happen (evaluate checked it); re-evaluate rather than trust a stale entry.
+            b.refresh(g);
+            continue;
+        };
+        let step = out.steps.len() as u32;
+        b.move_members(g, v, &members.0);
+        b.live.collapse(g, v, &mut dead, &mut changed);
+        for &f in &dead {
+            out.face_death[f as usize] = step;
+        }
+        b.cost.collapsed(&b.live, g, v);
+        out.weight_limit_broken += usize::from(best.weight_broken);
+        out.seam_breaks += usize::from(best.seam_break);
+        out.steps.push(Step {
+            group: g,
+            onto: v,
+            members: members.0,
+        });
+        b.best[g as usize] = None;
+        b.live.tidy(v);
+        b.live.neighbours(v, &mut nbrs);
+        b.refresh(v);
+        for &n in &nbrs {
+            b.live.tidy(n);
+            b.refresh(n);
+        }
+    }
+    for g in 0..groups {
+        if !b.live.group_alive[g] {
+            continue;
+        }
+        let s = &mut out.stop;
+        match b.reject[g] {
+            Reject::None => {}
+            Reject::Locked => s.locked += 1,
+            Reject::Border => s.border += 1,
+            Reject::Topology => s.topology += 1,
+            Reject::Flip => s.flip += 1,
+            Reject::Material => s.material += 1,
+            Reject::LastFace => s.last_face += 1,
+        }
+    }
+    out
+}
+
+/// Half the L1 distance between two joint-weight maps (0: same weights, 1: disjoint joints).
+fn weight_difference(ja: &[u16; 4], wa: &[f32; 4], jb: &[u16; 4], wb: &[f32; 4]) -> f32 {
+    let mut sum = 0.0;
+    for k in 0..4 {
+        let other: f32 = (0..4)
+            .filter(|&m| jb[m] == ja[k] && wb[m] > 0.0)
+            .map(|m| wb[m])
+            .sum();
+        if wa[k] > 0.0 {
+            sum += (wa[k] - other).abs();
+        }
+    }
+    for k in 0..4 {
+        let mine = (0..4).any(|m| ja[m] == jb[k] && wa[m] > 0.0);
+        if !mine && wb[k] > 0.0 {
+            sum += wb[k];
+        }
+    }
+    0.5 * sum
+}
+
+impl Builder<'_> {
+    /// Re-evaluates `g`'s best collapse and pushes it (the old entry goes stale).
+    fn refresh(&mut self, g: u32) {
+        self.version[g as usize] = self.version[g as usize].wrapping_add(1);
+        let best = self.evaluate(g);
+        self.best[g as usize] = best;
+        if let Some(b) = best {
+            self.heap.push(Entry {
+                tier: b.tier,
+                cost: b.cost,
+                group: g,
+                version: self.version[g as usize],
+            });
+        }
+    }
+
+    /// The cheapest legal collapse of `u`, or `None` (recording why in `reject`).
+    fn evaluate(&mut self, u: u32) -> Option<Best> {
+        if !self.live.group_alive[u as usize] {
+            return None;
+        }
+        let kind = self.w.kinds[u as usize];
+        if kind == VertexKind::Complex {
+            self.reject[u as usize] = Reject::Locked;
+            return None;
+        }
+        let mut nu = std::mem::take(&mut self.scratch_u);
+        let mut cands = std::mem::take(&mut self.scratch_c);
+        self.live.neighbours(u, &mut nu);
+        cands.clear();
+        let mut reject = Reject::None;
+        let mu = self.w.members.row(u)[0] as usize;
+        for &v in &nu {
+            if kind == VertexKind::Border && self.edge_faces(u, v) != 1 {
+                reject = Reject::Border;
+                continue;
+            }
+            let mv = self.w.members.row(v)[0] as usize;
+            let m = self.mesh;
+            let weight_broken =
+                weight_difference(&m.joints[mu], &m.weights[mu], &m.joints[mv], &m.weights[mv])
+                    > self.options.weight_threshold;
+            let cost = self.cost.cost(&self.live, u, v);
+            let cost = if cost.is_finite() { cost } else { f64::MAX };
+            cands.push((u8::from(weight_broken), cost, v, weight_broken, false));
+        }
+        // Seams only matter for points with copies; find out before sorting, as they change the tier.
+        if self.w.members.row(u).len() > 1 {
+            for c in cands.iter_mut() {
+                if let Some((_, seam)) = self.member_targets(u, c.2) {
+                    if seam && self.options.keep_seams {
+                        c.0 += 1;
+                    }
+                    c.4 = seam;
+                }
+            }
+        }
+        cands.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        let mut found = None;
+        for &(tier, cost, v, weight_broken, seam_break) in &cands {
+            match self.legal(u, v, &nu) {
+                Reject::None => {}
+                r => {
+                    reject = r;
+                    continue;
+                }
+            }
+            found = Some(Best {
+                onto: v,
+                tier,
+                cost,
+                weight_broken,
+                seam_break,
+            });
+            break;
+        }
+        self.scratch_u = nu;
+        self.scratch_c = cands;
+        if found.is_none() {
+            self.reject[u as usize] = if reject == Reject::None {
+                Reject::Topology
+            } else {
+                reject
+            };
+        }
+        found
+    }
+
+    /// Number of live faces holding both `u` and `v`.
+    fn edge_faces(&self, u: u32, v: u32) -> usize {
+        self.live
+            .faces_of(u)
+            .filter(|&f| self.live.faces[f as usize].contains(&v))
+            .count()
+    }
+
+    /// Checks everything but the order: link condition, a face left, no flip, materials.
+    fn legal(&mut self, u: u32, v: u32, nu: &[u32]) -> Reject {
+        let shared = self.edge_faces(u, v);
+        let mut nv = std::mem::take(&mut self.scratch_v);
+        self.live.neighbours(v, &mut nv);
+        // Link condition: the points next to both are exactly the opposite corners of the shared faces.
+        let common = nu.iter().filter(|x| nv.binary_search(x).is_ok()).count();
+        self.scratch_v = nv;
+        if common != shared {
+            return Reject::Topology;
+        }
+        let faces_u = self.live.faces_of(u).count();
+        let faces_v = self.live.faces_of(v).count();
+        if faces_u + faces_v - 2 * shared == 0 {
+            return Reject::LastFace;
+        }
+        for f in self.live.faces_of(u) {
+            if self.live.faces[f as usize].contains(&v) {
+                continue;
+            }
+            let before = self.live.face_normal(f);
+            let after = self.live.face_normal_moved(f, u, v);
+            let lb = before.length();
+            if lb <= f32::MIN_POSITIVE {
+                continue;
+            }
+            let la = after.length();
+            // A flip, or a face squashed to nothing (its normal no longer defined).
+            if la <= 1e-6 * lb || before.dot(after) <= 0.0 {
+                return Reject::Flip;
+            }
+        }
+        if self.member_targets(u, v).is_none() {
+            return Reject::Material;
+        }
+        Reject::None
+    }
+
+    /// For every copy of `u`, the copy of `v` it moves onto, and whether any copy leaves a seam. A copy
+    /// moves onto the copy of `v` that shares one of its triangles (most shared first); a copy that
+    /// shares none (the other side of a seam, or a soup's other triangles) moves onto the copy of `v`
+    /// with its material and the nearest UV (and normal, unless flat-shaded). `None` when some copy
+    /// has no copy of `v` with its material.
+    fn member_targets(&self, u: u32, v: u32) -> Option<(Vec<(u32, u32)>, bool)> {
+        let m = self.mesh;
+        let w = self.w;
+        let vs = w.members.row(v);
+        let mut out = Vec::with_capacity(w.members.row(u).len());
+        let mut seam = false;
+        let mut votes: Vec<(u32, u32)> = Vec::new();
+        for &a in w.members.row(u) {
+            votes.clear();
+            for &t in &self.vertex_tris[a as usize] {
+                let f = w.triangle_face[t as usize];
+                if !self.live.face_alive[f as usize] {
+                    continue;
+                }
+                for &c in &self.corners[t as usize] {
+                    if c != a && w.group_of[c as usize] == v {
+                        match votes.iter_mut().find(|x| x.0 == c) {
+                            Some(x) => x.1 += 1,
+                            None => votes.push((c, 1)),
+                        }
+                    }
+                }
+            }
+            let target = if let Some(&(c, _)) = votes.iter().max_by_key(|x| (x.1, u32::MAX - x.0)) {
+                c
+            } else {
+                let mat = m.vertex_materials[a as usize];
+                let attr = |b: u32| {
+                    let (a, b) = (a as usize, b as usize);
+                    let mut d = (m.uvs[a] - m.uvs[b]).length_squared();
+                    if !m.flat_shaded {
+                        d += (m.normals[a] - m.normals[b]).length_squared();
+                    }
+                    d
+                };
+                let (c, d) = vs
+                    .iter()
+                    .filter(|&&b| m.vertex_materials[b as usize] == mat)
+                    .map(|&b| (b, attr(b)))
+                    .min_by(|x, y| x.1.total_cmp(&y.1))?;
+                // Only a copy that has triangles of its own can show a seam.
+                let has_faces = self.vertex_tris[a as usize]
+                    .iter()
+                    .any(|&t| self.live.face_alive[w.triangle_face[t as usize] as usize]);
+                if has_faces && d > 1e-10 {
+                    seam = true;
+                }
+                c
+            };
+            out.push((a, target));
+        }
+        Some((out, seam))
+    }
+
+    /// Moves every copy of `u` onto its target in the source triangles.
+    fn move_members(&mut self, _u: u32, v: u32, members: &[(u32, u32)]) {
+        for &(a, target) in members {
+            let tris = std::mem::take(&mut self.vertex_tris[a as usize]);
+            for t in tris {
+                let f = self.w.triangle_face[t as usize];
+                if !self.live.face_alive[f as usize] || self.live.faces[f as usize].contains(&v) {
+                    // Dead, or about to die in this collapse.
+                    continue;
+                }
+                for c in self.corners[t as usize].iter_mut() {
+                    if *c == a {
+                        *c = target;
+                    }
+                }
+                self.vertex_tris[target as usize].push(t);
+            }
+        }
+    }
+}

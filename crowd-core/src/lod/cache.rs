@@ -1,0 +1,247 @@
+//! On-disk cache of built progressive meshes, so that a big scene is not rebuilt at every run.
+//!
+//! A file per mesh, named by a content hash of the mesh, the options and [`BUILDER_VERSION`]. Format
+//! (little-endian): magic `CRWDLOD\n`, format version (u32), the 128-bit key, V and T (u32), then
+//! `vertex_order`, `collapse` (V each), `triangles` (3T), `tri_count`, `error` (f32), `level_up`
+//! (V + 1 each), and a 64-bit checksum of everything before it. A file that is unreadable, truncated,
+//! of another version, of another key, or whose tables break an invariant is rebuilt, with a warning;
+//! never a panic.
+
+use super::{build_with_report, LodMesh, LodOptions, LodReport};
+use crate::error::Result;
+use crate::mesh::SourceMesh;
+use std::path::{Path, PathBuf};
+
+/// Version of the file layout.
+pub const FORMAT_VERSION: u32 = 1;
+/// Version of the builder's output: bump it when the same input would give other tables.
+pub const BUILDER_VERSION: u32 = 1;
+const MAGIC: &[u8; 8] = b"CRWDLOD\n";
+
+/// The cache folder: `$CROWD_CACHE`, else `$XDG_CACHE_HOME/crowd`, else `~/.cache/crowd`.
+pub fn cache_dir() -> Option<PathBuf> {
+    if let Some(d) = std::env::var_os("CROWD_CACHE") {
+        return Some(PathBuf::from(d));
+    }
+    if let Some(d) = std::env::var_os("XDG_CACHE_HOME") {
+        return Some(PathBuf::from(d).join("crowd"));
+    }
+    std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache").join("crowd"))
+}
+
+/// FNV-1a, 64 bits, from a chosen basis (two bases give the 128-bit key).
+struct Fnv(u64);
+
+impl Fnv {
+    fn bytes(&mut self, b: &[u8]) {
+        for &x in b {
+            self.0 ^= x as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    fn u32s(&mut self, v: impl IntoIterator<Item = u32>) {
+        for x in v {
+            self.bytes(&x.to_le_bytes());
+        }
+    }
+}
+
+/// The content key of building `mesh` with `options`.
+pub fn key(mesh: &SourceMesh, options: &LodOptions) -> [u64; 2] {
+    let mut out = [0u64; 2];
+    for (k, basis) in [0xcbf2_9ce4_8422_2325u64, 0x84222325_cbf29ce4]
+        .iter()
+        .enumerate()
+    {
+        let mut h = Fnv(*basis);
+        h.u32s([BUILDER_VERSION, mesh.vertex_count() as u32]);
+        h.u32s(
+            mesh.positions
+                .iter()
+                .flat_map(|p| p.to_array().map(f32::to_bits)),
+        );
+        h.u32s(
+            mesh.normals
+                .iter()
+                .flat_map(|p| p.to_array().map(f32::to_bits)),
+        );
+        h.u32s(mesh.uvs.iter().flat_map(|p| p.to_array().map(f32::to_bits)));
+        h.u32s(mesh.joints.iter().flat_map(|j| j.map(u32::from)));
+        h.u32s(mesh.weights.iter().flat_map(|w| w.map(f32::to_bits)));
+        h.u32s(mesh.triangles.iter().flatten().copied());
+        h.u32s(mesh.vertex_materials.iter().copied());
+        h.u32s(mesh.seams.group_of.iter().copied());
+        h.u32s([u32::from(mesh.flat_shaded)]);
+        h.bytes(options.cost.name().as_bytes());
+        h.u32s([
+            options.weight_threshold.to_bits(),
+            u32::from(options.keep_seams),
+            options.poses.len() as u32,
+        ]);
+        h.u32s(
+            options
+                .poses
+                .iter()
+                .flatten()
+                .flat_map(|p| p.to_array().map(f32::to_bits)),
+        );
+        out[k] = h.0;
+    }
+    out
+}
+
+/// What the cache did.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CacheOutcome {
+    /// Loaded from the cache.
+    Hit(PathBuf),
+    /// Built and stored.
+    Built(PathBuf),
+    /// Built; the cache could not be used (the warning says why: an unreadable or corrupt file, a
+    /// folder that cannot be written).
+    Warned(String),
+    /// Built; no cache folder.
+    NoCache,
+}
+
+/// Builds `mesh` or loads it from the cache in `dir` (or [`cache_dir`] when `None`). The report is
+/// `None` on a cache hit.
+pub fn build_cached(
+    mesh: &SourceMesh,
+    options: &LodOptions,
+    context: &str,
+    dir: Option<&Path>,
+) -> Result<(LodMesh, Option<LodReport>, CacheOutcome)> {
+    let Some(dir) = dir.map(Path::to_path_buf).or_else(cache_dir) else {
+        let (lod, report) = build_with_report(mesh, options, context)?;
+        return Ok((lod, Some(report), CacheOutcome::NoCache));
+    };
+    let k = key(mesh, options);
+    let path = dir.join(format!("{:016x}{:016x}.lod", k[0], k[1]));
+    let mut warning = None;
+    if path.exists() {
+        match std::fs::read(&path)
+            .map_err(|e| e.to_string())
+            .and_then(|b| decode(&b, k, mesh.vertex_count()))
+        {
+            Ok(lod) => return Ok((lod, None, CacheOutcome::Hit(path))),
+            Err(e) => {
+                warning = Some(format!(
+                    "{context}: LOD cache file {} is unusable ({e}); rebuilt",
+                    path.display()
+                ))
+            }
+        }
+    }
+    let (lod, report) = build_with_report(mesh, options, context)?;
+    let saved = std::fs::create_dir_all(&dir).and_then(|_| {
+        let tmp = path.with_extension(format!("tmp{}", std::process::id()));
+        std::fs::write(&tmp, encode(&lod, k))?;
+        std::fs::rename(&tmp, &path)
+    });
+    let outcome = match (saved, warning) {
+        (Ok(()), None) => CacheOutcome::Built(path),
+        (Ok(()), Some(w)) => CacheOutcome::Warned(w),
+        (Err(e), w) => CacheOutcome::Warned(format!(
+            "{}{context}: cannot write LOD cache {}: {e}",
+            w.map(|w| w + "; ").unwrap_or_default(),
+            path.display()
+        )),
+    };
+    Ok((lod, Some(report), outcome))
+}
+
+/// The file bytes of `lod` under key `k`.
+pub fn encode(lod: &LodMesh, k: [u64; 2]) -> Vec<u8> {
+    let mut b = Vec::new();
+    b.extend_from_slice(MAGIC);
+    b.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    b.extend_from_slice(&k[0].to_le_bytes());
+    b.extend_from_slice(&k[1].to_le_bytes());
+    let put = |b: &mut Vec<u8>, xs: &mut dyn Iterator<Item = u32>| {
+        for x in xs {
+            b.extend_from_slice(&x.to_le_bytes());
+        }
+    };
+    put(
+        &mut b,
+        &mut [lod.vertex_count(), lod.triangles.len() as u32].into_iter(),
+    );
+    put(&mut b, &mut lod.vertex_order.iter().copied());
+    put(&mut b, &mut lod.collapse.iter().copied());
+    put(&mut b, &mut lod.triangles.iter().flatten().copied());
+    put(&mut b, &mut lod.tri_count.iter().copied());
+    put(&mut b, &mut lod.error.iter().map(|e| e.to_bits()));
+    put(&mut b, &mut lod.level_up.iter().copied());
+    let mut h = Fnv(0xcbf2_9ce4_8422_2325);
+    h.bytes(&b);
+    b.extend_from_slice(&h.0.to_le_bytes());
+    b
+}
+
+/// Reads a file's bytes back, checking everything; the error says what is wrong.
+pub fn decode(b: &[u8], k: [u64; 2], vertices: usize) -> Result<LodMesh, String> {
+    if b.len() < 8 + 4 + 16 + 8 + 8 || &b[..8] != MAGIC {
+        return Err("not a crowd LOD cache file".into());
+    }
+    let (body, sum) = b.split_at(b.len() - 8);
+    let mut h = Fnv(0xcbf2_9ce4_8422_2325);
+    h.bytes(body);
+    if h.0.to_le_bytes() != sum {
+        return Err("checksum mismatch (truncated or corrupt)".into());
+    }
+    let mut at = 8;
+    let u32_at = |at: &mut usize| -> Result<u32, String> {
+        let x = body
+            .get(*at..*at + 4)
+            .ok_or_else(|| "truncated".to_string())?;
+        *at += 4;
+        Ok(u32::from_le_bytes([x[0], x[1], x[2], x[3]]))
+    };
+    let version = u32_at(&mut at)?;
+    if version != FORMAT_VERSION {
+        return Err(format!(
+            "format version {version}, expected {FORMAT_VERSION}"
+        ));
+    }
+    let lo = [
+        u32_at(&mut at)?,
+        u32_at(&mut at)?,
+        u32_at(&mut at)?,
+        u32_at(&mut at)?,
+    ];
+    let got = [
+        lo[0] as u64 | (lo[1] as u64) << 32,
+        lo[2] as u64 | (lo[3] as u64) << 32,
+    ];
+    if got != k {
+        return Err("key mismatch".into());
+    }
+    let v = u32_at(&mut at)? as usize;
+    let t = u32_at(&mut at)? as usize;
+    if v != vertices {
+        return Err(format!("{v} vertices, the mesh has {vertices}"));
+    }
+    let need = 4 * (v * 2 + t * 3 + (v + 1) * 3);
+    if body.len() - at != need {
+        return Err("wrong size".into());
+    }
+    let mut read =
+        |n: usize| -> Result<Vec<u32>, String> { (0..n).map(|_| u32_at(&mut at)).collect() };
+    let vertex_order = read(v)?;
+    let collapse = read(v)?;
+    let flat = read(3 * t)?;
+    let tri_count = read(v + 1)?;
+    let error = read(v + 1)?.into_iter().map(f32::from_bits).collect();
+    let level_up = read(v + 1)?;
+    let lod = LodMesh {
+        vertex_order,
+        collapse,
+        triangles: flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+        tri_count,
+        error,
+        level_up,
+    };
+    lod.check_tables()?;
+    Ok(lod)
+}

@@ -1,0 +1,409 @@
+//! The welded topology that the builder simplifies: one point per seam group, one face per distinct
+//! triple of groups, and the kind of each point (manifold, border, complex).
+//!
+//! Why weld: after import, a vertex with several UVs or normals is split into several vertices, and a
+//! flat-shaded triangle soup (Fox.glb) has three vertices of its own per triangle. The [`SeamTable`]
+//! ties the copies of one surface point together. Simplifying the vertices one by one would see every
+//! seam as a hole (and a soup as a heap of loose triangles); simplifying groups sees one surface, and
+//! moving all copies of a point in the same step keeps every seam closed.
+//!
+//! [`SeamTable`]: crate::mesh::SeamTable
+
+use crate::error::{CoreError, Result};
+use crate::mesh::SourceMesh;
+use glam::Vec3;
+use std::collections::HashMap;
+
+/// What a welded point may do, after meshoptimizer's `classifyVertices` (METHODS.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum VertexKind {
+    /// Every edge has two faces and the faces form one closed fan: may collapse onto any neighbour.
+    Manifold,
+    /// One open fan with exactly two border edges: may only slide along its own border.
+    Border,
+    /// A non-manifold edge, several fans (a bow-tie) or more than two border edges: never moves
+    /// (others may collapse onto it).
+    Complex,
+}
+
+/// Compressed rows: the items of row `r` are `items[start[r]..start[r + 1]]`.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Rows {
+    /// Start of each row; one more entry than rows.
+    pub start: Vec<u32>,
+    /// The items, row after row.
+    pub items: Vec<u32>,
+}
+
+impl Rows {
+    /// Builds rows from `(row, item)` pairs; items keep their order within a row.
+    pub fn from_pairs(rows: usize, pairs: &[(u32, u32)]) -> Rows {
+        let mut start = vec![0u32; rows + 1];
+        for &(r, _) in pairs {
+            start[r as usize + 1] += 1;
+        }
+        for i in 0..rows {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut items = vec![0u32; pairs.len()];
+        for &(r, x) in pairs {
+            items[fill[r as usize] as usize] = x;
+            fill[r as usize] += 1;
+        }
+        Rows { start, items }
+    }
+
+    /// Row `r`.
+    pub fn row(&self, r: u32) -> &[u32] {
+        &self.items[self.start[r as usize] as usize..self.start[r as usize + 1] as usize]
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.start.len().saturating_sub(1)
+    }
+
+    /// True when there are no rows.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// The welded mesh of a [`SourceMesh`].
+#[derive(Clone, Debug, Default)]
+pub struct Welded {
+    /// Position of each group (that of its first used member).
+    pub positions: Vec<Vec3>,
+    /// The used vertices of each group (vertices that some kept triangle references).
+    pub members: Rows,
+    /// Group of each source vertex (`u32::MAX` for an unused vertex).
+    pub group_of: Vec<u32>,
+    /// Faces as group triples, in the orientation of their first triangle.
+    pub faces: Vec<[u32; 3]>,
+    /// The source triangles of each face (more than one for duplicated triangles).
+    pub face_triangles: Rows,
+    /// Face of each source triangle, `u32::MAX` for a dropped one.
+    pub triangle_face: Vec<u32>,
+    /// Faces around each group.
+    pub group_faces: Rows,
+    /// Kind of each group.
+    pub kinds: Vec<VertexKind>,
+    /// Source vertices that no kept triangle references.
+    pub unused: Vec<u32>,
+    /// Triangles dropped because two corners are one surface point (zero area by construction).
+    pub dropped_triangles: usize,
+}
+
+impl Welded {
+    /// Welds `mesh` through its seam table. Fails on indices out of range, non-finite positions or a
+    /// seam table of the wrong size (an empty table counts as "no seams").
+    pub fn new(mesh: &SourceMesh, context: &str) -> Result<Welded> {
+        let v = mesh.vertex_count();
+        for (name, len) in [
+            ("normals", mesh.normals.len()),
+            ("uvs", mesh.uvs.len()),
+            ("joints", mesh.joints.len()),
+            ("weights", mesh.weights.len()),
+            ("vertex_materials", mesh.vertex_materials.len()),
+        ] {
+            if len != v {
+                return Err(CoreError::invalid(
+                    context,
+                    format!("{name} has {len} entries for {v} vertices"),
+                ));
+            }
+        }
+        if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
+            return Err(CoreError::invalid(
+                context,
+                format!("vertex {i} has a non-finite position"),
+            ));
+        }
+        let seam_group: Vec<u32> = if mesh.seams.group_of.is_empty() {
+            (0..v as u32).collect()
+        } else if mesh.seams.group_of.len() == v {
+            mesh.seams.group_of.clone()
+        } else {
+            return Err(CoreError::invalid(
+                context,
+                format!(
+                    "seam table covers {} vertices, the mesh has {v}",
+                    mesh.seams.group_of.len()
+                ),
+            ));
+        };
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            if let Some(&i) = tri.iter().find(|&&i| i as usize >= v) {
+                return Err(CoreError::invalid(
+                    context,
+                    format!("triangle {t} uses vertex {i}, the mesh has {v}"),
+                ));
+            }
+        }
+
+        // Faces from triangles whose corners are three distinct surface points.
+        let mut face_of_key: HashMap<[u32; 3], u32> = HashMap::new();
+        let mut faces_seam: Vec<[u32; 3]> = Vec::new();
+        let mut triangle_face = vec![u32::MAX; mesh.triangles.len()];
+        let mut used = vec![false; v];
+        let mut dropped = 0;
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            let g = tri.map(|i| seam_group[i as usize]);
+            if g[0] == g[1] || g[1] == g[2] || g[0] == g[2] {
+                dropped += 1;
+                continue;
+            }
+            let mut key = g;
+            key.sort_unstable();
+            let next = faces_seam.len() as u32;
+            let f = *face_of_key.entry(key).or_insert_with(|| {
+                faces_seam.push(g);
+                next
+            });
+            triangle_face[t] = f;
+            for &i in tri {
+                used[i as usize] = true;
+            }
+        }
+
+        // Dense group ids over used vertices only.
+        let mut dense: HashMap<u32, u32> = HashMap::new();
+        let mut group_of = vec![u32::MAX; v];
+        let mut positions = Vec::new();
+        let mut unused = Vec::new();
+        let mut member_pairs = Vec::new();
+        for i in 0..v {
+            if !used[i] {
+                unused.push(i as u32);
+                continue;
+            }
+            let next = dense.len() as u32;
+            let g = *dense.entry(seam_group[i]).or_insert_with(|| {
+                positions.push(mesh.positions[i]);
+                next
+            });
+            group_of[i] = g;
+            member_pairs.push((g, i as u32));
+        }
+        let groups = positions.len();
+        let members = Rows::from_pairs(groups, &member_pairs);
+        let remap = |s: u32| dense[&s];
+        let faces: Vec<[u32; 3]> = faces_seam.iter().map(|f| f.map(remap)).collect();
+
+        let tri_pairs: Vec<(u32, u32)> = triangle_face
+            .iter()
+            .enumerate()
+            .filter(|(_, &f)| f != u32::MAX)
+            .map(|(t, &f)| (f, t as u32))
+            .collect();
+        let face_triangles = Rows::from_pairs(faces.len(), &tri_pairs);
+        let gf_pairs: Vec<(u32, u32)> = faces
+            .iter()
+            .enumerate()
+            .flat_map(|(f, c)| c.iter().map(move |&g| (g, f as u32)))
+            .collect();
+        let group_faces = Rows::from_pairs(groups, &gf_pairs);
+        let kinds = classify(&faces, &group_faces, groups);
+        Ok(Welded {
+            positions,
+            members,
+            group_of,
+            faces,
+            face_triangles,
+            triangle_face,
+            group_faces,
+            kinds,
+            unused,
+            dropped_triangles: dropped,
+        })
+    }
+
+    /// Number of groups (welded points).
+    pub fn group_count(&self) -> usize {
+        self.positions.len()
+    }
+}
+
+/// Sorted pair key of an undirected edge.
+#[inline]
+pub fn edge_key(a: u32, b: u32) -> (u32, u32) {
+    if a < b {
+        (a, b)
+    } else {
+        (b, a)
+    }
+}
+
+/// Classifies every group from its fan: the faces around it form a "link" graph on its neighbours (one
+/// link edge per face); one cycle is manifold, one path is a border, anything else is complex.
+fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<VertexKind> {
+    let mut edge_faces: HashMap<(u32, u32), u32> = HashMap::with_capacity(faces.len() * 2);
+    for f in faces {
+        for k in 0..3 {
+            *edge_faces
+                .entry(edge_key(f[k], f[(k + 1) % 3]))
+                .or_insert(0) += 1;
+        }
+    }
+    let mut kinds = vec![VertexKind::Complex; groups];
+    let mut nbrs: Vec<u32> = Vec::new();
+    let mut parent: Vec<usize> = Vec::new();
+    for g in 0..groups as u32 {
+        nbrs.clear();
+        let fs = group_faces.row(g);
+        for &f in fs {
+            for &c in &faces[f as usize] {
+                if c != g {
+                    nbrs.push(c);
+                }
+            }
+        }
+        nbrs.sort_unstable();
+        nbrs.dedup();
+        let mut border = 0;
+        let mut non_manifold = false;
+        for &n in &nbrs {
+            match edge_faces.get(&edge_key(g, n)).copied().unwrap_or(0) {
+                1 => border += 1,
+                2 => {}
+                _ => non_manifold = true,
+            }
+        }
+        if non_manifold || !(border == 0 || border == 2) {
+            continue;
+        }
+        // Components of the link graph by union-find on the (few) neighbours.
+        parent.clear();
+        parent.extend(0..nbrs.len());
+        fn find(p: &mut [usize], mut x: usize) -> usize {
+            while p[x] != x {
+                p[x] = p[p[x]];
+                x = p[x];
+            }
+            x
+        }
+        let mut components = nbrs.len();
+        for &f in fs {
+            let others: Vec<usize> = faces[f as usize]
+                .iter()
+                .filter(|&&c| c != g)
+                .map(|c| nbrs.binary_search(c).unwrap_or(0))
+                .collect();
+            let (a, b) = (find(&mut parent, others[0]), find(&mut parent, others[1]));
+            if a != b {
+                parent[a] = b;
+                components -= 1;
+            }
+        }
+        if components == 1 {
+            kinds[g as usize] = if border == 0 {
+                VertexKind::Manifold
+            } else {
+                VertexKind::Border
+            };
+        }
+    }
+    kinds
+}
+
+/// The welded mesh as the builder changes it: faces lose corners as groups collapse.
+#[derive(Clone, Debug)]
+pub struct Live {
+    /// Group positions (fixed: half-edge collapses create no positions).
+    pub positions: Vec<Vec3>,
+    /// Current group corners of every face.
+    pub faces: Vec<[u32; 3]>,
+    /// Whether each face is still there.
+    pub face_alive: Vec<bool>,
+    /// Faces around each group; may hold dead faces until [`Live::tidy`] runs.
+    pub group_faces: Vec<Vec<u32>>,
+    /// Whether each group is still there.
+    pub group_alive: Vec<bool>,
+}
+
+impl Live {
+    /// The full-detail state of `w`, with `positions` (the bind pose or a skinned pose, per group).
+    pub fn new(w: &Welded, positions: Vec<Vec3>) -> Live {
+        let groups = w.group_count();
+        Live {
+            positions,
+            faces: w.faces.clone(),
+            face_alive: vec![true; w.faces.len()],
+            group_faces: (0..groups as u32)
+                .map(|g| w.group_faces.row(g).to_vec())
+                .collect(),
+            group_alive: vec![true; groups],
+        }
+    }
+
+    /// Drops dead faces from `g`'s list.
+    pub fn tidy(&mut self, g: u32) {
+        let alive = &self.face_alive;
+        self.group_faces[g as usize].retain(|&f| alive[f as usize]);
+    }
+
+    /// The live faces around `g`.
+    pub fn faces_of(&self, g: u32) -> impl Iterator<Item = u32> + '_ {
+        self.group_faces[g as usize]
+            .iter()
+            .copied()
+            .filter(|&f| self.face_alive[f as usize])
+    }
+
+    /// The neighbours of `g`, sorted, into `out`.
+    pub fn neighbours(&self, g: u32, out: &mut Vec<u32>) {
+        out.clear();
+        for f in self.faces_of(g) {
+            for &c in &self.faces[f as usize] {
+                if c != g {
+                    out.push(c);
+                }
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+    }
+
+    /// Unnormalised normal (twice the area) of face `f` with corner `from` moved to `to`.
+    pub fn face_normal_moved(&self, f: u32, from: u32, to: u32) -> Vec3 {
+        let c = self.faces[f as usize].map(|g| {
+            let g = if g == from { to } else { g };
+            self.positions[g as usize]
+        });
+        (c[1] - c[0]).cross(c[2] - c[0])
+    }
+
+    /// Unnormalised normal (twice the area) of face `f`.
+    pub fn face_normal(&self, f: u32) -> Vec3 {
+        let c = self.faces[f as usize].map(|g| self.positions[g as usize]);
+        (c[1] - c[0]).cross(c[2] - c[0])
+    }
+
+    /// Moves group `u` onto `v`: faces holding both die (into `dead`), the other faces of `u` now hold
+    /// `v` (into `changed`).
+    pub fn collapse(&mut self, u: u32, v: u32, dead: &mut Vec<u32>, changed: &mut Vec<u32>) {
+        dead.clear();
+        changed.clear();
+        let fs = std::mem::take(&mut self.group_faces[u as usize]);
+        for &f in &fs {
+            if !self.face_alive[f as usize] {
+                continue;
+            }
+            let face = &mut self.faces[f as usize];
+            if face.contains(&v) {
+                self.face_alive[f as usize] = false;
+                dead.push(f);
+            } else {
+                for c in face.iter_mut() {
+                    if *c == u {
+                        *c = v;
+                    }
+                }
+                changed.push(f);
+            }
+        }
+        self.group_faces[v as usize].extend_from_slice(changed);
+        self.group_alive[u as usize] = false;
+    }
+}
