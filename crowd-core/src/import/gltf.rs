@@ -66,13 +66,19 @@ pub fn load(path: &Path) -> Result<Character> {
         path: path.to_path_buf(),
         source,
     })?;
-    let ::gltf::Gltf { document, blob } =
-        ::gltf::Gltf::from_slice(&bytes).map_err(|e| CoreError::format(path, describe(&e)))?;
+    let (document, blob) = parse(&bytes).map_err(|e| CoreError::format(path, e))?;
     let mut report = ImportReport::new();
     check_extensions(&document, &mut report).map_err(|e| CoreError::format(path, e))?;
+    check_animation_targets(&document).map_err(|e| CoreError::format(path, e))?;
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-    let buffers = ::gltf::import_buffers(&document, Some(&dir), blob)
-        .map_err(|e| CoreError::format(path, format!("cannot load buffers: {}", describe(&e))))?;
+    let buffers = ::gltf::import_buffers(&document, Some(&dir), blob).map_err(|e| {
+        let what = match e {
+            ::gltf::Error::Io(io) => missing_buffer_file(&document, &dir)
+                .unwrap_or_else(|| format!("cannot read a buffer file: {io}")),
+            other => format!("cannot load buffers: {}", describe(&other)),
+        };
+        CoreError::format(path, what)
+    })?;
     Importer {
         path,
         dir,
@@ -81,6 +87,27 @@ pub fn load(path: &Path) -> Result<Character> {
         report,
     }
     .run()
+}
+
+/// Parses and validates the document. The `gltf` crate's validation itself indexes the accessors with
+/// a primitive's POSITION index before checking it, so attribute indices are checked first.
+fn parse(bytes: &[u8]) -> std::result::Result<(Document, Option<Vec<u8>>), String> {
+    let ::gltf::Gltf { document, blob } =
+        ::gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| describe(&e))?;
+    let json = document.into_json();
+    let accessors = json.accessors.len();
+    for (m, mesh) in json.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            if let Some(i) = prim.attributes.values().find(|i| i.value() >= accessors) {
+                return Err(format!(
+                    "mesh {m} primitive {p}: an attribute names accessor {}, but the file has {accessors}",
+                    i.value()
+                ));
+            }
+        }
+    }
+    let document = Document::from_json(json).map_err(|e| describe(&e))?;
+    Ok((document, blob))
 }
 
 /// A clearer message for the errors of the `gltf` crate.
@@ -104,6 +131,44 @@ fn describe(e: &::gltf::Error) -> String {
         ::gltf::Error::UnsupportedScheme => "a URI has an unsupported scheme".into(),
         other => other.to_string(),
     }
+}
+
+/// Names the external buffer file that cannot be read (the `gltf` crate's error does not).
+fn missing_buffer_file(doc: &Document, dir: &Path) -> Option<String> {
+    doc.buffers().find_map(|b| match b.source() {
+        ::gltf::buffer::Source::Uri(uri) if !uri.starts_with("data:") => {
+            let file = dir.join(percent_decode(uri));
+            std::fs::metadata(&file).err().map(|e| {
+                format!(
+                    "buffer {} refers to {uri}, which cannot be read: {e}",
+                    b.index()
+                )
+            })
+        }
+        _ => None,
+    })
+}
+
+/// The `gltf` crate's validation leaves animation channel targets unchecked, and its accessors
+/// panic on a bad node index or path: check them first.
+fn check_animation_targets(doc: &Document) -> std::result::Result<(), String> {
+    let nodes = doc.nodes().len();
+    for (a, anim) in doc.as_json().animations.iter().enumerate() {
+        for (c, ch) in anim.channels.iter().enumerate() {
+            let node = ch.target.node.value();
+            if node >= nodes {
+                return Err(format!(
+                    "animation {a} channel {c} targets node {node}, but the file has {nodes} nodes"
+                ));
+            }
+            if !matches!(ch.target.path, ::gltf::json::validation::Checked::Valid(_)) {
+                return Err(format!(
+                    "animation {a} channel {c} has an unknown target path"
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Required extensions that change how data must be read are refused; harmless ones are ignored.
@@ -131,6 +196,8 @@ struct Nodes {
     global: Vec<Mat4>,
     in_scene: Vec<bool>,
     names: Vec<Option<String>>,
+    /// Nodes whose matrix has no rotation-and-scale decomposition (they cannot be joints).
+    bad_trs: Vec<bool>,
 }
 
 /// How the vertices of one mesh node are bound.
@@ -239,6 +306,7 @@ impl<'a> Importer<'a> {
         let mut rest = Vec::with_capacity(n);
         let mut local = Vec::with_capacity(n);
         let mut names = Vec::with_capacity(n);
+        let mut bad_trs = Vec::with_capacity(n);
         for node in self.doc.nodes() {
             let i = node.index();
             for child in node.children() {
@@ -254,24 +322,25 @@ impl<'a> Importer<'a> {
             let (t, r, s) = node.transform().decomposed();
             let q = Quat::from_array(r);
             let (t, s) = (Vec3::from(t), Vec3::from(s));
-            if !(t.is_finite() && s.is_finite() && q.is_finite() && q.length() > 1e-6) {
-                return Err(self.err(format!(
-                    "node {i} has an invalid transform (non-finite, or a zero rotation)"
-                )));
-            }
+            let valid = t.is_finite() && s.is_finite() && q.is_finite() && q.length() > 1e-6;
             let trs = Transform {
                 translation: t,
-                rotation: q.normalize(),
+                rotation: if valid { q.normalize() } else { Quat::IDENTITY },
                 scale: s,
             };
             // Keep a node's own matrix (it may shear); TRS nodes use the TRS that poses will use.
             let m = match node.transform() {
                 ::gltf::scene::Transform::Matrix { matrix } => Mat4::from_cols_array_2d(&matrix),
-                _ => trs.matrix(),
+                _ if valid => trs.matrix(),
+                _ => Mat4::NAN,
             };
             if !m.is_finite() {
-                return Err(self.err(format!("node {i} has a non-finite matrix")));
+                return Err(self.err(format!(
+                    "node {i} has an invalid transform (not finite, or a zero rotation)"
+                )));
             }
+            // A matrix that does not decompose (zero scale) is fine for a plain node, not a joint.
+            bad_trs.push(!valid);
             rest.push(trs);
             local.push(m);
             names.push(node.name().filter(|s| !s.is_empty()).map(str::to_string));
@@ -325,6 +394,7 @@ impl<'a> Importer<'a> {
             global,
             in_scene,
             names,
+            bad_trs,
         })
     }
 
@@ -482,7 +552,7 @@ impl<'a> Importer<'a> {
                 joint_nodes.len()
             )));
         }
-        let mut skeleton = self.skeleton_of(nodes, &joint_nodes, &joint_of_node);
+        let mut skeleton = self.skeleton_of(nodes, &joint_nodes, &joint_of_node)?;
         // Bind matrices of the skins, rebased on each skin's bind placement M (see the module doc).
         let mut bound_by: Vec<Option<usize>> = vec![None; joint_nodes.len()];
         let mut skin_bindings = HashMap::new();
@@ -583,7 +653,7 @@ impl<'a> Importer<'a> {
         for (j, &i) in joint_nodes.iter().enumerate() {
             joint_of_node[i] = Some(j as u32);
         }
-        let skeleton = self.skeleton_of(nodes, &joint_nodes, &joint_of_node);
+        let skeleton = self.skeleton_of(nodes, &joint_nodes, &joint_of_node)?;
         Ok(Rig {
             skeleton,
             joint_of_node,
@@ -600,9 +670,14 @@ impl<'a> Importer<'a> {
         nodes: &Nodes,
         joint_nodes: &[usize],
         joint_of_node: &[Option<u32>],
-    ) -> Skeleton {
+    ) -> Result<Skeleton> {
         let mut sk = Skeleton::default();
         for (j, &i) in joint_nodes.iter().enumerate() {
+            if nodes.bad_trs[i] {
+                return Err(self.err(format!(
+                    "node {i} is a joint but its matrix does not decompose into translation, rotation and scale"
+                )));
+            }
             sk.names.push(
                 nodes.names[i]
                     .clone()
@@ -617,7 +692,7 @@ impl<'a> Importer<'a> {
                 _ => Mat4::IDENTITY,
             });
         }
-        sk
+        Ok(sk)
     }
 
     // ---- meshes --------------------------------------------------------------------------------

@@ -109,7 +109,7 @@ fn guard(path: &Path, f: impl FnOnce() -> Result<Character>) -> Result<Character
                 .unwrap_or_else(|| "unknown panic".into());
             Err(CoreError::format(
                 path,
-                format!("malformed file (the parser failed: {msg})"),
+                format!("malformed file: a parser panicked ({msg})"),
             ))
         }
     }

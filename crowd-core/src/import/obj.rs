@@ -5,6 +5,9 @@
 //! [`crate::seam::rebuild`] so each vertex has one of each, and the seam table ties together the copies
 //! of a file position. Where the file has no normals they are made smooth: the area-weighted sum of the
 //! face normals around each distinct position (so duplicated positions in the file share a normal).
+//! `source_index` is the file's own vertex numbering (`v` statements in order); exact duplicates of a
+//! position take the first one's index, so they become one vertex unless their UVs or normals differ.
+//! Vertices that no face uses are dropped and counted.
 //! Texture V is flipped (OBJ puts v = 0 at the bottom of the image, glTF and our textures at the top).
 //! Materials come from the `.mtl` library when there is one (diffuse colour, dissolve as alpha, diffuse
 //! texture found relative to the OBJ); without one, a texture beside the file named after it
@@ -37,6 +40,12 @@ pub fn load(path: &Path) -> Result<Character> {
     // own order of use; a scan of the file gives the counts and the file's own vertex numbering.
     let scan = Scan::of(&bytes);
     let (lines, points) = (scan.lines, scan.points);
+    if let Some((line, kind, index)) = scan.bad_index {
+        return Err(CoreError::format(
+            path,
+            format!("line {line}: a face uses {kind} index {index}, which is out of bounds"),
+        ));
+    }
 
     let options = tobj::LoadOptions {
         triangulate: true,
@@ -191,13 +200,20 @@ pub fn load(path: &Path) -> Result<Character> {
     })
 }
 
-/// What a plain scan of the statements finds: `l` and `p` counts and the `v` positions in file order.
+/// What a plain scan of the statements finds: `l` and `p` counts, the `v` positions in file order,
+/// and the largest index that faces use of each kind (tobj overflows on absurd ones).
 struct Scan {
     lines: usize,
     points: usize,
     positions: usize,
+    texcoords: usize,
+    normals: usize,
     /// The first file index of each exact position (as its bits).
     first: HashMap<[u32; 3], u32>,
+    /// The first face index beyond its kind's count: (line number, kind, index).
+    bad_index: Option<(usize, &'static str, i64)>,
+    /// Per kind (v, vt, vn): the largest |index| used by a face and the line that uses it.
+    max_index: [(i64, usize); 3],
 }
 
 impl Scan {
@@ -206,9 +222,13 @@ impl Scan {
             lines: 0,
             points: 0,
             positions: 0,
+            texcoords: 0,
+            normals: 0,
             first: HashMap::new(),
+            bad_index: None,
+            max_index: [(0, 0); 3],
         };
-        for line in bytes.split(|&b| b == b'\n') {
+        for (number, line) in bytes.split(|&b| b == b'\n').enumerate() {
             let line = line.trim_ascii_start();
             let statement = |s: &[u8]| {
                 line.starts_with(s) && line.get(s.len()).is_some_and(|c| c.is_ascii_whitespace())
@@ -230,6 +250,41 @@ impl Scan {
                         .or_insert(index);
                 }
                 scan.positions += 1;
+            } else if statement(b"vt") {
+                scan.texcoords += 1;
+            } else if statement(b"vn") {
+                scan.normals += 1;
+            } else if statement(b"f") {
+                let text = String::from_utf8_lossy(&line[1..]);
+                for vertex in text.split_whitespace() {
+                    for (kind, part) in vertex.split('/').take(3).enumerate() {
+                        // Malformed numbers are left to tobj; huge ones count as out of range.
+                        let value = match part.parse::<i64>() {
+                            Ok(v) => v.saturating_abs(),
+                            Err(_)
+                                if part
+                                    .trim_start_matches('-')
+                                    .bytes()
+                                    .all(|b| b.is_ascii_digit())
+                                    && !part.is_empty() =>
+                            {
+                                i64::MAX
+                            }
+                            Err(_) => continue,
+                        };
+                        if value > scan.max_index[kind].0 {
+                            scan.max_index[kind] = (value, number + 1);
+                        }
+                    }
+                }
+            }
+        }
+        let counts = [scan.positions, scan.texcoords, scan.normals];
+        let kinds = ["vertex", "texture coordinate", "normal"];
+        for k in 0..3 {
+            let (value, line) = scan.max_index[k];
+            if value > counts[k] as i64 && scan.bad_index.is_none() {
+                scan.bad_index = Some((line, kinds[k], value));
             }
         }
         scan
