@@ -83,8 +83,8 @@ pub fn one_sided(from: &[Vec3], to: &Bvh) -> f32 {
 /// The symmetric Hausdorff distance between `a` and `b`, model units, each sampled with `count` random
 /// points besides its vertices.
 pub fn hausdorff(a: Surface<'_>, b: Surface<'_>, count: usize) -> f32 {
-    let sa = sample(a, count, 0x5eed_a);
-    let sb = sample(b, count, 0x5eed_b);
+    let sa = sample(a, count, 0x0005_eeda);
+    let sb = sample(b, count, 0x0005_eedb);
     let ba = Bvh::new(a.positions, a.triangles);
     let bb = Bvh::new(b.positions, b.triangles);
     one_sided(&sa, &bb).max(one_sided(&sb, &ba))

@@ -251,7 +251,7 @@ impl LodMesh {
             if self.tri_count[n] as usize > self.triangles.len() {
                 return Err(format!("tri_count[{n}] exceeds the triangles"));
             }
-            if !(self.error[n] >= 0.0) {
+            if self.error[n].is_nan() || self.error[n] < 0.0 {
                 return Err(format!("error[{n}] is negative or NaN"));
             }
             if n > 0 {

@@ -1,0 +1,125 @@
+//! Quality side by side with meshoptimizer (issue 3, "Accuracy, measured"): the measured symmetric
+//! Hausdorff distance of our levels and of `meshopt::simplify` on the same welded mesh, at the same
+//! triangle counts, relative to the bounding-box diagonal; for skinned characters also the worst over
+//! skinned poses. Prints a table; slow, so ignored by default:
+//! `cargo test --release -p crowd-core --test lod_quality -- --ignored --nocapture`.
+
+use crowd_core::lod::{self, measure, topology::Welded, CostKind, LodMesh, LodOptions};
+use glam::Vec3;
+
+const RATIOS: [f32; 5] = [0.5, 0.25, 0.1, 0.05, 0.02];
+
+fn level_at_most(lod: &LodMesh, triangles: usize) -> u32 {
+    let levels = lod.offered_levels();
+    levels
+        .iter()
+        .rev()
+        .copied()
+        .find(|&n| lod.tri_count[n as usize] as usize <= triangles)
+        .unwrap_or(levels[0])
+}
+
+fn hd(a: (&[Vec3], &[[u32; 3]]), b: (&[Vec3], &[[u32; 3]]), samples: usize) -> f32 {
+    measure::hausdorff(
+        measure::Surface {
+            positions: a.0,
+            triangles: a.1,
+        },
+        measure::Surface {
+            positions: b.0,
+            triangles: b.1,
+        },
+        samples,
+    )
+}
+
+#[test]
+#[ignore]
+fn quality_against_meshopt() {
+    let samples: usize = std::env::var("LOD_SAMPLES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(100_000);
+    println!("| mesh | ratio | meshopt tris | meshopt | qem tris | qem | qem/meshopt | qem bound | pose | posed: meshopt | posed: qem | posed: pose |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for name in ["spot.obj", "stanford-bunny.obj", "CesiumMan.glb", "Fox.glb"] {
+        let Some(path) = crowd_core::assets::fixture_for_test(name) else {
+            continue;
+        };
+        let c = crowd_core::import::load(&path).unwrap();
+        let m = &c.mesh;
+        let w = Welded::new(m, name).unwrap();
+        let flat: Vec<u32> = w.faces.iter().flatten().copied().collect();
+        let bytes: &[u8] = bytemuck::cast_slice(&w.positions);
+        let adapter = meshopt::VertexDataAdapter::new(bytes, 12, 0).unwrap();
+        let diag = measure::diagonal(measure::Surface {
+            positions: &m.positions,
+            triangles: &m.triangles,
+        });
+        let poses = lod::character_poses(&c);
+        let qem = lod::build(m, &LodOptions::default()).unwrap();
+        let pose = (!poses.is_empty()).then(|| {
+            lod::build(
+                m,
+                &LodOptions {
+                    cost: CostKind::Pose,
+                    poses: poses.clone(),
+                    ..LodOptions::default()
+                },
+            )
+            .unwrap()
+        });
+        let group_pose = |p: &Vec<Vec3>| -> Vec<Vec3> {
+            (0..w.group_count() as u32)
+                .map(|g| p[w.members.row(g)[0] as usize])
+                .collect()
+        };
+        let ours = |l: &LodMesh, tris: usize, positions: &[Vec3]| -> (usize, f32) {
+            let n = level_at_most(l, tris);
+            let mut out = Vec::new();
+            l.extract(n, &mut out);
+            let reordered: Vec<Vec3> = l
+                .vertex_order
+                .iter()
+                .map(|&i| positions[i as usize])
+                .collect();
+            (
+                out.len(),
+                hd((positions, &m.triangles), (&reordered, &out), samples) / diag,
+            )
+        };
+        for ratio in RATIOS {
+            let target = (ratio * w.faces.len() as f32) as usize;
+            let mo = meshopt::simplify(
+                &flat,
+                &adapter,
+                target * 3,
+                1.0,
+                meshopt::SimplifyOptions::empty(),
+                None,
+            );
+            let mt: Vec<[u32; 3]> = mo.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+            let m_err = hd((&w.positions, &w.faces), (&w.positions, &mt), samples) / diag;
+            let (qt, q_err) = ours(&qem, mt.len(), &m.positions);
+            let qn = level_at_most(&qem, mt.len());
+            let p_err = pose.as_ref().map(|p| ours(p, mt.len(), &m.positions).1);
+            let posed = |f: &dyn Fn(&Vec<Vec3>) -> f32| poses.iter().map(f).fold(0.0f32, f32::max);
+            let (pm, pq, pp) = if poses.is_empty() {
+                (None, None, None)
+            } else {
+                let pm = posed(&|p| {
+                    let gp = group_pose(p);
+                    hd((&gp, &w.faces), (&gp, &mt), samples / 4) / diag
+                });
+                let pq = posed(&|p| ours(&qem, mt.len(), p).1);
+                let pp = posed(&|p| ours(pose.as_ref().unwrap(), mt.len(), p).1);
+                (Some(pm), Some(pq), Some(pp))
+            };
+            let f = |x: Option<f32>| x.map(|x| format!("{x:.5}")).unwrap_or_else(|| "-".into());
+            println!(
+                "| {name} | {ratio} | {} | {m_err:.5} | {qt} | {q_err:.5} | {:.2} | {:.5} | {} | {} | {} | {} |",
+                mt.len(), q_err / m_err.max(1e-9), qem.error[qn as usize] / diag, f(p_err), f(pm), f(pq), f(pp)
+            );
+        }
+    }
+}
