@@ -1,2 +1,3 @@
 pub mod skin;
 pub mod raster;
+pub mod frame;

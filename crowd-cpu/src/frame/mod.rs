@@ -1,0 +1,417 @@
+//! The crowd frame on the CPU (DESIGN.md "One frame", steps 2 to 5): cull, select, allocate,
+//! generate and skin with rayon, into one vertex buffer and one index buffer that are reused from
+//! frame to frame. Nothing is allocated per instance: every pass writes into disjoint ranges of
+//! buffers sized once per frame (and only grown).
+//!
+//! ```no_run
+//! # use crowd_cpu::frame::{CpuCrowd, CpuConfig};
+//! # fn demo(pool: crowd_core::CharacterPool, instances: &[crowd_core::frame::InstanceRecord],
+//! #         camera: &crowd_core::scene::Camera) -> Result<(), crowd_cpu::frame::FrameError> {
+//! let mut crowd = CpuCrowd::new(pool, CpuConfig::default())?;
+//! let plan = crowd.update(instances, camera, 1.0)?;
+//! println!("{} visible, {} vertices", plan.instances.len(), plan.vertices);
+//! # Ok(()) }
+//! ```
+
+pub mod prepare;
+pub mod split;
+pub mod stages;
+
+use crate::raster::{
+    FrameInput, Ground, GroundMesh, Lighting, RasterError, RasterStats, Rasterizer, RenderTarget,
+    TintMode,
+};
+use crate::skin::{DqsTable, SkinMethod};
+use crowd_core::cull::Frustum;
+use crowd_core::frame::{FramePlan, FrameVertex, InstanceRecord};
+use crowd_core::policy::{Candidate, Exec, LodPolicy, PolicySpec, SelectInput, View};
+use crowd_core::pool::CharacterPool;
+use crowd_core::scene::Camera;
+use crowd_core::CoreError;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::ops::Range;
+use std::time::Instant;
+
+/// What can stop a CPU frame.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameError {
+    /// An instance names a character or a clip that the pool does not have.
+    #[error("instance {index}: {what}")]
+    BadInstance {
+        /// Instance index.
+        index: usize,
+        /// What is wrong.
+        what: String,
+    },
+    /// The camera cannot make an image.
+    #[error("camera: {0}")]
+    BadCamera(String),
+    /// A limit of the frame (its vertex or index count) was exceeded.
+    #[error(transparent)]
+    Core(#[from] CoreError),
+    /// The rasterizer refused the frame or the target.
+    #[error(transparent)]
+    Raster(#[from] RasterError),
+}
+
+/// How [`CpuCrowd::render`] draws.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderOptions {
+    /// Colour each instance by its level (`--debug lod`): blue at the coarsest, through green, to
+    /// red at full detail, replacing the material colour.
+    pub debug_lod: bool,
+    /// Draw the ground.
+    pub ground: bool,
+    /// The light.
+    pub lighting: Lighting,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        RenderOptions {
+            debug_lod: false,
+            ground: true,
+            lighting: Lighting::default(),
+        }
+    }
+}
+
+/// The `--debug lod` colour of a level that keeps `fraction` of the vertices: blue, green, red.
+pub fn lod_color(fraction: f32) -> [f32; 4] {
+    let f = fraction.clamp(0.0, 1.0);
+    let (r, g, b) = if f < 0.5 {
+        let k = f * 2.0;
+        (0.0, k, 1.0 - k)
+    } else {
+        let k = (f - 0.5) * 2.0;
+        (k, 1.0 - k, 0.0)
+    };
+    [0.05 + 0.95 * r, 0.05 + 0.95 * g, 0.05 + 0.95 * b, 1.0]
+}
+
+/// How a [`CpuCrowd`] draws.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CpuConfig {
+    /// The LOD policy.
+    pub policy: PolicySpec,
+    /// Frame vertex budget for the policy.
+    pub budget: Option<u64>,
+    /// Most vertices a frame may hold (a frame over it is an error that suggests a budget).
+    pub max_vertices: u64,
+    /// Linear blend or dual-quaternion skinning.
+    pub skin: SkinMethod,
+}
+
+impl Default for CpuConfig {
+    fn default() -> Self {
+        CpuConfig {
+            policy: PolicySpec::default(),
+            budget: None,
+            max_vertices: 1 << 26,
+            skin: SkinMethod::Linear,
+        }
+    }
+}
+
+/// Wall-clock milliseconds of each stage of the last frame (`raster` is 0 until a frame is drawn).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StageTimings {
+    /// Frustum culling and compaction of the visible instances.
+    pub cull: f64,
+    /// LOD selection.
+    pub select: f64,
+    /// Prefix sums into the frame plan.
+    pub allocate: f64,
+    /// Index generation (collapse-map walk).
+    pub generate: f64,
+    /// Vertex skinning.
+    pub skin: f64,
+    /// Rasterization.
+    pub raster: f64,
+    /// Everything above.
+    pub total: f64,
+}
+
+/// The policies' loops on rayon's pool, in fixed chunks (integer sums: any split gives the same).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RayonExec;
+
+const EXEC_CHUNK: usize = 2048;
+
+impl Exec for RayonExec {
+    fn for_chunks(&self, out: &mut [u32], f: &(dyn Fn(usize, &mut [u32]) + Sync)) {
+        out.par_chunks_mut(EXEC_CHUNK)
+            .enumerate()
+            .for_each(|(i, c)| f(i * EXEC_CHUNK, c));
+    }
+    fn sum(&self, n: usize, f: &(dyn Fn(Range<usize>) -> u64 + Sync)) -> u64 {
+        (0..n.div_ceil(EXEC_CHUNK))
+            .into_par_iter()
+            .map(|i| f(i * EXEC_CHUNK..((i + 1) * EXEC_CHUNK).min(n)))
+            .sum()
+    }
+}
+
+fn ms(since: Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1e3
+}
+
+/// The CPU reference backend: a pool of characters and the buffers of the last frame.
+#[derive(Debug)]
+pub struct CpuCrowd {
+    pool: CharacterPool,
+    config: CpuConfig,
+    policy: Box<dyn LodPolicy>,
+    dqs: Option<DqsTable>,
+    camera: Camera,
+    time: f32,
+    margins: Vec<f32>,
+    counts: Vec<u32>,
+    candidates: Vec<Candidate>,
+    levels: Vec<u32>,
+    plan: FramePlan,
+    vertices: Vec<FrameVertex>,
+    indices: Vec<u32>,
+    tints: Vec<[f32; 4]>,
+    debug_tints: Vec<[f32; 4]>,
+    slot_chars: Vec<u32>,
+    rasterizer: Rasterizer,
+    ground: GroundMesh,
+    timings: StageTimings,
+}
+
+impl CpuCrowd {
+    /// A crowd drawing characters of `pool` as `config` says.
+    pub fn new(pool: CharacterPool, config: CpuConfig) -> Result<Self, FrameError> {
+        let dqs = (config.skin == SkinMethod::DualQuat).then(|| DqsTable::new(&pool));
+        Ok(CpuCrowd {
+            policy: config.policy.build(config.budget),
+            dqs,
+            pool,
+            config,
+            camera: Camera::default(),
+            time: 0.0,
+            margins: Vec::new(),
+            counts: Vec::new(),
+            candidates: Vec::new(),
+            levels: Vec::new(),
+            plan: FramePlan::default(),
+            vertices: Vec::new(),
+            indices: Vec::new(),
+            tints: Vec::new(),
+            debug_tints: Vec::new(),
+            slot_chars: Vec::new(),
+            rasterizer: Rasterizer::new(),
+            ground: GroundMesh::default(),
+            timings: StageTimings::default(),
+        })
+    }
+
+    /// Changes the LOD policy and budget for the next frames.
+    pub fn set_policy(&mut self, policy: PolicySpec, budget: Option<u64>) {
+        self.config.policy = policy;
+        self.config.budget = budget;
+        self.policy = policy.build(budget);
+    }
+
+    /// Runs steps 2 to 5 for `instances` seen by `camera` at scene time `time`: the frame plan and
+    /// the frame buffers (read them with [`Self::plan`], [`Self::vertices`], [`Self::indices`]).
+    pub fn update(
+        &mut self,
+        instances: &[InstanceRecord],
+        camera: &Camera,
+        time: f32,
+    ) -> Result<&FramePlan, FrameError> {
+        if let Some(p) = camera.problem() {
+            return Err(FrameError::BadCamera(p));
+        }
+        if instances.len() > u32::MAX as usize {
+            return Err(FrameError::BadInstance {
+                index: u32::MAX as usize,
+                what: "more than 2^32 instances".into(),
+            });
+        }
+        let t_all = Instant::now();
+        self.camera = *camera;
+        self.time = time;
+        let eye = camera.position;
+        let frustum = Frustum::from_view_proj(&camera.view_proj_relative());
+
+        let t = Instant::now();
+        let bad = stages::cull(
+            &self.pool,
+            instances,
+            &frustum,
+            eye,
+            time,
+            &mut self.margins,
+            &mut self.counts,
+            &mut self.candidates,
+        );
+        if let Some(index) = bad {
+            self.plan = FramePlan::default();
+            let i = &instances[index];
+            return Err(FrameError::BadInstance {
+                index,
+                what: format!(
+                    "character {} clip {} is not in the pool ({} characters)",
+                    i.character,
+                    i.clip,
+                    self.pool.characters.len()
+                ),
+            });
+        }
+        self.timings.cull = ms(t);
+
+        let t = Instant::now();
+        let view = View {
+            projection_scale: camera.projection_scale(),
+            near: camera.near,
+        };
+        let input = SelectInput::new(&self.pool, view, &self.candidates);
+        self.levels.resize(self.candidates.len(), 0);
+        self.policy.select(&input, &RayonExec, &mut self.levels);
+        self.timings.select = ms(t);
+
+        let t = Instant::now();
+        let alloc = crowd_core::plan::allocate(
+            &input,
+            &self.levels,
+            instances.len(),
+            self.config.max_vertices,
+            &mut self.plan,
+        );
+        self.timings.allocate = ms(t);
+        alloc?;
+
+        let t = Instant::now();
+        stages::generate(&self.pool, instances, &self.plan, &mut self.indices);
+        self.timings.generate = ms(t);
+
+        let t = Instant::now();
+        stages::skin(
+            &self.pool,
+            self.dqs.as_ref(),
+            self.config.skin,
+            instances,
+            &self.plan,
+            eye,
+            time,
+            &mut self.vertices,
+        );
+        self.tints.clear();
+        self.tints.extend(
+            self.plan
+                .instances
+                .iter()
+                .map(|e| instances[e.id as usize].tint),
+        );
+        self.timings.skin = ms(t);
+        self.timings.raster = 0.0;
+        self.timings.total = ms(t_all);
+        Ok(&self.plan)
+    }
+
+    /// Draws the last frame (see [`Self::update`]) onto `target`, cleared first, with the camera of
+    /// that frame; the raster time goes into the timings and their total.
+    pub fn render(
+        &mut self,
+        target: &mut RenderTarget,
+        options: &RenderOptions,
+    ) -> Result<RasterStats, FrameError> {
+        let t = Instant::now();
+        let cam = self.camera;
+        let tints = if options.debug_lod {
+            self.debug_tints.clear();
+            let pool = &self.pool;
+            self.debug_tints
+                .extend(
+                    self.plan
+                        .instances
+                        .iter()
+                        .zip(&self.slot_chars)
+                        .map(|(e, &c)| {
+                            let v = pool.characters[c as usize].vertex_count.max(1);
+                            lod_color(e.n as f32 / v as f32)
+                        }),
+                );
+            &self.debug_tints
+        } else {
+            &self.tints
+        };
+        let mut input = FrameInput::new(
+            &self.vertices,
+            &self.indices,
+            &self.pool.materials,
+            &self.pool.textures,
+            tints,
+            cam.view_proj_relative(),
+        );
+        input.lighting = options.lighting;
+        input.tint_mode = if options.debug_lod {
+            TintMode::Replace
+        } else {
+            TintMode::Multiply
+        };
+        if options.ground {
+            let g = Ground {
+                half_extent: cam.far,
+                ..Ground::default()
+            };
+            self.ground = GroundMesh::around_camera(cam.position, &g);
+            input.ground = Some(&self.ground);
+        }
+        target.clear_to(&input.lighting);
+        let stats = self.rasterizer.draw(target, &input)?;
+        self.timings.raster = ms(t);
+        self.timings.total += self.timings.raster;
+        Ok(stats)
+    }
+
+    /// The pool.
+    pub fn pool(&self) -> &CharacterPool {
+        &self.pool
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &CpuConfig {
+        &self.config
+    }
+
+    /// The last frame's plan.
+    pub fn plan(&self) -> &FramePlan {
+        &self.plan
+    }
+
+    /// The last frame's vertex buffer.
+    pub fn vertices(&self) -> &[FrameVertex] {
+        &self.vertices
+    }
+
+    /// The last frame's index buffer.
+    pub fn indices(&self) -> &[u32] {
+        &self.indices
+    }
+
+    /// Each plan slot's instance tint, linear RGBA.
+    pub fn tints(&self) -> &[[f32; 4]] {
+        &self.tints
+    }
+
+    /// The last frame's cull margin of every instance (NaN for none), see
+    /// [`Frustum::sphere_margin`]: cross-validation uses it to find near ties.
+    pub fn margins(&self) -> &[f32] {
+        &self.margins
+    }
+
+    /// The camera and scene time of the last frame.
+    pub fn view(&self) -> (&Camera, f32) {
+        (&self.camera, self.time)
+    }
+
+    /// The stage timings of the last frame.
+    pub fn timings(&self) -> &StageTimings {
+        &self.timings
+    }
+}

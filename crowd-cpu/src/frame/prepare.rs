@@ -1,0 +1,78 @@
+//! From a scene's characters to a [`CharacterPool`]: each character's progressive mesh and clip bakes,
+//! built in parallel (one task per character: a scene has few characters and many instances).
+
+use crowd_core::anim::{bake_all, BakeOptions};
+use crowd_core::lod::{LodMesh, LodOptions};
+use crowd_core::pool::{CharacterPool, PoolEntry};
+use crowd_core::{Character, CoreError};
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// How characters are prepared.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PrepareOptions {
+    /// Options of the LOD builder.
+    pub lod: LodOptions,
+    /// Options of the clip bake.
+    pub bake: BakeOptions,
+    /// Skip the LOD builder: every character offers its full mesh only (for tests of the frame
+    /// machinery that do not need levels).
+    pub full_only: bool,
+}
+
+/// Milliseconds spent preparing (wall clock, all characters in parallel).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PrepareTimings {
+    /// Building (or loading) the progressive meshes.
+    pub lod_ms: f64,
+    /// Baking the clips.
+    pub bake_ms: f64,
+    /// Packing the pool.
+    pub pool_ms: f64,
+}
+
+/// Builds the pool of `characters` (in their order).
+pub fn prepare_pool(
+    characters: &[Character],
+    options: &PrepareOptions,
+) -> Result<(CharacterPool, PrepareTimings), CoreError> {
+    let t = Instant::now();
+    let lods: Vec<LodMesh> = characters
+        .par_iter()
+        .map(|c| {
+            if options.full_only {
+                Ok(LodMesh::full_only(&c.mesh))
+            } else {
+                crowd_core::lod::build_for_character(c, &options.lod)
+            }
+        })
+        .collect::<Result<_, _>>()?;
+    let lod_ms = t.elapsed().as_secs_f64() * 1e3;
+    let t = Instant::now();
+    let bakes: Vec<_> = characters
+        .par_iter()
+        .map(|c| bake_all(c, &options.bake))
+        .collect();
+    let bake_ms = t.elapsed().as_secs_f64() * 1e3;
+    let t = Instant::now();
+    let entries: Vec<PoolEntry<'_>> = characters
+        .iter()
+        .zip(&lods)
+        .zip(&bakes)
+        .map(|((character, lod), baked)| PoolEntry {
+            character,
+            lod,
+            baked,
+        })
+        .collect();
+    let pool = CharacterPool::build(&entries)?;
+    let pool_ms = t.elapsed().as_secs_f64() * 1e3;
+    Ok((
+        pool,
+        PrepareTimings {
+            lod_ms,
+            bake_ms,
+            pool_ms,
+        },
+    ))
+}
