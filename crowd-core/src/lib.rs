@@ -17,6 +17,7 @@ pub mod mesh;
 pub mod plan;
 pub mod policy;
 pub mod pool;
+pub mod procedural;
 pub mod scene;
 pub mod seam;
 pub mod shading;
