@@ -1,12 +1,163 @@
-//! `crowd validate`.
+//! `crowd validate`: draws one frame of a scene with both backends (and the independent reference)
+//! and compares them as DESIGN.md "Agreement between the backends" says; prints a report and exits
+//! non-zero when they disagree.
 
+use anyhow::{bail, Context};
+use crowd::validate::{
+    cpu::Cpu, gpu::gpu_backend, reference::Reference, run_pair, Backend, FrameRequest, Report,
+    Tolerances,
+};
+use crowd_core::anim::SkinMethod;
+use crowd_core::policy::PolicySpec;
+use crowd_core::scene::Scene;
+use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
+use std::path::PathBuf;
 use std::process::ExitCode;
+
+/// Skinning methods to compare.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Skin {
+    /// Linear blend skinning.
+    Lbs,
+    /// Dual-quaternion skinning.
+    Dqs,
+    /// Both, one after the other.
+    Both,
+}
 
 /// Arguments of `crowd validate`.
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Scene file (TOML); without it, the built-in default scene.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// The default scene with this many instances.
+    #[arg(long)]
+    pub instances: Option<u32>,
+    /// LOD policy: screen:PIXELS (default screen:1), paper:N:ALPHA, fixed:RATIO or full.
+    #[arg(long)]
+    pub lod: Option<PolicySpec>,
+    /// Most vertices the frame may use (any policy).
+    #[arg(long)]
+    pub budget: Option<u64>,
+    /// The moment compared, seconds of scene time.
+    #[arg(long, default_value_t = 1.0)]
+    pub time: f32,
+    /// Image width in pixels (default: the scene's).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Image height in pixels (default: the scene's).
+    #[arg(long)]
+    pub height: Option<u32>,
+    /// Skinning methods to compare.
+    #[arg(long, value_enum, default_value = "both")]
+    pub skin: Skin,
+    /// Skip the images (plans and buffers only).
+    #[arg(long)]
+    pub no_image: bool,
+    /// Fail when no GPU backend can run (instead of comparing the CPU with the reference only).
+    #[arg(long)]
+    pub require_gpu: bool,
+    /// Print the reports as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
 
 /// Runs `crowd validate`.
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("crowd validate is not built yet")
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    if !args.time.is_finite() {
+        bail!("--time {} is not a finite number of seconds", args.time);
+    }
+    let mut scene = match (&args.scene, args.instances) {
+        (Some(_), Some(_)) => {
+            bail!("--instances scales the built-in default scene; it cannot be used with --scene")
+        }
+        (Some(path), None) => Scene::from_file(path)?,
+        (None, n) => {
+            let n = n.unwrap_or(crowd_core::scene::default::DEFAULT_INSTANCES);
+            if n == 0 {
+                bail!("--instances must be at least 1");
+            }
+            Scene::default_crowd(n)?
+        }
+    };
+    if let Some(w) = args.width {
+        scene.camera.width = w;
+    }
+    if let Some(h) = args.height {
+        scene.camera.height = h;
+    }
+    if let Some(p) = scene.camera.problem() {
+        bail!("camera: {p}");
+    }
+    let (pool, _) = prepare_pool(&scene.characters, &PrepareOptions::default())
+        .context("preparing the characters")?;
+    let methods: &[SkinMethod] = match args.skin {
+        Skin::Lbs => &[SkinMethod::Linear],
+        Skin::Dqs => &[SkinMethod::DualQuat],
+        Skin::Both => &[SkinMethod::Linear, SkinMethod::DualQuat],
+    };
+    let tol = Tolerances::default();
+    let mut reference = Reference::new(pool.clone());
+    let mut cpu = Cpu::new(pool.clone())?;
+    let mut gpu = match gpu_backend(&pool)? {
+        Ok(g) => Some(g),
+        Err(why) => {
+            if args.require_gpu {
+                bail!("no GPU backend: {}", why.0);
+            }
+            eprintln!("NOTE: no GPU backend: {}", why.0);
+            None
+        }
+    };
+    let mut reports: Vec<(String, Report)> = Vec::new();
+    for &method in methods {
+        let request = FrameRequest {
+            instances: &scene.instances,
+            camera: scene.camera,
+            time: args.time,
+            policy: args.lod.unwrap_or(scene.lod.policy),
+            budget: args.budget.or(scene.lod.budget),
+            method,
+            image: !args.no_image,
+        };
+        let label = match method {
+            SkinMethod::Linear => "LBS",
+            SkinMethod::DualQuat => "DQS",
+        };
+        let r = run_pair(&pool, &request, &mut reference, &mut cpu, &tol)?;
+        reports.push((format!("cpu vs reference, {label}"), r));
+        if let Some(g) = gpu.as_deref_mut() {
+            let r = run_pair(&pool, &request, &mut cpu, g as &mut dyn Backend, &tol)?;
+            reports.push((format!("gpu vs cpu, {label}"), r));
+        }
+    }
+    let ok = reports.iter().all(|(_, r)| r.ok);
+    if args.json {
+        let v: Vec<_> = reports
+            .iter()
+            .map(|(what, r)| serde_json::json!({"comparison": what, "report": r}))
+            .collect();
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({"ok": ok, "comparisons": v}))?
+        );
+    } else {
+        for (what, r) in &reports {
+            println!("== {what}\n{r}\n");
+        }
+        println!(
+            "{}",
+            if ok {
+                "validate: all comparisons agree"
+            } else {
+                "validate: DISAGREEMENT (see above)"
+            }
+        );
+    }
+    Ok(if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }

@@ -1,0 +1,3 @@
+//! The `crowd` package's library: what the command line and the root tests share.
+
+pub mod validate;

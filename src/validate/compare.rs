@@ -1,0 +1,484 @@
+//! The comparison of DESIGN.md "Agreement between the backends": two frames of the same request,
+//! quantity by quantity, with near ties found by their margins and exempted, counted.
+//!
+//! Near ties:
+//! - culling: an instance kept by one side and culled by the other is exempt when its margin
+//!   ([`super::reference::margin`], the signed `min_k (n_k . c + d_k + r)`) is within
+//!   `cull_eps * (|c| + r + 1)`: a few ulps of the numbers the margin is made of;
+//! - levels: an instance whose `n_i` differs is exempt when the other side's `n_i` lies between the
+//!   least and the largest level the policy gives it when every candidate's distance is nudged by a
+//!   relative `policy_eps` (uniformly up and down, and in two opposite per-instance patterns, so
+//!   both a per-instance rounding and the budget's global threshold move), on the candidate sets of
+//!   both sides (which differ only by cull near ties).
+
+use super::backend::{FrameImage, FrameOutput, FrameRequest};
+use super::reference::{clip_of, levels, margin};
+use super::report::{Quantity, Report};
+use crowd_core::cull::Frustum;
+use crowd_core::frame::FramePlan;
+use crowd_core::policy::Candidate;
+use crowd_core::pool::CharacterPool;
+use crowd_core::scene::instance::sphere_relative;
+use crowd_core::shading::GROUND_ID;
+use std::collections::HashMap;
+
+/// The tolerances of the comparison (defaults: DESIGN.md's).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tolerances {
+    /// Cull near-tie band, relative to `|centre| + radius + 1` (world units).
+    pub cull_eps: f32,
+    /// Relative nudge of the distances when looking for level near ties.
+    pub policy_eps: f32,
+    /// Positions: largest distance over the instance's height (character height times scale).
+    pub position: f32,
+    /// Normals: largest distance between the unit normals.
+    pub normal: f32,
+    /// Colour: largest difference per channel, in 1/255 steps.
+    pub color: u8,
+    /// Depth: largest difference.
+    pub depth: f32,
+    /// Least fraction of the character pixels that must agree (colour and depth each).
+    pub pixel_fraction: f64,
+}
+
+impl Default for Tolerances {
+    fn default() -> Self {
+        Tolerances {
+            cull_eps: 1e-6,
+            policy_eps: 1e-5,
+            position: 1e-5,
+            normal: 1e-4,
+            color: 1,
+            depth: 1e-5,
+            pixel_fraction: 0.995,
+        }
+    }
+}
+
+/// Names of the quantities, as they appear in a report.
+pub mod names {
+    /// Culled set.
+    pub const CULL: &str = "culled set";
+    /// Plan offsets are the prefix sums (each side on its own).
+    pub const OFFSETS: &str = "plan offsets";
+    /// Vertex counts.
+    pub const N: &str = "n_i";
+    /// Triangle counts.
+    pub const T: &str = "t_i";
+    /// Instance-local indices.
+    pub const INDICES: &str = "indices";
+    /// Skinned positions.
+    pub const POSITIONS: &str = "positions";
+    /// Skinned normals.
+    pub const NORMALS: &str = "normals";
+    /// UV, material, flags and slot of each vertex.
+    pub const ATTRIBUTES: &str = "vertex attributes";
+    /// Image colour.
+    pub const COLOR: &str = "image colour";
+    /// Image depth.
+    pub const DEPTH: &str = "image depth";
+}
+
+fn candidate(
+    pool: &CharacterPool,
+    request: &FrameRequest<'_>,
+    id: u32,
+    factor: f32,
+) -> Option<Candidate> {
+    let inst = request.instances.get(id as usize)?;
+    let clip = clip_of(pool, inst)?;
+    let s = sphere_relative(inst, clip.bounds, request.camera.position, request.time);
+    Some(Candidate {
+        id,
+        character: inst.character,
+        distance: s.center.length() * factor,
+        radius: s.radius,
+        scale: inst.scale,
+    })
+}
+
+/// A per-instance sign, +1 or -1, from a hash of the id.
+fn sign(id: u32) -> f32 {
+    let h = (id as u64 ^ 0x9e37_79b9_7f4a_7c15).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    if (h >> 31) & 1 == 0 {
+        1.0
+    } else {
+        -1.0
+    }
+}
+
+/// The range of levels each instance gets over the nudged runs of the policy.
+fn level_ranges(
+    pool: &CharacterPool,
+    request: &FrameRequest<'_>,
+    sets: [&[u32]; 2],
+    eps: f32,
+) -> HashMap<u32, (u32, u32)> {
+    let mut range: HashMap<u32, (u32, u32)> = HashMap::new();
+    let patterns: [&dyn Fn(u32) -> f32; 5] = [
+        &|_| 1.0,
+        &|_| 1.0 + eps,
+        &|_| 1.0 - eps,
+        &|id| 1.0 + eps * sign(id),
+        &|id| 1.0 - eps * sign(id),
+    ];
+    for ids in sets {
+        for f in patterns {
+            let cands: Vec<Candidate> = ids
+                .iter()
+                .filter_map(|&id| candidate(pool, request, id, f(id)))
+                .collect();
+            for (c, n) in cands.iter().zip(levels(pool, request, &cands)) {
+                let r = range.entry(c.id).or_insert((n, n));
+                r.0 = r.0.min(n);
+                r.1 = r.1.max(n);
+            }
+        }
+    }
+    range
+}
+
+fn check_offsets(q: &mut Quantity, side: &str, plan: &FramePlan) {
+    let (mut v, mut t) = (0u64, 0u64);
+    for (slot, e) in plan.instances.iter().enumerate() {
+        let ok = e.vertex_offset as u64 == v && e.index_offset as u64 == 3 * t;
+        q.record(ok, false, 0.0, || {
+            format!(
+                "{side}: slot {slot} (instance {}) at vertex {} index {}, expected {v} and {}",
+                e.id,
+                e.vertex_offset,
+                e.index_offset,
+                3 * t
+            )
+        });
+        v += e.n as u64;
+        t += e.t as u64;
+    }
+    let totals = plan.vertices == v && plan.triangles == t;
+    q.record(totals, false, 0.0, || {
+        format!(
+            "{side}: totals {} vertices {} triangles, the entries sum to {v} and {t}",
+            plan.vertices, plan.triangles
+        )
+    });
+}
+
+/// Compares frame `b` against frame `a`, both drawn for `request` from `pool`.
+pub fn compare(
+    pool: &CharacterPool,
+    request: &FrameRequest<'_>,
+    a: &FrameOutput,
+    b: &FrameOutput,
+    tol: &Tolerances,
+) -> Report {
+    let mut report = Report {
+        a: a.backend.clone(),
+        b: b.backend.clone(),
+        instances: request.instances.len(),
+        ..Report::default()
+    };
+    let cam = &request.camera;
+    let eye = cam.position;
+    let frustum = Frustum::from_view_proj(&cam.view_proj_relative());
+
+    // Plans: each side's slot of every visible instance.
+    let slots = |p: &FramePlan| -> HashMap<u32, usize> {
+        p.instances
+            .iter()
+            .enumerate()
+            .map(|(s, e)| (e.id, s))
+            .collect()
+    };
+    let (sa, sb) = (slots(&a.plan), slots(&b.plan));
+
+    let mut offsets = Quantity::new(names::OFFSETS, "-", "exact prefix sums");
+    check_offsets(&mut offsets, "a", &a.plan);
+    check_offsets(&mut offsets, "b", &b.plan);
+
+    // Culling.
+    let mut cull = Quantity::new(
+        names::CULL,
+        "m (margin)",
+        &format!("identical; |margin| <= {:e} (|c|+r+1) exempt", tol.cull_eps),
+    );
+    for (id, inst) in request.instances.iter().enumerate() {
+        let id = id as u32;
+        let (va, vb) = (sa.contains_key(&id), sb.contains_key(&id));
+        let m = margin(pool, &frustum, inst, eye, request.time).unwrap_or(f32::NAN);
+        let band = clip_of(pool, inst).map_or(0.0, |c| {
+            let s = sphere_relative(inst, c.bounds, eye, request.time);
+            tol.cull_eps * (s.center.length() + s.radius + 1.0)
+        });
+        let diff = if va == vb { 0.0 } else { m.abs() as f64 };
+        cull.record(va == vb, m.abs() <= band, diff, || {
+            format!(
+                "instance {id}: {} by a, {} by b, margin {m:e} (band {band:e})",
+                if va { "kept" } else { "culled" },
+                if vb { "kept" } else { "culled" }
+            )
+        });
+    }
+
+    // Levels.
+    let mut nq = Quantity::new(
+        names::N,
+        "vertices",
+        &format!(
+            "identical; within the levels of a {:e} nudge exempt",
+            tol.policy_eps
+        ),
+    );
+    let mut tq = Quantity::new(names::T, "triangles", "identical where n_i agrees");
+    let both: Vec<(u32, usize, usize)> = a
+        .plan
+        .instances
+        .iter()
+        .enumerate()
+        .filter_map(|(s, e)| sb.get(&e.id).map(|&t| (e.id, s, t)))
+        .collect();
+    let any_n_differs = both
+        .iter()
+        .any(|&(_, s, t)| a.plan.instances[s].n != b.plan.instances[t].n);
+    let ranges = if any_n_differs {
+        let ids = |p: &FramePlan| p.instances.iter().map(|e| e.id).collect::<Vec<_>>();
+        let (ia, ib) = (ids(&a.plan), ids(&b.plan));
+        level_ranges(pool, request, [&ia, &ib], tol.policy_eps)
+    } else {
+        HashMap::new()
+    };
+    let mut same_n = Vec::new();
+    for &(id, s, t) in &both {
+        let (ea, eb) = (&a.plan.instances[s], &b.plan.instances[t]);
+        let agree = ea.n == eb.n;
+        let exempt = ranges
+            .get(&id)
+            .is_some_and(|&(lo, hi)| (lo..=hi).contains(&eb.n) && (lo..=hi).contains(&ea.n));
+        nq.record(agree, exempt, (ea.n as f64 - eb.n as f64).abs(), || {
+            format!(
+                "instance {id}: n {} (a) vs {} (b), nudged range {:?}",
+                ea.n,
+                eb.n,
+                ranges.get(&id)
+            )
+        });
+        if agree {
+            tq.record(
+                ea.t == eb.t,
+                false,
+                (ea.t as f64 - eb.t as f64).abs(),
+                || {
+                    format!(
+                        "instance {id}: t {} (a) vs {} (b) at n {}",
+                        ea.t, eb.t, ea.n
+                    )
+                },
+            );
+            if ea.t == eb.t {
+                same_n.push((id, s, t));
+            }
+        }
+    }
+    report.decisions = request.instances.len() as u64 + both.len() as u64;
+    report.near_ties = cull.exempt + nq.exempt;
+
+    // Indices, positions, normals, attributes, for every instance whose n_i (and t_i) agree.
+    let mut iq = Quantity::new(
+        names::INDICES,
+        "indices",
+        "identical instance-local indices",
+    );
+    let mut pq = Quantity::new(
+        names::POSITIONS,
+        "x height",
+        &format!("{:e} of the instance height", tol.position),
+    );
+    let mut normq = Quantity::new(names::NORMALS, "unit", &format!("{:e}", tol.normal));
+    let mut attq = Quantity::new(
+        names::ATTRIBUTES,
+        "-",
+        "identical uv, material, flags; slot = own plan slot",
+    );
+    for &(id, s, t) in &same_n {
+        let (ea, eb) = (&a.plan.instances[s], &b.plan.instances[t]);
+        let inst = &request.instances[id as usize];
+        let (ia0, ib0) = (ea.index_offset as usize, eb.index_offset as usize);
+        let len = 3 * ea.t as usize;
+        let (ia, ib) = (a.indices.get(ia0..ia0 + len), b.indices.get(ib0..ib0 + len));
+        let (bad, first) = match (ia, ib) {
+            (Some(x), Some(y)) => {
+                let mut bad = 0u64;
+                let mut first = None;
+                for (k, (&i, &j)) in x.iter().zip(y).enumerate() {
+                    let (li, lj) = (
+                        i.wrapping_sub(ea.vertex_offset),
+                        j.wrapping_sub(eb.vertex_offset),
+                    );
+                    if li != lj {
+                        bad += 1;
+                        first.get_or_insert((k, li, lj));
+                    }
+                }
+                (bad, first)
+            }
+            _ => (len as u64, None),
+        };
+        iq.record(bad == 0, false, bad as f64, || match first {
+            Some((k, li, lj)) => format!(
+                "instance {id}: {bad} of {len} indices differ; first at {k}: {li} (a) vs {lj} (b)"
+            ),
+            None => format!("instance {id}: index range {ia0}+{len} or {ib0}+{len} out of bounds"),
+        });
+
+        let height = pool
+            .characters
+            .get(inst.character as usize)
+            .map_or(1.0, |c| c.height)
+            * inst.scale.abs();
+        let height = if height > 0.0 { height } else { 1.0 };
+        let n = ea.n as usize;
+        let (va0, vb0) = (ea.vertex_offset as usize, eb.vertex_offset as usize);
+        let (xa, xb) = (a.vertices.get(va0..va0 + n), b.vertices.get(vb0..vb0 + n));
+        let (Some(xa), Some(xb)) = (xa, xb) else {
+            pq.record(false, false, f64::INFINITY, || {
+                format!("instance {id}: vertex range out of bounds")
+            });
+            continue;
+        };
+        for (k, (u, v)) in xa.iter().zip(xb).enumerate() {
+            let dp = dist(u.position, v.position) / height;
+            pq.record(dp <= tol.position, false, dp as f64, || {
+                format!(
+                    "instance {id} vertex {k}: {:?} (a) vs {:?} (b), {dp:e} of height {height}",
+                    u.position, v.position
+                )
+            });
+            let dn = dist(u.normal, v.normal);
+            normq.record(dn <= tol.normal, false, dn as f64, || {
+                format!(
+                    "instance {id} vertex {k}: normal {:?} (a) vs {:?} (b)",
+                    u.normal, v.normal
+                )
+            });
+            let same = u.uv == v.uv
+                && u.material == v.material
+                && u._pad == v._pad
+                && u.slot == s as u32
+                && v.slot == t as u32;
+            attq.record(same, false, 0.0, || {
+                format!(
+                    "instance {id} vertex {k}: uv {:?}/{:?} material {}/{} flags {:?}/{:?} slot {}/{} (plan slots {s}/{t})",
+                    u.uv, v.uv, u.material, v.material, u._pad, v._pad, u.slot, v.slot
+                )
+            });
+        }
+    }
+
+    report.quantities = vec![offsets, cull, nq, tq, iq, pq, normq, attq];
+    if let (Some(ia), Some(ib)) = (&a.image, &b.image) {
+        let (c, d) = compare_images(ia, ib, &a.plan, &b.plan, tol);
+        report.quantities.push(c);
+        report.quantities.push(d);
+    }
+    report.ok = report.quantities.iter().all(|q| q.ok);
+    report
+}
+
+fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    if l.is_nan() {
+        f32::INFINITY
+    } else {
+        l
+    }
+}
+
+/// Colour and depth of the pixels either image covers with a character (ids mapped from plan
+/// slots to instance ids; the ground and the background not counted). Each passes when at least
+/// `pixel_fraction` of those pixels agree.
+pub fn compare_images(
+    a: &FrameImage,
+    b: &FrameImage,
+    pa: &FramePlan,
+    pb: &FramePlan,
+    tol: &Tolerances,
+) -> (Quantity, Quantity) {
+    let pct = tol.pixel_fraction * 100.0;
+    let mut cq = Quantity::new(
+        names::COLOR,
+        "1/255",
+        &format!("{pct}% of character pixels within {}/255", tol.color),
+    );
+    let mut dq = Quantity::new(
+        names::DEPTH,
+        "depth",
+        &format!("{pct}% of character pixels within {:e}", tol.depth),
+    );
+    if a.width != b.width || a.height != b.height {
+        let what = format!(
+            "sizes {}x{} and {}x{}",
+            a.width, a.height, b.width, b.height
+        );
+        cq.record(false, false, f64::INFINITY, || what.clone());
+        dq.record(false, false, f64::INFINITY, || what);
+        return (cq, dq);
+    }
+    let id_of = |p: &FramePlan, slot: u32| -> Option<u32> {
+        (slot < GROUND_ID).then(|| {
+            p.instances
+                .get(slot as usize)
+                .map_or(u32::MAX - 2, |e| e.id)
+        })
+    };
+    let w = a.width as usize;
+    let mut cbad = Vec::new();
+    let mut dbad = Vec::new();
+    let (mut covered, mut cagree, mut dagree) = (0u64, 0u64, 0u64);
+    let (mut cmax, mut dmax) = (0u8, 0f32);
+    for px in 0..a.ids.len().min(b.ids.len()) {
+        let (ia, ib) = (id_of(pa, a.ids[px]), id_of(pb, b.ids[px]));
+        if ia.is_none() && ib.is_none() {
+            continue;
+        }
+        covered += 1;
+        let (ca, cb) = (a.color[px], b.color[px]);
+        let c = (0..4).map(|k| ca[k].abs_diff(cb[k])).max().unwrap_or(0);
+        cmax = cmax.max(c);
+        if c <= tol.color {
+            cagree += 1;
+        } else if cbad.len() < 5 {
+            cbad.push(format!(
+                "pixel ({}, {}): {ca:?} (a, instance {ia:?}) vs {cb:?} (b, instance {ib:?})",
+                px % w,
+                px / w
+            ));
+        }
+        let d = (a.depth[px] - b.depth[px]).abs();
+        let d = if d.is_nan() { f32::INFINITY } else { d };
+        dmax = dmax.max(d);
+        if d <= tol.depth {
+            dagree += 1;
+        } else if dbad.len() < 5 {
+            dbad.push(format!(
+                "pixel ({}, {}): depth {} (a) vs {} (b)",
+                px % w,
+                px / w,
+                a.depth[px],
+                b.depth[px]
+            ));
+        }
+    }
+    for (q, agree, max, bad) in [
+        (&mut cq, cagree, cmax as f64, cbad),
+        (&mut dq, dagree, dmax as f64, dbad),
+    ] {
+        q.compared = covered;
+        q.agree = agree;
+        q.largest = max;
+        q.ok = covered == 0 || agree as f64 >= tol.pixel_fraction * covered as f64;
+        if !q.ok {
+            q.examples = bad;
+        }
+    }
+    (cq, dq)
+}

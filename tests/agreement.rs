@@ -1,0 +1,359 @@
+//! Cross-validation of the backends (issue 8): random scenes drawn by the CPU frame, the
+//! independent reference of `crowd::validate::reference` and, where an adapter exists, the GPU
+//! frame; every pair compared by `crowd::validate::compare` (DESIGN.md "Agreement between the
+//! backends"). GPU comparisons skip loudly without an adapter and fail under CROWD_REQUIRE_GPU=1.
+//!
+//! Each property runs a fixed number of cases (see `CASES_*`) and prints, at the end, the near ties
+//! it exempted against the decisions taken; the suite asserts they stay under 0.1%.
+
+use crowd::validate::gpu::gpu_backend;
+use crowd::validate::reference::{candidates, Reference};
+use crowd::validate::{cpu::Cpu, run_pair, Backend, FrameRequest, Report, Tolerances};
+use crowd_core::anim::SkinMethod;
+use crowd_core::cull::Frustum;
+use crowd_core::frame::InstanceRecord;
+use crowd_core::policy::PolicySpec;
+use crowd_core::pool::CharacterPool;
+use crowd_core::procedural::ProceduralKind;
+use crowd_core::scene::rng::SplitMix64;
+use crowd_core::scene::Camera;
+use crowd_core::Character;
+use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
+use glam::Vec3;
+use proptest::prelude::*;
+use proptest::test_runner::{Config, TestRunner};
+use std::sync::{Mutex, OnceLock};
+
+/// Cases of the main property (small and medium crowds, images on).
+const CASES_MAIN: u32 = 48;
+/// Cases of the crowd-size property (up to 100,000 instances, no images).
+const CASES_BIG: u32 = 4;
+/// Cases over the real characters.
+const CASES_FIXTURES: u32 = 16;
+
+/// Procedural characters at crowd detail (the LOD builder runs in the dev profile).
+fn procedural() -> &'static CharacterPool {
+    static POOL: OnceLock<CharacterPool> = OnceLock::new();
+    POOL.get_or_init(|| {
+        let chars: Vec<Character> = ProceduralKind::ALL
+            .iter()
+            .map(|&k| crowd_core::procedural::generate(k, 800).expect("procedural character"))
+            .collect();
+        prepare_pool(&chars, &PrepareOptions::default())
+            .expect("pool")
+            .0
+    })
+}
+
+/// The shared fixtures that are characters (the bunny left out: 69k triangles is too slow to
+/// simplify in the dev profile for a test), or `None` when the folder is missing (skipped loudly
+/// by `fixture_for_test`, a failure under CI).
+fn fixtures() -> Option<&'static CharacterPool> {
+    static POOL: OnceLock<Option<CharacterPool>> = OnceLock::new();
+    POOL.get_or_init(|| {
+        let names = [
+            "CesiumMan.glb",
+            "Fox.glb",
+            "RiggedFigure.glb",
+            "SimpleSkin.gltf",
+            "greenman.glb",
+            "BoxAnimated.glb",
+            "spot.obj",
+        ];
+        let mut chars = Vec::new();
+        for n in names {
+            let p = crowd_core::assets::fixture_for_test(n)?;
+            chars.push(crowd_core::import::load(&p).unwrap_or_else(|e| panic!("{n}: {e}")));
+        }
+        Some(
+            prepare_pool(&chars, &PrepareOptions::default())
+                .expect("pool")
+                .0,
+        )
+    })
+    .as_ref()
+}
+
+/// Near ties and decisions over the whole suite.
+static TIES: Mutex<(u64, u64, u64)> = Mutex::new((0, 0, 0));
+
+fn gpu_for(pool: &CharacterPool) -> Option<Box<dyn Backend>> {
+    match gpu_backend(pool).expect("gpu set-up") {
+        Ok(g) => Some(g),
+        Err(why) => {
+            if std::env::var("CROWD_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+                panic!("CROWD_REQUIRE_GPU=1 but no GPU backend: {}", why.0);
+            }
+            static ONCE: OnceLock<()> = OnceLock::new();
+            ONCE.get_or_init(|| eprintln!("SKIPPED (GPU half): {}", why.0));
+            None
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+enum CameraMode {
+    /// Among the instances, at eye height.
+    InsideCrowd,
+    /// Inside the bounding sphere of one instance.
+    InsideSphere,
+    /// Looking so that a frustum side plane runs along a row of instances.
+    AlongPlane,
+    /// Outside the crowd looking at it.
+    Overview,
+}
+
+#[derive(Clone, Debug)]
+struct Case {
+    seed: u64,
+    count: usize,
+    /// Half side of the square the crowd stands in.
+    spread: f32,
+    /// Offset of the whole crowd from the origin (far: up to 1e4 m).
+    offset: Vec3,
+    camera: CameraMode,
+    fov_deg: f32,
+    width: u32,
+    height: u32,
+    time: f32,
+    policy: PolicySpec,
+    /// Budget as a fraction of the visible instances' count (below 1: below the visible count).
+    budget: Option<f32>,
+    method: SkinMethod,
+    image: bool,
+}
+
+fn policy() -> impl Strategy<Value = PolicySpec> {
+    prop_oneof![
+        (0.0f32..8.0).prop_map(|pixels| PolicySpec::Screen { pixels }),
+        (1u64..400_000, 1.05f32..4.0).prop_map(|(n, alpha)| PolicySpec::Paper { n, alpha }),
+        (0.0f32..=1.0).prop_map(|ratio| PolicySpec::Fixed { ratio }),
+        Just(PolicySpec::Full),
+    ]
+}
+
+fn fov() -> impl Strategy<Value = f32> {
+    prop_oneof![1 => 0.01f32..1.0, 4 => 20.0f32..100.0, 1 => 150.0f32..179.0]
+}
+
+fn case(counts: impl Strategy<Value = usize>, image: bool) -> impl Strategy<Value = Case> {
+    (
+        any::<u64>(),
+        counts,
+        prop_oneof![2 => 2.0f32..60.0, 1 => 60.0f32..2000.0],
+        prop_oneof![2 => Just(Vec3::ZERO), 1 => (-1e4f32..1e4, -1e4f32..1e4).prop_map(|(x, z)| Vec3::new(x, 0.0, z))],
+        prop_oneof![
+            Just(CameraMode::InsideCrowd),
+            Just(CameraMode::InsideSphere),
+            Just(CameraMode::AlongPlane),
+            Just(CameraMode::Overview)
+        ],
+        fov(),
+        (16u32..160, 16u32..120),
+        0.0f32..100.0,
+        policy(),
+        prop_oneof![2 => Just(None), 1 => (0.05f32..3.0).prop_map(Some)],
+        prop_oneof![Just(SkinMethod::Linear), Just(SkinMethod::DualQuat)],
+    )
+        .prop_map(
+            move |(seed, count, spread, offset, camera, fov_deg, (width, height), time, policy, budget, method)| Case {
+                seed,
+                count,
+                spread,
+                offset,
+                camera,
+                fov_deg,
+                width,
+                height,
+                time,
+                policy,
+                budget,
+                method,
+                image,
+            },
+        )
+}
+
+/// The instances and camera of a case: random positions in the square, headings, scales, clips,
+/// time offsets, speeds and tints from the seed.
+fn scene(pool: &CharacterPool, c: &Case) -> (Vec<InstanceRecord>, Camera) {
+    let mut rng = SplitMix64::new(c.seed);
+    let chars = pool.characters.len();
+    let mut inst: Vec<InstanceRecord> = (0..c.count)
+        .map(|_| {
+            let ch = rng.below(chars);
+            let clips = pool.characters[ch].clip_count.max(1) as usize;
+            let x = rng.range(-c.spread, c.spread);
+            let z = rng.range(-c.spread, c.spread);
+            InstanceRecord {
+                position: (c.offset + Vec3::new(x, 0.0, z)).to_array(),
+                heading: rng.range(-std::f32::consts::PI, std::f32::consts::PI),
+                scale: rng.range(0.5, 2.0),
+                character: ch as u32,
+                clip: rng.below(clips) as u32,
+                time_offset: rng.range(0.0, 10.0),
+                speed: rng.range(0.5, 1.5),
+                walk_speed: if rng.below(2) == 0 {
+                    0.0
+                } else {
+                    rng.range(0.0, 1.5)
+                },
+                _pad: [0.0; 2],
+                tint: [
+                    rng.range(0.3, 1.0),
+                    rng.range(0.3, 1.0),
+                    rng.range(0.3, 1.0),
+                    1.0,
+                ],
+            }
+        })
+        .collect();
+    let height = pool
+        .characters
+        .iter()
+        .map(|r| r.height)
+        .fold(1.0f32, f32::max);
+    let mut cam = Camera {
+        fov_y: c.fov_deg.to_radians(),
+        near: 0.05,
+        far: 4.0 * c.spread + 200.0 * height,
+        width: c.width,
+        height: c.height,
+        ..Camera::default()
+    };
+    let centre = c.offset + Vec3::new(0.0, 1.0, 0.0);
+    match c.camera {
+        CameraMode::InsideCrowd => {
+            cam.position = centre + Vec3::new(rng.range(-1.0, 1.0), 0.7, rng.range(-1.0, 1.0));
+            cam.target = cam.position + Vec3::new(rng.range(-1.0, 1.0), -0.1, rng.range(-1.0, 1.0));
+        }
+        CameraMode::InsideSphere => {
+            let p = inst.first().map_or(c.offset, |i| Vec3::from(i.position));
+            cam.position = p + Vec3::new(0.05, 0.5 * height.min(2.0), 0.05);
+            cam.target = cam.position + Vec3::new(rng.range(-1.0, 1.0), 0.0, 1.0);
+        }
+        CameraMode::Overview => {
+            let d = 1.5 * c.spread + 5.0;
+            cam.position = centre + Vec3::new(-d, 0.4 * d, -d);
+            cam.target = centre;
+        }
+        CameraMode::AlongPlane => {
+            cam.position = centre + Vec3::new(-c.spread - 2.0, 0.5, 0.0);
+            cam.target = centre;
+            // Put a row of instances on the left plane, each sphere touching it from outside.
+            let frustum = Frustum::from_view_proj(&cam.view_proj_relative());
+            let plane = frustum.planes[0];
+            let n = plane.truncate();
+            let along = n.cross(Vec3::Y).normalize_or(Vec3::X);
+            let row = inst.len().min(64);
+            for (k, i) in inst.iter_mut().take(row).enumerate() {
+                let Some(clip) = crowd::validate::reference::clip_of(pool, i) else {
+                    continue;
+                };
+                i.walk_speed = 0.0;
+                i.heading = 0.0;
+                let r = clip.bounds[3] * i.scale;
+                let local = Vec3::from_slice(&clip.bounds[..3]) * i.scale;
+                // A point of the plane (relative to the eye), then the centre pushed out by r.
+                let on_plane = -n * plane.w + along * (2.0 + k as f32 * 1.5);
+                let centre_rel = on_plane - n * r;
+                let origin = centre_rel - local + cam.position;
+                i.position = origin.to_array();
+            }
+        }
+    }
+    (inst, cam)
+}
+
+fn record(r: &Report) {
+    let mut t = TIES.lock().unwrap();
+    t.0 += r.near_ties;
+    t.1 += r.decisions;
+    t.2 += 1;
+}
+
+/// Runs one case through every pair; the reports of the failing pairs as an error.
+fn check(pool: &CharacterPool, c: &Case) -> Result<(), TestCaseError> {
+    let (instances, camera) = scene(pool, c);
+    let visible = candidates(pool, &instances, &camera, c.time)
+        .map_err(|e| TestCaseError::fail(e.to_string()))?
+        .len();
+    let request = FrameRequest {
+        instances: &instances,
+        camera,
+        time: c.time,
+        policy: c.policy,
+        budget: c.budget.map(|f| ((visible as f32 * f) as u64).max(1)),
+        method: c.method,
+        image: c.image,
+    };
+    let tol = Tolerances::default();
+    let mut reference = Reference::new(pool.clone());
+    let mut cpu = Cpu::new(pool.clone()).map_err(|e| TestCaseError::fail(e.to_string()))?;
+    let r = run_pair(pool, &request, &mut reference, &mut cpu, &tol)
+        .map_err(|e| TestCaseError::fail(e.to_string()))?;
+    record(&r);
+    prop_assert!(r.ok, "cpu vs reference, {c:?}\n{r}");
+    if let Some(mut g) = gpu_for(pool) {
+        let r = run_pair(pool, &request, &mut cpu, g.as_mut(), &tol)
+            .map_err(|e| TestCaseError::fail(e.to_string()))?;
+        record(&r);
+        prop_assert!(r.ok, "gpu vs cpu, {c:?}\n{r}");
+    }
+    Ok(())
+}
+
+fn run_property(
+    name: &str,
+    cases: u32,
+    pool: &CharacterPool,
+    strategy: impl Strategy<Value = Case>,
+) {
+    let mut runner = TestRunner::new(Config {
+        cases,
+        max_shrink_iters: 32,
+        ..Config::default()
+    });
+    let result = runner.run(&strategy, |c| check(pool, &c));
+    let t = *TIES.lock().unwrap();
+    eprintln!(
+        "{name}: {cases} cases; suite so far: {} comparisons, near ties exempted {} of {} decisions ({:.4}%)",
+        t.2,
+        t.0,
+        t.1,
+        if t.1 > 0 { 100.0 * t.0 as f64 / t.1 as f64 } else { 0.0 }
+    );
+    if let Err(e) = result {
+        panic!("{name}: {e}");
+    }
+    assert!(
+        t.0 as f64 <= 1e-3 * t.1 as f64,
+        "near ties {} of {} decisions: over 0.1%",
+        t.0,
+        t.1
+    );
+}
+
+#[test]
+fn backends_agree_on_random_crowds() {
+    let counts = prop_oneof![2 => 0usize..8, 6 => 8usize..300, 1 => 300usize..3000];
+    run_property(
+        "random crowds",
+        CASES_MAIN,
+        procedural(),
+        case(counts, true),
+    );
+}
+
+#[test]
+fn backends_agree_on_big_crowds() {
+    let counts = prop_oneof![1 => 5_000usize..20_000, 1 => Just(100_000usize)];
+    run_property("big crowds", CASES_BIG, procedural(), case(counts, false));
+}
+
+#[test]
+fn backends_agree_on_the_real_characters() {
+    let Some(pool) = fixtures() else { return };
+    let counts = prop_oneof![1 => 0usize..4, 4 => 4usize..200];
+    run_property("fixtures", CASES_FIXTURES, pool, case(counts, true));
+}
