@@ -213,9 +213,13 @@ impl CharacterPool {
         let m = &c.mesh;
         let name = c.name.as_str();
         let v = m.vertex_count();
+        // Every table the pool slices per character must have its length (error and level_up too:
+        // `lod_tables_of` reads `vertex_count + 1` entries of each).
         if e.lod.vertex_order.len() != v
             || e.lod.collapse.len() != v
             || e.lod.tri_count.len() != v + 1
+            || e.lod.error.len() != v + 1
+            || e.lod.level_up.len() != v + 1
         {
             return Err(CoreError::invalid(
                 name,
@@ -279,7 +283,8 @@ impl CharacterPool {
         self.level_up.extend_from_slice(&e.lod.level_up);
         for (clip, baked) in clips.iter().zip(e.baked) {
             if baked.joint_count as usize != joint_count
-                || baked.matrices.len() != (baked.frame_count * baked.joint_count) as usize
+                || baked.matrices.len() as u64
+                    != u64::from(baked.frame_count) * u64::from(baked.joint_count)
             {
                 return Err(CoreError::invalid(
                     name,
