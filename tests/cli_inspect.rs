@@ -125,3 +125,30 @@ fn bad_paths_fail_with_the_file_named() {
     let out = crowd(&["inspect"]);
     assert!(!out.status.success());
 }
+
+#[test]
+fn procedural_humanoid() {
+    let out = crowd(&[
+        "inspect",
+        "--procedural",
+        "humanoid",
+        "--detail",
+        "5000",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: Value = serde_json::from_slice(&out.stdout).unwrap();
+    has_key_fields(&j);
+    let tris = j["triangles"].as_f64().unwrap();
+    assert!((tris - 5000.0).abs() <= 0.2 * 5000.0, "{tris} triangles");
+    assert!(j["joints"].as_u64().unwrap() >= 20);
+    assert!(j["clips"].as_array().unwrap().len() >= 3);
+    assert!(j["max_influences"].as_u64().unwrap() <= 4);
+    let out = crowd(&["inspect", "--procedural", "dragon"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("dragon"));
+}

@@ -13,6 +13,7 @@ use std::process::ExitCode;
 
 use anyhow::bail;
 use crowd_core::material::{Material, WrapMode};
+use crowd_core::procedural::ProceduralKind;
 use crowd_core::Character;
 use serde::Serialize;
 
@@ -302,9 +303,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// A built-in character.
-fn procedural(kind: &str, _detail: u32) -> anyhow::Result<Character> {
-    bail!(
-        "--procedural {kind}: the procedural generator (crowd_core::procedural) is not in this build yet"
-    )
+/// A built-in character: `humanoid`, `quadruped` or `child` with about `detail` triangles.
+fn procedural(kind: &str, detail: u32) -> anyhow::Result<Character> {
+    let kind: ProceduralKind = kind.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
+    crowd_core::procedural::generate(kind, detail).map_err(|e| anyhow::anyhow!("{e}"))
 }
