@@ -282,6 +282,11 @@ fn malformed_accessors_and_indices() {
     let n = g.floats(&[0.0, 0.0, 1.0, 0.0, 0.0, 1.0], "VEC3");
     g.json["meshes"][0]["primitives"][0]["attributes"]["NORMAL"] = json!(n);
     expect_error(&g.write("normal-count.gltf"), "NORMAL has 2 entries");
+    // Triangles mode with two indices: nothing triangular.
+    let mut g = one_triangle();
+    let ix = g.u16s(&[0, 1], "SCALAR", false);
+    g.json["meshes"][0]["primitives"][0]["indices"] = json!(ix);
+    expect_error(&g.write("two-indices.gltf"), "no triangles");
     // A stride shorter than the element.
     let mut g = one_triangle();
     g.json["bufferViews"][0]["byteStride"] = json!(4);

@@ -734,6 +734,25 @@ fn several_skins_merge_into_one_skeleton() {
 }
 
 #[test]
+fn sparse_accessors_replace_their_base_values() {
+    let mut g = one_triangle();
+    // Vertex 2 moved from (0, 1, 0) to (0, 2, 0) by a sparse substitution.
+    let idx = g.u16s(&[2], "SCALAR", false);
+    let val = g.floats(&[0.0, 2.0, 0.0], "VEC3");
+    let iv = g.json["accessors"][idx]["bufferView"].clone();
+    let vv = g.json["accessors"][val]["bufferView"].clone();
+    g.json["accessors"][0]["sparse"] = json!({
+        "count": 1,
+        "indices": {"bufferView": iv, "componentType": U16},
+        "values": {"bufferView": vv}
+    });
+    g.json["accessors"][0]["max"] = json!([1.0, 2.0, 0.0]);
+    let c = load(&g.write("sparse.gltf")).unwrap();
+    let (_, hi) = c.mesh.bounds();
+    assert_eq!(hi.y, 2.0);
+}
+
+#[test]
 fn mirroring_transform_keeps_front_faces_counter_clockwise() {
     let mut g = one_triangle();
     let nrm = g.floats(&[0.0, 0.0, 1.0].repeat(3), "VEC3");

@@ -808,6 +808,10 @@ impl<'a> Importer<'a> {
         }
         self.report_fixes(&fixes, flat_prims, smooth_prims);
 
+        if corners.is_empty() {
+            return Err(self
+                .err("no triangles to import: the triangle primitives have fewer than 3 indices"));
+        }
         let mut mesh = rebuild(&corners).map_err(|e| self.err(e.to_string()))?;
         mesh.flat_shaded = smooth_prims == 0;
         mesh.has_uvs = uv_prims > 0;
