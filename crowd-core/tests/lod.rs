@@ -527,3 +527,57 @@ fn spot_bound_holds_at_the_issue_ratios() {
         );
     }
 }
+
+#[test]
+fn cesium_man_bound_holds_in_skinned_poses() {
+    let Some((c, lod, _)) = fixture("CesiumMan.glb") else {
+        return;
+    };
+    let poses = lod::character_poses(&c);
+    assert!(!poses.is_empty());
+    let t = c.mesh.triangle_count() as f32;
+    let levels = lod.offered_levels();
+    for pose in [&poses[0], &poses[poses.len() / 2]] {
+        let posed = SourceMesh {
+            positions: pose.clone(),
+            ..c.mesh.clone()
+        };
+        for ratio in [0.5f32, 0.1, 0.02] {
+            let n = *levels
+                .iter()
+                .rev()
+                .find(|&&n| lod.tri_count[n as usize] as f32 <= ratio * t)
+                .unwrap_or(&levels[0]);
+            let d = measured(&posed, &lod, n, 20_000);
+            let bound = lod.error[n as usize];
+            if d > bound {
+                let positions: Vec<Vec3> = lod
+                    .vertex_order
+                    .iter()
+                    .map(|&i| posed.positions[i as usize])
+                    .collect();
+                let mut tris = Vec::new();
+                lod.extract(n, &mut tris);
+                let full = measure::Surface {
+                    positions: &posed.positions,
+                    triangles: &posed.triangles,
+                };
+                let simp = measure::Surface {
+                    positions: &positions,
+                    triangles: &tris,
+                };
+                let bf = lod::geom::Bvh::new(&posed.positions, &posed.triangles);
+                let bs = lod::geom::Bvh::new(&positions, &tris);
+                eprintln!(
+                    "full->simp {} simp->full {}",
+                    measure::one_sided(&measure::sample(full, 20000, 1), &bs),
+                    measure::one_sided(&measure::sample(simp, 20000, 2), &bf)
+                );
+            }
+            assert!(
+                d <= bound,
+                "ratio {ratio}: posed measured {d} > bound {bound}"
+            );
+        }
+    }
+}

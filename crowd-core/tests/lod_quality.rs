@@ -42,7 +42,9 @@ fn quality_against_meshopt() {
         .unwrap_or(100_000);
     println!("| mesh | ratio | meshopt tris | meshopt | qem tris | qem | qem/meshopt | qem bound | pose | posed: meshopt | posed: qem | posed: pose |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
-    for name in ["spot.obj", "stanford-bunny.obj", "CesiumMan.glb", "Fox.glb"] {
+    let names = std::env::var("LOD_MESHES")
+        .unwrap_or("spot.obj,stanford-bunny.obj,CesiumMan.glb,Fox.glb".into());
+    for name in names.split(',') {
         let Some(path) = crowd_core::assets::fixture_for_test(name) else {
             continue;
         };
@@ -57,7 +59,15 @@ fn quality_against_meshopt() {
             triangles: &m.triangles,
         });
         let poses = lod::character_poses(&c);
-        let qem = lod::build(m, &LodOptions::default()).unwrap();
+        let base = LodOptions {
+            keep_seams: std::env::var_os("LOD_NOSEAM").is_none(),
+            weight_threshold: std::env::var("LOD_WEIGHT")
+                .ok()
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(0.5),
+            ..LodOptions::default()
+        };
+        let qem = lod::build(m, &base).unwrap();
         let pose = (!poses.is_empty()).then(|| {
             lod::build(
                 m,
@@ -122,4 +132,16 @@ fn quality_against_meshopt() {
             );
         }
     }
+}
+
+#[test]
+#[ignore]
+fn debug_bunny_bound() {
+    let Some(path) = crowd_core::assets::fixture_for_test("stanford-bunny.obj") else {
+        return;
+    };
+    let c = crowd_core::import::load(&path).unwrap();
+    let (l, r) = lod::build_with_report(&c.mesh, &LodOptions::default(), "bunny").unwrap();
+    println!("{r:?}");
+    let _ = l;
 }

@@ -66,10 +66,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         cost,
         ..LodOptions::default()
     };
+    // The bound is tracked in the clips' poses too (the screen policy trusts it on moving
+    // characters); the pose cost also orders by them.
     let poses = lod::character_poses(&character);
-    if cost == CostKind::Pose {
-        options.poses = poses.clone();
-    }
+    options.poses = poses.clone();
     let mesh = &character.mesh;
     let start = Instant::now();
     let (lod, report, cached) = if args.no_cache {

@@ -27,6 +27,11 @@ pub const SAMPLING_ALLOWANCE: f32 = 0.05;
 /// Float steps of the mesh's largest coordinate added for rounding.
 pub const ROUNDING_ULPS: f32 = 64.0;
 
+/// Samples whose distance is at least this fraction of the bound so far are looked at more closely.
+const REFINE: f32 = 0.5;
+/// Subdivisions of a full-mesh face sampled densely near the maximum.
+const DENSE: usize = 8;
+
 /// Grid points per mean full-mesh edge length on a changed face.
 const GRID: f32 = 2.0;
 
@@ -79,10 +84,14 @@ pub fn track(w: &Welded, positions: &[Vec3], steps: &[(u32, u32)]) -> Vec<f32> {
             .sum();
         (total / faces.len().max(1) as f32).max(f32::MIN_POSITIVE)
     };
+    let mut hints: Vec<u32> = Vec::new();
+    let mut hot: Vec<u32> = Vec::new();
+    let mut hot_mark = vec![u32::MAX; faces.len()];
     let mut running = 0.0f32;
     let mut out = Vec::with_capacity(steps.len());
     let tri = |live: &Live, f: u32| live.faces[f as usize].map(|g| live.positions[g as usize]);
-    for &(u, v) in steps {
+    for (step, &(u, v)) in steps.iter().enumerate() {
+        let step = step as u32;
         live.collapse(u, v, &mut dead, &mut changed);
         live.tidy(v);
         fan.clear();
@@ -96,19 +105,62 @@ pub fn track(w: &Welded, positions: &[Vec3], steps: &[(u32, u32)]) -> Vec<f32> {
             let fan_tris: Vec<[Vec3; 3]> = fan.iter().map(|&f| tri(&live, f)).collect();
             for &s in &orphans {
                 let p = pts[s as usize];
-                let (mut bi, mut bd) = (0usize, f32::INFINITY);
-                for (i, t) in fan_tris.iter().enumerate() {
-                    let d = point_triangle_dist2(p, t[0], t[1], t[2]);
-                    if d < bd {
-                        bd = d;
-                        bi = i;
+                // A sample within the bound so far changes nothing: keep the first face that holds
+                // it that close (its own face first, when that only changed shape), else the nearest.
+                let floor2 = running * running;
+                let own = attach[s as usize];
+                let (mut bi, mut bd) = (usize::MAX, f32::INFINITY);
+                if live.face_alive[own as usize] {
+                    let t = tri(&live, own);
+                    bd = point_triangle_dist2(p, t[0], t[1], t[2]);
+                    bi = fan.iter().position(|&f| f == own).unwrap_or(usize::MAX);
+                }
+                if bd > floor2 || bi == usize::MAX {
+                    for (i, t) in fan_tris.iter().enumerate() {
+                        let d = point_triangle_dist2(p, t[0], t[1], t[2]);
+                        if d < bd || bi == usize::MAX {
+                            bd = d;
+                            bi = i;
+                            if d <= floor2 {
+                                break;
+                            }
+                        }
                     }
                 }
                 worst = worst.max(bd);
                 let f = fan[bi];
                 attach[s as usize] = f;
                 face_samples[f as usize].push(s);
+                // Near the maximum, sample this sample's full-mesh face densely (below).
+                let h = home[s as usize];
+                if bd >= REFINE * REFINE * floor2.max(worst) && hot_mark[h as usize] != step {
+                    hot_mark[h as usize] = step;
+                    hot.push(h);
+                }
             }
+            for &h in &hot {
+                let (a, b, c) = (
+                    corner(h as usize, 0),
+                    corner(h as usize, 1),
+                    corner(h as usize, 2),
+                );
+                let inv = 1.0 / DENSE as f32;
+                for i in 0..=DENSE {
+                    for j in 0..=DENSE - i {
+                        let p = a + (b - a) * (i as f32 * inv) + (c - a) * (j as f32 * inv);
+                        let stop = (running * running).max(worst);
+                        let mut d = f32::INFINITY;
+                        for t in &fan_tris {
+                            d = d.min(point_triangle_dist2(p, t[0], t[1], t[2]));
+                            if d <= stop {
+                                break;
+                            }
+                        }
+                        worst = worst.max(d);
+                    }
+                }
+            }
+            hot.clear();
         }
         // Simplified to full, on the faces whose shape changed: a grid of points as fine as the
         // full mesh's edges, each point's exact distance to the full surface.
@@ -117,15 +169,59 @@ pub fn track(w: &Welded, positions: &[Vec3], steps: &[(u32, u32)]) -> Vec<f32> {
             let longest = (b - a).length().max((c - b).length()).max((a - c).length());
             let s = ((GRID * longest / spacing).ceil() as usize).clamp(3, 16);
             let inv = 1.0 / s as f32;
+            // Hints: full-mesh faces under this face (homes of a spread of its samples), tried before
+            // the hierarchy; a hint within the bound so far settles a point.
+            hints.clear();
+            let own = &face_samples[f as usize];
+            let stride = (own.len() / 12).max(1);
+            hints.push(f);
+            for &smp in own.iter().step_by(stride) {
+                let h = home[smp as usize];
+                if !hints.contains(&h) {
+                    hints.push(h);
+                }
+            }
             for i in 0..=s {
                 for j in 0..=s - i {
                     if (i == 0 && j == 0) || (i == s) || (j == s) {
                         continue; // corners: full-mesh points
                     }
                     let q = a + (b - a) * (i as f32 * inv) + (c - a) * (j as f32 * inv);
+                    let floor2 = running * running;
+                    let near = hints
+                        .iter()
+                        .map(|&h| {
+                            let h = h as usize;
+                            point_triangle_dist2(q, corner(h, 0), corner(h, 1), corner(h, 2))
+                        })
+                        .fold(f32::INFINITY, f32::min);
+                    if near <= floor2.max(worst) {
+                        continue;
+                    }
                     let floor = running.max(worst.sqrt());
-                    let d = full.nearest_until(q, f32::INFINITY, floor * floor);
+                    let d = full.nearest_until(q, near, floor * floor).min(near);
                     worst = worst.max(d);
+                    if d < REFINE * REFINE * (running * running).max(worst) {
+                        continue;
+                    }
+                    // Near the maximum: also the points halfway to the grid neighbours.
+                    let (fi, fj) = (i as f32, j as f32);
+                    for (di, dj) in [
+                        (0.5, 0.0),
+                        (-0.5, 0.0),
+                        (0.0, 0.5),
+                        (0.0, -0.5),
+                        (0.5, -0.5),
+                        (-0.5, 0.5),
+                    ] {
+                        let (ni, nj) = (fi + di, fj + dj);
+                        if ni < 0.0 || nj < 0.0 || ni + nj > s as f32 {
+                            continue;
+                        }
+                        let q = a + (b - a) * (ni * inv) + (c - a) * (nj * inv);
+                        let floor = running.max(worst.sqrt());
+                        worst = worst.max(full.nearest_until(q, f32::INFINITY, floor * floor));
+                    }
                 }
             }
         }

@@ -102,6 +102,8 @@ struct Builder<'a> {
     best: Vec<Option<Best>>,
     reject: Vec<Reject>,
     version: Vec<u32>,
+    /// The point's neighbourhood changed since its entry was made: re-evaluate it when it is popped.
+    dirty: Vec<bool>,
     heap: BinaryHeap<Entry>,
     scratch_u: Vec<u32>,
     scratch_v: Vec<u32>,
@@ -135,6 +137,7 @@ pub fn order(
         best: vec![None; groups],
         reject: vec![Reject::None; groups],
         version: vec![0; groups],
+        dirty: vec![false; groups],
         heap: BinaryHeap::with_capacity(groups),
         scratch_u: Vec::new(),
         scratch_v: Vec::new(),
@@ -151,6 +154,10 @@ pub fn order(
     while let Some(e) = b.heap.pop() {
         let g = e.group;
         if e.version != b.version[g as usize] || !b.live.group_alive[g as usize] {
+            continue;
+        }
+        if std::mem::take(&mut b.dirty[g as usize]) {
+            b.refresh(g);
             continue;
         }
         let Some(best) = b.best[g as usize] else {
@@ -180,9 +187,16 @@ pub fn order(
         b.live.tidy(v);
         b.live.neighbours(v, &mut nbrs);
         b.refresh(v);
+        let pairwise = b.cost.pairwise();
         for &n in &nbrs {
             b.live.tidy(n);
-            b.refresh(n);
+            // With a pairwise cost, a neighbour whose best collapse still exists keeps its place in
+            // the heap (its cost has not changed) and is re-checked when it comes up; the others,
+            // and those with no collapse at all (one may have become legal), are re-evaluated now.
+            match b.best[n as usize] {
+                Some(best) if pairwise && best.onto != g => b.dirty[n as usize] = true,
+                _ => b.refresh(n),
+            }
         }
     }
     for g in 0..groups {
@@ -228,6 +242,7 @@ impl Builder<'_> {
     /// Re-evaluates `g`'s best collapse and pushes it (the old entry goes stale).
     fn refresh(&mut self, g: u32) {
         self.version[g as usize] = self.version[g as usize].wrapping_add(1);
+        self.dirty[g as usize] = false;
         let best = self.evaluate(g);
         self.best[g as usize] = best;
         if let Some(b) = best {
@@ -274,7 +289,7 @@ impl Builder<'_> {
         if self.w.members.row(u).len() > 1 {
             for c in cands.iter_mut() {
                 if let Some((_, seam)) = self.member_targets(u, c.2) {
-                    if seam && self.options.keep_seams {
+                    if seam && self.options.keep_seams && !self.mesh.flat_shaded {
                         c.0 += 1;
                     }
                     c.4 = seam;

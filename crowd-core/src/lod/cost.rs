@@ -16,6 +16,11 @@ pub trait CollapseCost {
     fn cost(&self, mesh: &Live, u: u32, v: u32) -> f64;
     /// Called once `u` has been collapsed onto `v` (the faces of `mesh` already updated).
     fn collapsed(&mut self, mesh: &Live, u: u32, v: u32);
+    /// True when the cost of `a -> b` changes only when `a` or `b` takes part in a collapse (not when
+    /// their fans change shape): the builder may then re-check a neighbour's best collapse lazily.
+    fn pairwise(&self) -> bool {
+        false
+    }
 }
 
 /// A symmetric 4x4 quadric `p^T A p + 2 b.p + c` in double precision.
@@ -158,6 +163,10 @@ impl CollapseCost for QuadricCost {
         let qu = self.quadrics[u as usize];
         self.quadrics[v as usize].add(&qu);
     }
+
+    fn pairwise(&self) -> bool {
+        true
+    }
 }
 
 /// Melax 1998: `|v - u| * max over faces f at u of (min over faces s on edge uv of (1 - n_f.n_s) / 2)`,
@@ -242,5 +251,9 @@ impl CollapseCost for PoseCost {
             let qu = q[u as usize];
             q[v as usize].add(&qu);
         }
+    }
+
+    fn pairwise(&self) -> bool {
+        true
     }
 }

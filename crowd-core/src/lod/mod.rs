@@ -24,8 +24,9 @@ pub fn build(mesh: &SourceMesh, options: &LodOptions) -> Result<LodMesh> {
     build_with_report(mesh, options, "mesh").map(|(lod, _)| lod)
 }
 
-/// Builds the progressive mesh of a character; for the `pose` cost without poses in `options`, the
-/// poses are sampled from the character's clips ([`character_poses`]).
+/// Builds the progressive mesh of a character. Without poses in `options`, the poses are sampled from
+/// the character's clips ([`character_poses`]): the stored bound then holds in them too, and the
+/// `pose` cost orders by them.
 pub fn build_for_character(character: &Character, options: &LodOptions) -> Result<LodMesh> {
     build_for_character_with_report(character, options).map(|(lod, _)| lod)
 }
@@ -35,7 +36,7 @@ pub fn build_for_character_with_report(
     character: &Character,
     options: &LodOptions,
 ) -> Result<(LodMesh, LodReport)> {
-    if options.cost == CostKind::Pose && options.poses.is_empty() {
+    if options.poses.is_empty() && !character.clips.is_empty() {
         let mut o = options.clone();
         o.poses = character_poses(character);
         return build_with_report(&character.mesh, &o, &character.name);

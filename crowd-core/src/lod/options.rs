@@ -45,11 +45,12 @@ pub struct LodOptions {
     /// remain.
     pub weight_threshold: f32,
     /// A collapse that leaves a seam (a copy of a point moves onto a copy of its target with other
-    /// UVs, normals, of a non flat-shaded mesh) waits until no clean collapse remains. Off: seams are
-    /// ignored by the order (they still never crack).
+    /// UVs or normals) waits until no clean collapse remains. Off, or for a flat-shaded mesh (a
+    /// triangle soup, where every point is a seam and waiting would stop it from simplifying as one
+    /// surface): seams are ignored by the order. Either way they never crack.
     pub keep_seams: bool,
-    /// Skinned poses, each with one position per source vertex: the `pose` cost sums quadrics over
-    /// them, and the stored bound is taken over the bind pose and all of them.
+    /// Skinned poses, each with one position per source vertex: the stored bound is taken over the
+    /// bind pose and all of them, and the `pose` cost sums quadrics over them.
     pub poses: Vec<Vec<Vec3>>,
 }
 
