@@ -1,12 +1,193 @@
-//! `crowd render`.
+//! `crowd render`: draws a scene (the built-in default without `--scene`) to a PNG, and on request
+//! prints the frame's figures as JSON and writes its frame plan.
 
+use anyhow::{bail, Context};
+use crowd_core::policy::PolicySpec;
+use crowd_core::scene::Scene;
+use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
+use crowd_cpu::frame::{CpuConfig, CpuCrowd, RenderOptions};
+use crowd_cpu::raster::RenderTarget;
+use serde_json::json;
+use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Instant;
+
+/// Which backend draws.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Backend {
+    /// The reference: rayon and the software rasterizer.
+    Cpu,
+    /// wgpu.
+    Gpu,
+}
+
+/// What `--debug` shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Debug {
+    /// Colour each instance by its level: blue coarsest, green, red full detail.
+    Lod,
+}
 
 /// Arguments of `crowd render`.
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Which backend draws.
+    #[arg(long, value_enum, default_value = "cpu")]
+    pub backend: Backend,
+    /// Scene file (TOML); without it, the built-in default scene.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// The image to write.
+    #[arg(long, default_value = "frame.png")]
+    pub out: PathBuf,
+    /// Image width in pixels (default: the scene's, 1280 for the default scene).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Image height in pixels (default: the scene's, 720 for the default scene).
+    #[arg(long)]
+    pub height: Option<u32>,
+    /// LOD policy: screen:PIXELS (default screen:1), paper:N:ALPHA, fixed:RATIO or full.
+    #[arg(long)]
+    pub lod: Option<PolicySpec>,
+    /// Most vertices the frame may use (any policy).
+    #[arg(long)]
+    pub budget: Option<u64>,
+    /// The moment shown, seconds of scene time.
+    #[arg(long, default_value_t = 1.0)]
+    pub time: f32,
+    /// The default scene with this many instances (the same plaza, denser and wider).
+    #[arg(long)]
+    pub instances: Option<u32>,
+    /// Print the frame's figures as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the frame plan as JSON (DESIGN.md "Interfaces").
+    #[arg(long)]
+    pub frame_plan: Option<PathBuf>,
+    /// Show a debug view instead of the materials.
+    #[arg(long, value_enum)]
+    pub debug: Option<Debug>,
+    /// Also write the depth image (near bright) as PNG.
+    #[arg(long)]
+    pub depth_out: Option<PathBuf>,
+    /// Also write the instance-id image (slot colours) as PNG.
+    #[arg(long)]
+    pub ids_out: Option<PathBuf>,
+}
 
 /// Runs `crowd render`.
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("crowd render is not built yet")
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    if args.backend == Backend::Gpu {
+        bail!("--backend gpu is not wired into crowd render yet; use --backend cpu");
+    }
+    if !args.time.is_finite() {
+        bail!("--time {} is not a finite number of seconds", args.time);
+    }
+    let t_scene = Instant::now();
+    let mut scene = match (&args.scene, args.instances) {
+        (Some(_), Some(_)) => {
+            bail!("--instances scales the built-in default scene; it cannot be used with --scene")
+        }
+        (Some(path), None) => Scene::from_file(path)?,
+        (None, n) => {
+            let n = n.unwrap_or(crowd_core::scene::default::DEFAULT_INSTANCES);
+            if n == 0 {
+                bail!("--instances must be at least 1");
+            }
+            Scene::default_crowd(n)?
+        }
+    };
+    let scene_ms = t_scene.elapsed().as_secs_f64() * 1e3;
+    if let Some(w) = args.width {
+        scene.camera.width = w;
+    }
+    if let Some(h) = args.height {
+        scene.camera.height = h;
+    }
+    if let Some(p) = scene.camera.problem() {
+        bail!("camera: {p}");
+    }
+    let policy = args.lod.unwrap_or(scene.lod.policy);
+    let budget = args.budget.or(scene.lod.budget);
+
+    let (pool, prep) = prepare_pool(&scene.characters, &PrepareOptions::default())
+        .context("preparing the characters")?;
+    for w in &prep.warnings {
+        eprintln!("warning: {w}");
+    }
+    let config = CpuConfig {
+        policy,
+        budget,
+        ..CpuConfig::default()
+    };
+    let mut crowd = CpuCrowd::new(pool, config)?;
+    crowd.update(&scene.instances, &scene.camera, args.time)?;
+    let mut target = RenderTarget::new(scene.camera.width, scene.camera.height)?;
+    let options = RenderOptions {
+        debug_lod: args.debug == Some(Debug::Lod),
+        ..RenderOptions::default()
+    };
+    let stats = crowd.render(&mut target, &options)?;
+    target
+        .save_png(&args.out)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    if let Some(p) = &args.depth_out {
+        target.save_depth_png(p)?;
+    }
+    if let Some(p) = &args.ids_out {
+        target.save_ids_png(p)?;
+    }
+    let plan = crowd.plan();
+    if let Some(p) = &args.frame_plan {
+        let text = serde_json::to_string_pretty(plan)?;
+        std::fs::write(p, text).with_context(|| format!("writing {}", p.display()))?;
+    }
+    let covered = stats.covered_pixels;
+    let tpp = if covered > 0 {
+        plan.triangles as f64 / covered as f64
+    } else {
+        0.0
+    };
+    if args.json {
+        let report = json!({
+            "backend": "cpu",
+            "scene": args.scene.as_ref().map_or("default".to_string(), |p| p.display().to_string()),
+            "instances": scene.instances.len(),
+            "width": scene.camera.width,
+            "height": scene.camera.height,
+            "time": args.time,
+            "policy": policy.to_string(),
+            "budget": budget,
+            "visible": plan.instances.len(),
+            "culled": plan.culled,
+            "vertices": plan.vertices,
+            "triangles": plan.triangles,
+            "covered_pixels": covered,
+            "triangles_per_pixel": tpp,
+            "ms": crowd.timings(),
+            "startup_ms": {
+                "scene": scene_ms,
+                "lod": prep.lod_ms,
+                "bake": prep.bake_ms,
+                "pool": prep.pool_ms,
+                "lod_cache_hits": prep.cache_hits,
+            },
+        });
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        let t = crowd.timings();
+        eprintln!(
+            "{}: {} of {} instances visible, {} vertices, {} triangles, {} covered pixels ({:.2} triangles per pixel); frame {:.1} ms (raster {:.1} ms)",
+            args.out.display(),
+            plan.instances.len(),
+            scene.instances.len(),
+            plan.vertices,
+            plan.triangles,
+            covered,
+            tpp,
+            t.total,
+            t.raster
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }

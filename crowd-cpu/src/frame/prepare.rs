@@ -2,10 +2,12 @@
 //! built in parallel (one task per character: a scene has few characters and many instances).
 
 use crowd_core::anim::{bake_all, BakeOptions};
+use crowd_core::lod::cache::{build_cached, CacheOutcome};
 use crowd_core::lod::{LodMesh, LodOptions};
 use crowd_core::pool::{CharacterPool, PoolEntry};
 use crowd_core::{Character, CoreError};
 use rayon::prelude::*;
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// How characters are prepared.
@@ -18,11 +20,19 @@ pub struct PrepareOptions {
     /// Skip the LOD builder: every character offers its full mesh only (for tests of the frame
     /// machinery that do not need levels).
     pub full_only: bool,
+    /// Don't read or write the on-disk LOD cache ([`crowd_core::lod::cache`]).
+    pub no_cache: bool,
+    /// The cache folder (default: [`crowd_core::lod::cache::cache_dir`]).
+    pub cache_dir: Option<PathBuf>,
 }
 
-/// Milliseconds spent preparing (wall clock, all characters in parallel).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+/// What preparing did: milliseconds (wall clock, all characters in parallel), cache use, warnings.
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct PrepareTimings {
+    /// Characters whose progressive mesh came from the cache.
+    pub cache_hits: usize,
+    /// Problems that did not stop the preparation (an unusable cache file, say).
+    pub warnings: Vec<String>,
     /// Building (or loading) the progressive meshes.
     pub lod_ms: f64,
     /// Baking the clips.
@@ -37,16 +47,31 @@ pub fn prepare_pool(
     options: &PrepareOptions,
 ) -> Result<(CharacterPool, PrepareTimings), CoreError> {
     let t = Instant::now();
-    let lods: Vec<LodMesh> = characters
+    let built: Vec<(LodMesh, CacheOutcome)> = characters
         .par_iter()
         .map(|c| {
             if options.full_only {
-                Ok(LodMesh::full_only(&c.mesh))
-            } else {
+                Ok((LodMesh::full_only(&c.mesh), CacheOutcome::NoCache))
+            } else if options.no_cache {
                 crowd_core::lod::build_for_character(c, &options.lod)
+                    .map(|l| (l, CacheOutcome::NoCache))
+            } else {
+                build_cached(&c.mesh, &options.lod, &c.name, options.cache_dir.as_deref())
+                    .map(|(l, _, o)| (l, o))
             }
         })
         .collect::<Result<_, _>>()?;
+    let mut cache_hits = 0;
+    let mut warnings = Vec::new();
+    let mut lods = Vec::with_capacity(built.len());
+    for (lod, outcome) in built {
+        match outcome {
+            CacheOutcome::Hit(_) => cache_hits += 1,
+            CacheOutcome::Warned(w) => warnings.push(w),
+            _ => {}
+        }
+        lods.push(lod);
+    }
     let lod_ms = t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
     let bakes: Vec<_> = characters
@@ -70,6 +95,8 @@ pub fn prepare_pool(
     Ok((
         pool,
         PrepareTimings {
+            cache_hits,
+            warnings,
             lod_ms,
             bake_ms,
             pool_ms,
