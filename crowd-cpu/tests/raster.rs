@@ -610,27 +610,38 @@ fn lambert_lighting_and_the_back_face_normal() {
 }
 
 #[test]
-fn flat_shaded_triangles_use_their_own_normal() {
-    // Vertex normals point sideways (unlit under a sun at +Z); with VERTEX_FLAT the face normal (+Z,
-    // the triangle faces the viewer) lights it fully.
-    let mut v = vec![
-        px(10.0, 10.0, 0.5),
-        px(10.0, 50.0, 0.5),
-        px(50.0, 10.0, 0.5),
-    ];
-    v.iter_mut().for_each(|v| v.normal = [1.0, 0.0, 0.0]);
+fn flat_shaded_triangles_use_their_own_normal_facing_the_eye() {
+    // A triangle two metres ahead, facing the camera; vertex normals point sideways (unlit under a sun
+    // behind the camera); with VERTEX_FLAT its geometric normal (towards the eye) lights it fully,
+    // from the front and, double-sided, from the back.
     let light = Lighting {
         sun_direction: [0.0, 0.0, 1.0, 0.0],
         sun_color: [1.0, 1.0, 1.0, 0.0],
         ambient: [0.0; 4],
         ..flat_light()
     };
-    let mut s = Scene::new(v.clone(), vec![0, 1, 2]);
-    s.lighting = light;
-    assert!(linear_red(&s.render().0, 15, 15) < 0.01);
-    // The flag is read from the provoking (first) vertex only.
-    s.vertices[0].set_flags(VERTEX_FLAT);
-    assert!(linear_red(&s.render().0, 15, 15) > 0.99);
+    let at = |x: f32, y: f32| FrameVertex {
+        position: [x, y, -2.0],
+        normal: [1.0, 0.0, 0.0],
+        ..Default::default()
+    };
+    for ccw in [true, false] {
+        let mut v = vec![at(-1.0, -1.0), at(1.0, -1.0), at(0.0, 1.0)];
+        if !ccw {
+            v.swap(1, 2);
+        }
+        let mut s = Scene::new(v, vec![0, 1, 2]);
+        s.view_proj = perspective(1.0);
+        s.materials[0].double_sided = 1;
+        s.lighting = light;
+        assert!(linear_red(&s.render().0, 32, 32) < 0.01);
+        // The flag is read from the provoking (first) vertex only.
+        s.vertices[1].set_flags(VERTEX_FLAT);
+        s.vertices[2].set_flags(VERTEX_FLAT);
+        assert!(linear_red(&s.render().0, 32, 32) < 0.01);
+        s.vertices[0].set_flags(VERTEX_FLAT);
+        assert!(linear_red(&s.render().0, 32, 32) > 0.99, "ccw {ccw}");
+    }
 }
 
 #[test]

@@ -42,6 +42,9 @@ pub const MAX_POLYGON: usize = 3 + PLANES;
 /// Number of clip planes: near, far, and the four guard-band sides.
 pub const PLANES: usize = 6;
 
+/// The outcode bits of all planes.
+pub const ALL_PLANES: u32 = (1 << PLANES) - 1;
+
 /// Signed distances of `c` to the six planes (inside when >= 0), for a guard band of `guard_x` and
 /// `guard_y` (in units of w).
 #[inline]

@@ -61,10 +61,9 @@ use crowd_core::material::Texture;
 use crowd_core::pool::MaterialRecord;
 use glam::{Mat4, Vec2, Vec3, Vec4};
 use rayon::prelude::*;
-use setup::{guard_band, Face, SetupOutcome, SetupTri, Viewport, EXTRA};
+use setup::{guard_band, SetupOutcome, SetupTri, Viewport, EXTRA};
 use shade::ShadeContext;
 use std::path::PathBuf;
-use tiles::Bins;
 
 /// How the per-slot tints colour an instance.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -178,6 +177,12 @@ pub enum RasterError {
         /// Its length.
         len: usize,
     },
+    /// A draw has more triangles than the visibility buffer can name.
+    #[error("frame index buffer: {triangles} triangles exceeds the limit of about 500 million")]
+    TooManyTriangles {
+        /// Triangle count.
+        triangles: usize,
+    },
     /// An index points past the vertex buffer.
     #[error("{buffer} triangle {triangle}: index {index} is out of range ({vertices} vertices)")]
     IndexOutOfRange {
@@ -237,34 +242,70 @@ pub enum RasterError {
 }
 
 /// Source triangles per setup chunk (fixed, so the result does not depend on the thread count).
+/// Clipping makes at most 7 pieces of a triangle, so a chunk's pieces fit `tiles::LOCAL_BITS`.
 const SETUP_CHUNK: usize = 4096;
+
+/// The most chunks a draw may have: chunk indices sit above `LOCAL_BITS` in a visibility value.
+const MAX_CHUNKS: usize = (1 << (32 - tiles::LOCAL_BITS)) - 1;
+
+/// A vertex transformed once per draw: clip position, outcode, and (when inside every plane) its
+/// snapped screen position. Shared by the ~6 triangles around it in a mesh.
+#[derive(Clone, Copy, Debug, Default)]
+struct Projected {
+    clip: Vec4,
+    /// Outcode (bits 0..6), or [`NO_SCREEN`] when it is inside the planes but cannot be projected.
+    code: u32,
+    screen: setup::ScreenVertex,
+}
+
+/// Outcode bit of a vertex inside every plane that still has no screen position (w = 0).
+const NO_SCREEN: u32 = 1 << 7;
+
+/// One chunk of source triangles, set up and binned by one rayon task; buffers reused from draw to draw.
+#[derive(Debug, Default)]
+pub(crate) struct Chunk {
+    /// Triangles (pieces) ready to rasterize, in primitive order.
+    pub(crate) tris: Vec<SetupTri>,
+    /// Vertices referenced with `EXTRA`: the ground's own, and those clipping made.
+    pub(crate) extra: Vec<FrameVertex>,
+    /// `tris` sorted by tile (see `tiles::bin_chunk`).
+    offsets: Vec<u32>,
+    items: Vec<u16>,
+    stats: RasterStats,
+    error: Option<RasterError>,
+}
+
+impl Chunk {
+    fn reset(&mut self) {
+        self.tris.clear();
+        self.extra.clear();
+        self.stats = RasterStats::default();
+        self.error = None;
+    }
+
+    fn tile(&self, tile: usize) -> &[u16] {
+        &self.items[self.offsets[tile] as usize..self.offsets[tile + 1] as usize]
+    }
+}
 
 /// The rasterizer, holding buffers reused from draw to draw.
 #[derive(Debug, Default)]
 pub struct Rasterizer {
-    clip: Vec<Vec4>,
-    ground_clip: Vec<Vec4>,
-    tris: Vec<SetupTri>,
-    faces: Vec<Face>,
-    extra: Vec<FrameVertex>,
-    bins: Bins,
+    projected: Vec<Projected>,
+    ground_projected: Vec<Projected>,
+    /// Chunk 0 holds the ground, the others the frame's triangles.
+    chunks: Vec<Chunk>,
     vis: Vec<u32>,
-}
-
-/// What setting up one chunk of triangles produced; vertex references are chunk-local (see `merge`).
-#[derive(Default)]
-struct ChunkOut {
-    tris: Vec<SetupTri>,
-    faces: Vec<Face>,
-    extra: Vec<FrameVertex>,
-    stats: RasterStats,
 }
 
 /// One vertex and index buffer to set up.
 struct Source<'a> {
     buffer: &'static str,
     vertices: &'a [FrameVertex],
-    clip: &'a [Vec4],
+    /// The vertices projected; their screen references are `EXTRA | i` for the ground, whose vertices
+    /// are copied to the front of its chunk's extra vertices.
+    projected: &'a [Projected],
+    ground: bool,
 }
 
 /// What triangle setup checks against and projects with.
@@ -274,6 +315,7 @@ struct SetupContext<'a> {
     guard_y: f32,
     materials: &'a [MaterialRecord],
     tints: usize,
+    tiles: usize,
 }
 
 impl Rasterizer {
@@ -295,64 +337,92 @@ impl Rasterizer {
             check_buffers("ground", &g.vertices, &g.indices)?;
         }
         check_textures(input.materials, input.textures)?;
+        let frame_chunks = input.indices.len().div_ceil(3 * SETUP_CHUNK);
+        if frame_chunks + 1 > MAX_CHUNKS {
+            return Err(RasterError::TooManyTriangles {
+                triangles: input.indices.len() / 3,
+            });
+        }
         let ctx = SetupContext {
             viewport: Viewport { width, height },
             guard_x: guard_band(width),
             guard_y: guard_band(height),
             materials: input.materials,
             tints: input.tints.len(),
+            tiles: height.div_ceil(TILE_ROWS) as usize,
         };
         let vp = input.view_proj;
-        let transform = |v: &FrameVertex| vp * Vec3::from(v.position).extend(1.0);
-
-        self.tris.clear();
-        self.faces.clear();
-        self.extra.clear();
-        let mut stats = RasterStats::default();
-
-        // The ground first: its vertices become extra vertices, its triangles the first primitives.
-        if let Some(g) = input.ground {
-            self.ground_clip.clear();
-            self.ground_clip.extend(g.vertices.iter().map(transform));
-            let src = Source {
-                buffer: "ground",
-                vertices: &g.vertices,
-                clip: &self.ground_clip,
-            };
-            let out = setup_chunk(&src, 0, &g.indices, &ctx)?;
-            let base = self.extra.len() as u32;
-            self.extra.extend_from_slice(&g.vertices);
-            self.merge(out, Some(base), &mut stats);
-        }
-
+        let project = |(i, v): (usize, &FrameVertex), reference: u32| {
+            let clip = vp * Vec3::from(v.position).extend(1.0);
+            let mut code = outcode(clip, ctx.guard_x, ctx.guard_y);
+            let mut screen = setup::ScreenVertex::default();
+            if code == 0 {
+                match ctx.viewport.project(clip, reference | i as u32) {
+                    Some(s) => screen = s,
+                    None => code = NO_SCREEN,
+                }
+            }
+            Projected { clip, code, screen }
+        };
         input
             .vertices
             .par_iter()
-            .map(transform)
-            .collect_into_vec(&mut self.clip);
+            .enumerate()
+            .map(|iv| project(iv, 0))
+            .collect_into_vec(&mut self.projected);
+        self.ground_projected.clear();
+        if let Some(g) = input.ground {
+            self.ground_projected
+                .extend(g.vertices.iter().enumerate().map(|iv| project(iv, EXTRA)));
+        }
+
+        self.chunks.resize_with(1 + frame_chunks, Chunk::default);
+        let (ground_chunk, frame_chunks) = self.chunks.split_at_mut(1);
+        let ground = &mut ground_chunk[0];
+        ground.reset();
+        if let Some(g) = input.ground {
+            ground.extra.extend_from_slice(&g.vertices);
+            let src = Source {
+                buffer: "ground",
+                vertices: &g.vertices,
+                projected: &self.ground_projected,
+                ground: true,
+            };
+            setup_chunk(ground, &src, 0, &g.indices, &ctx);
+        }
+        tiles::bin_chunk(
+            &ground.tris,
+            ctx.tiles,
+            &mut ground.offsets,
+            &mut ground.items,
+        );
         let src = Source {
             buffer: "frame",
             vertices: input.vertices,
-            clip: &self.clip,
+            projected: &self.projected,
+            ground: false,
         };
-        let outs: Vec<Result<ChunkOut, RasterError>> = input
-            .indices
-            .par_chunks(3 * SETUP_CHUNK)
+        frame_chunks
+            .par_iter_mut()
+            .zip(input.indices.par_chunks(3 * SETUP_CHUNK))
             .enumerate()
-            .map(|(k, idx)| setup_chunk(&src, k * SETUP_CHUNK, idx, &ctx))
-            .collect();
-        for out in outs {
-            self.merge(out?, None, &mut stats);
+            .for_each(|(k, (chunk, indices))| {
+                chunk.reset();
+                setup_chunk(chunk, &src, k * SETUP_CHUNK, indices, &ctx);
+                tiles::bin_chunk(&chunk.tris, ctx.tiles, &mut chunk.offsets, &mut chunk.items);
+            });
+        let mut stats = RasterStats::default();
+        for chunk in &mut self.chunks {
+            // The first error in primitive order, whatever the thread count.
+            if let Some(e) = chunk.error.take() {
+                return Err(e);
+            }
+            stats.add(&chunk.stats);
         }
 
-        let tiles = height.div_ceil(TILE_ROWS) as usize;
-        self.bins.build(&self.tris, tiles);
-
         let shade = ShadeContext {
-            tris: &self.tris,
-            faces: &self.faces,
+            chunks: &self.chunks,
             frame: input.vertices,
-            extra: &self.extra,
             materials: input.materials,
             textures: input.textures,
             tints: input.tints,
@@ -363,7 +433,7 @@ impl Rasterizer {
         self.vis
             .resize(width as usize * height as usize, tiles::NO_TRIANGLE);
         let (color, depth, ids) = target.buffers_mut();
-        let (tris, bins) = (&self.tris, &self.bins);
+        let chunks = &self.chunks;
         let (fragments, crowd, ground) = color
             .par_chunks_mut(band)
             .zip(depth.par_chunks_mut(band))
@@ -374,10 +444,12 @@ impl Rasterizer {
                 vis.fill(tiles::NO_TRIANGLE);
                 let y0 = b as u32 * TILE_ROWS;
                 let mut fragments = 0;
-                for list in bins.tile(b) {
-                    for &t in list {
+                for (k, chunk) in chunks.iter().enumerate() {
+                    let base = (k as u32) << tiles::LOCAL_BITS;
+                    for &t in chunk.tile(b) {
+                        let tri = &chunk.tris[t as usize];
                         fragments +=
-                            tiles::raster_triangle(&tris[t as usize], t, y0, width, depth, vis);
+                            tiles::raster_triangle(tri, base | t as u32, y0, width, depth, vis);
                     }
                 }
                 let (crowd, ground) = shade.shade_band(y0, width, vis, color, ids);
@@ -387,38 +459,19 @@ impl Rasterizer {
         stats.fragments = fragments;
         stats.covered_pixels = crowd;
         stats.ground_pixels = ground;
-        stats.drawn = self.tris.len() as u64;
         Ok(stats)
     }
+}
 
-    /// Appends a chunk's output, turning its references global: faces offset, chunk-local extra
-    /// vertices offset, and (for the ground, whose own vertices sit in `extra` from `source_base`)
-    /// source references made extra references.
-    fn merge(&mut self, out: ChunkOut, source_base: Option<u32>, stats: &mut RasterStats) {
-        let face_base = self.faces.len() as u32;
-        let extra_base = self.extra.len() as u32;
-        self.tris.extend(out.tris.into_iter().map(|mut t| {
-            t.face += face_base;
-            t.v = t.v.map(|r| {
-                if r & EXTRA != 0 {
-                    EXTRA | ((r & !EXTRA) + extra_base)
-                } else if let Some(base) = source_base {
-                    EXTRA | (r + base)
-                } else {
-                    r
-                }
-            });
-            t
-        }));
-        self.faces.extend_from_slice(&out.faces);
-        self.extra.extend_from_slice(&out.extra);
-        let s = out.stats;
-        stats.triangles += s.triangles;
-        stats.rejected += s.rejected;
-        stats.clipped += s.clipped;
-        stats.culled += s.culled;
-        stats.degenerate += s.degenerate;
-        stats.offscreen += s.offscreen;
+impl RasterStats {
+    fn add(&mut self, s: &RasterStats) {
+        self.triangles += s.triangles;
+        self.rejected += s.rejected;
+        self.clipped += s.clipped;
+        self.culled += s.culled;
+        self.degenerate += s.degenerate;
+        self.offscreen += s.offscreen;
+        self.drawn += s.drawn;
     }
 }
 
@@ -468,125 +521,133 @@ fn check_textures(materials: &[MaterialRecord], textures: &[Texture]) -> Result<
     Ok(())
 }
 
-/// Sets up the triangles `indices` (source triangles `first..`) of `src`.
+/// Sets up the triangles `indices` (source triangles `first..`) of `src` into `out`; the first bad
+/// triangle stops the chunk with its error.
 fn setup_chunk(
+    out: &mut Chunk,
     src: &Source<'_>,
     first: usize,
     indices: &[u32],
     ctx: &SetupContext<'_>,
-) -> Result<ChunkOut, RasterError> {
-    let mut out = ChunkOut::default();
-    let ground_buffer = src.buffer == "ground";
+) {
     for (k, tri) in indices.chunks_exact(3).enumerate() {
-        let triangle = first + k;
-        out.stats.triangles += 1;
-        let idx = [tri[0], tri[1], tri[2]];
-        for &i in &idx {
-            if i as usize >= src.vertices.len() {
-                return Err(RasterError::IndexOutOfRange {
-                    buffer: src.buffer,
-                    triangle,
-                    index: i,
-                    vertices: src.vertices.len(),
-                });
-            }
-        }
-        let pv = &src.vertices[idx[0] as usize];
-        let flags = pv.flags();
-        let ground = ground_buffer || flags & VERTEX_GROUND != 0;
-        let double_sided = if ground {
-            false
-        } else {
-            let m = ctx
-                .materials
-                .get(pv.material as usize)
-                .ok_or(RasterError::Material {
-                    triangle,
-                    material: pv.material,
-                    materials: ctx.materials.len(),
-                })?;
-            if pv.slot as usize >= ctx.tints {
-                return Err(RasterError::Slot {
-                    triangle,
-                    slot: pv.slot,
-                    tints: ctx.tints,
-                });
-            }
-            m.double_sided != 0
-        };
-        let clip = idx.map(|i| src.clip[i as usize]);
-        if !clip.iter().all(|c| c.is_finite()) {
-            out.stats.rejected += 1;
-            continue;
-        }
-        let codes = clip.map(|c| outcode(c, ctx.guard_x, ctx.guard_y));
-        if codes[0] & codes[1] & codes[2] != 0 {
-            out.stats.rejected += 1;
-            continue;
-        }
-        let p = idx.map(|i| Vec3::from(src.vertices[i as usize].position));
-        let face = Face {
-            material: pv.material,
-            slot: if ground { GROUND_ID } else { pv.slot },
-            flags: if ground { flags | VERTEX_GROUND } else { flags },
-            normal: (p[1] - p[0])
-                .cross(p[2] - p[0])
-                .normalize_or_zero()
-                .to_array(),
-        };
-        let face_index = out.faces.len() as u32;
-        let before = out.tris.len();
-        let emit = |out: &mut ChunkOut, sv: [Option<setup::ScreenVertex>; 3]| {
-            let [Some(a), Some(b), Some(c)] = sv else {
-                out.stats.offscreen += 1;
-                return;
-            };
-            match setup::setup(&ctx.viewport, [a, b, c], !double_sided, face_index) {
-                Ok(t) => out.tris.push(t),
-                Err(SetupOutcome::Culled) => out.stats.culled += 1,
-                Err(SetupOutcome::Degenerate) => out.stats.degenerate += 1,
-                Err(_) => out.stats.offscreen += 1,
-            }
-        };
-        if codes[0] | codes[1] | codes[2] == 0 {
-            let sv = [0, 1, 2].map(|j| ctx.viewport.project(clip[j], idx[j]));
-            emit(&mut out, sv);
-        } else {
-            out.stats.clipped += 1;
-            let cv = [0, 1, 2].map(|j| {
-                let v = &src.vertices[idx[j] as usize];
-                ClipVertex {
-                    clip: clip[j],
-                    position: p[j],
-                    normal: Vec3::from(v.normal),
-                    uv: Vec2::from(v.uv),
-                }
-            });
-            let poly = clip_triangle(
-                &cv,
-                codes[0] | codes[1] | codes[2],
-                ctx.guard_x,
-                ctx.guard_y,
-            );
-            let base = out.extra.len() as u32;
-            for v in &poly.vertices[..poly.len] {
-                let mut fv = *pv;
-                fv.position = v.position.to_array();
-                fv.normal = v.normal.to_array();
-                fv.uv = v.uv.to_array();
-                out.extra.push(fv);
-            }
-            let project = |j: usize| {
-                ctx.viewport
-                    .project(poly.vertices[j].clip, EXTRA | (base + j as u32))
-            };
-            for j in 1..poly.len.saturating_sub(1) {
-                emit(&mut out, [project(0), project(j), project(j + 1)]);
-            }
-        }
-        if out.tris.len() > before {
-            out.faces.push(face);
+        if let Err(e) = setup_triangle(out, src, first + k, [tri[0], tri[1], tri[2]], ctx) {
+            out.error = Some(e);
+            return;
         }
     }
-    Ok(out)
+}
+
+/// What a set-up attempt of one piece gave.
+#[inline]
+fn count(out: &mut Chunk, r: Result<SetupTri, SetupOutcome>) {
+    match r {
+        Ok(t) => {
+            out.tris.push(t);
+            out.stats.drawn += 1;
+        }
+        Err(SetupOutcome::Culled) => out.stats.culled += 1,
+        Err(SetupOutcome::Degenerate) => out.stats.degenerate += 1,
+        Err(SetupOutcome::Offscreen) => out.stats.offscreen += 1,
+    }
+}
+
+#[inline]
+fn setup_triangle(
+    out: &mut Chunk,
+    src: &Source<'_>,
+    triangle: usize,
+    idx: [u32; 3],
+    ctx: &SetupContext<'_>,
+) -> Result<(), RasterError> {
+    out.stats.triangles += 1;
+    for &i in &idx {
+        if i as usize >= src.vertices.len() {
+            return Err(RasterError::IndexOutOfRange {
+                buffer: src.buffer,
+                triangle,
+                index: i,
+                vertices: src.vertices.len(),
+            });
+        }
+    }
+    let pv = &src.vertices[idx[0] as usize];
+    let flags = pv.flags() & 0xff;
+    let ground = src.ground || flags & VERTEX_GROUND != 0;
+    let double_sided = if ground {
+        false
+    } else {
+        let m = ctx
+            .materials
+            .get(pv.material as usize)
+            .ok_or(RasterError::Material {
+                triangle,
+                material: pv.material,
+                materials: ctx.materials.len(),
+            })?;
+        if pv.slot as usize >= ctx.tints {
+            return Err(RasterError::Slot {
+                triangle,
+                slot: pv.slot,
+                tints: ctx.tints,
+            });
+        }
+        m.double_sided != 0
+    };
+    let flat = setup::Flat {
+        material: pv.material,
+        slot: if ground { GROUND_ID } else { pv.slot },
+        flags: if ground { flags | VERTEX_GROUND } else { flags },
+    };
+    let p = idx.map(|i| &src.projected[i as usize]);
+    let codes = [p[0].code, p[1].code, p[2].code];
+    let any = codes[0] | codes[1] | codes[2];
+    if any == 0 {
+        let sv = [p[0].screen, p[1].screen, p[2].screen];
+        count(out, setup::setup(&ctx.viewport, sv, !double_sided, flat));
+        return Ok(());
+    }
+    if codes[0] & codes[1] & codes[2] != 0 || !p.iter().all(|p| p.clip.is_finite()) {
+        out.stats.rejected += 1;
+        return Ok(());
+    }
+    if any & clip::ALL_PLANES == 0 {
+        // Inside every plane, but a vertex at w = 0 has no screen position.
+        out.stats.offscreen += 1;
+        return Ok(());
+    }
+    out.stats.clipped += 1;
+    let cv = [0, 1, 2].map(|j| {
+        let v = &src.vertices[idx[j] as usize];
+        ClipVertex {
+            clip: p[j].clip,
+            position: Vec3::from(v.position),
+            normal: Vec3::from(v.normal),
+            uv: Vec2::from(v.uv),
+        }
+    });
+    let poly = clip_triangle(&cv, any & clip::ALL_PLANES, ctx.guard_x, ctx.guard_y);
+    let base = out.extra.len() as u32;
+    let mut screen = [setup::ScreenVertex::default(); clip::MAX_POLYGON];
+    let mut ok = [false; clip::MAX_POLYGON];
+    for (j, v) in poly.vertices[..poly.len].iter().enumerate() {
+        let mut fv = *pv;
+        fv.position = v.position.to_array();
+        fv.normal = v.normal.to_array();
+        fv.uv = v.uv.to_array();
+        out.extra.push(fv);
+        if let Some(s) = ctx.viewport.project(v.clip, EXTRA | (base + j as u32)) {
+            screen[j] = s;
+            ok[j] = true;
+        }
+    }
+    for j in 1..poly.len.saturating_sub(1) {
+        if ok[0] && ok[j] && ok[j + 1] {
+            let sv = [screen[0], screen[j], screen[j + 1]];
+            count(out, setup::setup(&ctx.viewport, sv, !double_sided, flat));
+        } else {
+            out.stats.offscreen += 1;
+        }
+    }
+    Ok(())
 }

@@ -30,18 +30,9 @@ pub fn guard_band(pixels: u32) -> f32 {
     (2.0 * MAX_SCREEN / pixels.max(1) as f32 - 1.0).max(1.0)
 }
 
-/// The flat (per-triangle) values of one source triangle, shared by the pieces clipping makes of it.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Face {
-    /// Material index (from the provoking vertex).
-    pub material: u32,
-    /// Slot, or `GROUND_ID` for the ground.
-    pub slot: u32,
-    /// Vertex flags of the provoking vertex.
-    pub flags: u32,
-    /// Unit geometric normal of the source triangle (counter-clockwise winding), camera-relative space.
-    pub normal: [f32; 3],
-}
+/// Bit of [`SetupTri::flags`] set when the triangle faces the camera (the low byte holds the
+/// provoking vertex's flags).
+pub const FRONT: u32 = 1 << 8;
 
 /// One triangle ready to rasterize: snapped, positive area, with what the shading pass needs.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -54,17 +45,30 @@ pub struct SetupTri {
     pub z: [f32; 3],
     /// 1/w of each vertex.
     pub inv_w: [f32; 3],
-    /// Vertex references for the attributes (see `mod.rs`: frame vertex, or with [`EXTRA`] set an
-    /// extra vertex).
+    /// Vertex references for the attributes: a frame vertex, or with [`EXTRA`] set an extra vertex
+    /// of the triangle's chunk (ground or made by clipping).
     pub v: [u32; 3],
-    /// Index of the [`Face`].
-    pub face: u32,
-    /// 1 when the triangle faces the camera.
-    pub front: u32,
+    /// Material index (from the provoking vertex).
+    pub material: u32,
+    /// Slot, or `GROUND_ID` for the ground.
+    pub slot: u32,
+    /// Low byte: the provoking vertex's flags (`VERTEX_FLAT`, `VERTEX_GROUND`); [`FRONT`].
+    pub flags: u32,
     /// 1 / (twice the snapped area), in snapped units squared.
     pub inv_area: f32,
     /// Inclusive pixel bounds `[x0, y0, x1, y1]`, inside the target.
     pub bbox: [u16; 4],
+}
+
+/// The per-triangle values setup copies into every [`SetupTri`] of a source triangle.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Flat {
+    /// Material index.
+    pub material: u32,
+    /// Slot or `GROUND_ID`.
+    pub slot: u32,
+    /// Vertex flags (low byte).
+    pub flags: u32,
 }
 
 /// Bit of a vertex reference that marks an extra vertex (ground or made by clipping).
@@ -119,7 +123,7 @@ impl SetupTri {
 }
 
 /// A projected vertex: snapped screen position, depth, 1/w and its attribute reference.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 pub struct ScreenVertex {
     /// Snapped x.
     pub x: i32,
@@ -189,7 +193,7 @@ pub fn setup(
     vp: &Viewport,
     vertices: [ScreenVertex; 3],
     cull_back: bool,
-    face: u32,
+    flat: Flat,
 ) -> Result<SetupTri, SetupOutcome> {
     let [p0, mut p1, mut p2] = vertices;
     let area = (p1.x as i64 - p0.x as i64) * (p2.y as i64 - p0.y as i64)
@@ -225,8 +229,9 @@ pub fn setup(
         z: [p0.z, p1.z, p2.z],
         inv_w: [p0.inv_w, p1.inv_w, p2.inv_w],
         v: [p0.v, p1.v, p2.v],
-        face,
-        front: u32::from(front),
+        material: flat.material,
+        slot: flat.slot,
+        flags: (flat.flags & 0xff) | if front { FRONT } else { 0 },
         inv_area: 1.0 / area.unsigned_abs() as f32,
         bbox: [x0 as u16, y0 as u16, x1 as u16, y1 as u16],
     })

@@ -6,10 +6,14 @@
 //!
 //! Per pixel, with screen-space barycentrics `l_i` (from the integer edge functions at the pixel
 //! centre) and the vertices' `1/w_i`: `b_i = (l_i / w_i) / sum_j (l_j / w_j)` (perspective-correct),
-//! normal = `normalize(sum b_i n_i)` or, for a flat-shaded triangle, its geometric normal; a back face
-//! of a double-sided material is lit from behind (its normal negated, as glTF asks); uv = `sum b_i uv_i`.
-//! Colour = `base * (ambient + sun * max(dot(n, sun_dir), 0))`, encoded to sRGB and rounded to 8 bits;
-//! alpha is 255 (the crowd is opaque; alpha is neither blended nor tested).
+//! normal = `normalize(sum b_i n_i)`, negated on a back face of a double-sided material (lit from
+//! behind, as glTF asks); for a flat-shaded triangle (or where the blended normal is zero) the
+//! geometric normal `normalize(cross(p1 - p0, p2 - p0))` turned to face the eye (the camera sits at
+//! the origin of the camera-relative positions: negated when `dot(n, p0) > 0`), which is what the GPU
+//! gets from `cross(dpdx(p), dpdy(p))`; uv = `sum b_i uv_i`.
+//! Colour = `base * (ambient + sun * max(dot(n, sun_dir), 0))`, encoded to sRGB and rounded to the
+//! nearest 8-bit value (exactly: by comparison with the 255 decision thresholds); alpha is 255 (the
+//! crowd is opaque; alpha is neither blended nor tested).
 //!
 //! Texture sampling, the way a wgpu sampler with `mag_filter = min_filter = Linear` and the material's
 //! address modes samples an `Rgba8UnormSrgb` texture's base level: texels are decoded from sRGB to
@@ -19,9 +23,9 @@
 //! and blended with weights `fract(x)`, `fract(y)` in f32 (hardware uses 8-bit weights; the difference
 //! is below 1/255 except between extreme texels).
 
-use super::setup::{Face, SetupTri, EXTRA};
-use super::tiles::NO_TRIANGLE;
-use super::TintMode;
+use super::setup::{EXTRA, FRONT};
+use super::tiles::{LOCAL_BITS, NO_TRIANGLE};
+use super::{Chunk, TintMode};
 use crowd_core::frame::FrameVertex;
 use crowd_core::material::Texture;
 use crowd_core::pool::MaterialRecord;
@@ -60,11 +64,63 @@ pub fn unorm8(c: f32) -> u8 {
 #[inline]
 pub fn encode_pixel(c: [f32; 4]) -> [u8; 4] {
     [
-        unorm8(srgb_encode(c[0].clamp(0.0, 1.0))),
-        unorm8(srgb_encode(c[1].clamp(0.0, 1.0))),
-        unorm8(srgb_encode(c[2].clamp(0.0, 1.0))),
+        srgb_encode8(c[0]),
+        srgb_encode8(c[1]),
+        srgb_encode8(c[2]),
         unorm8(c[3]),
     ]
+}
+
+/// Decision thresholds of the sRGB encoding: byte b (>= 1) is the nearest for linear values from
+/// `thresholds[b] = decode((b - 0.5) / 255)` (computed in f64) up to the next; and, for a quick start,
+/// the byte at each of 4096 equal steps of [0, 1].
+struct SrgbEncoder {
+    /// `thresholds[256]` is infinite so that a step past 255 never happens.
+    thresholds: [f32; 257],
+    start: [u8; SRGB_STEPS + 1],
+}
+
+/// Steps of the start table: fine enough that the byte at a step and the answer differ by at most 2
+/// (the encoding is steepest at 0: 12.92 * 255 bytes per unit, under one byte per step).
+const SRGB_STEPS: usize = 4096;
+
+static SRGB_ENCODER: LazyLock<SrgbEncoder> = LazyLock::new(|| {
+    let decode = |c: f64| {
+        if c <= 0.04045 {
+            c / 12.92
+        } else {
+            ((c + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    let mut thresholds = [f32::INFINITY; 257];
+    thresholds[0] = 0.0;
+    for (b, t) in thresholds.iter_mut().enumerate().take(256).skip(1) {
+        *t = decode((b as f64 - 0.5) / 255.0) as f32;
+    }
+    let mut start = [0u8; SRGB_STEPS + 1];
+    let mut b = 0usize;
+    for (i, s) in start.iter_mut().enumerate() {
+        let c = i as f32 / SRGB_STEPS as f32;
+        while c >= thresholds[b + 1] {
+            b += 1;
+        }
+        *s = b as u8;
+    }
+    SrgbEncoder { thresholds, start }
+});
+
+/// A linear value to its nearest 8-bit sRGB code: `round(255 * srgb_encode(c))` computed exactly
+/// (clamped to [0, 1]; NaN gives 0). Equals `unorm8(srgb_encode(c))` except where f32 rounding in
+/// `powf` puts that within a hair of a half step.
+#[inline]
+pub fn srgb_encode8(c: f32) -> u8 {
+    let e = &*SRGB_ENCODER;
+    let c = if c > 0.0 { c.min(1.0) } else { 0.0 };
+    let mut b = e.start[(c * SRGB_STEPS as f32) as usize] as usize;
+    // Two branch-free steps (see SRGB_STEPS).
+    b += usize::from(c >= e.thresholds[b + 1]);
+    b += usize::from(c >= e.thresholds[b + 1]);
+    b as u8
 }
 
 static SRGB_TO_LINEAR: LazyLock<[f32; 256]> =
@@ -115,14 +171,10 @@ pub fn sample_bilinear(tex: &Texture, wrap_u: u32, wrap_v: u32, uv: Vec2) -> Vec
 
 /// Everything the shading of one draw reads.
 pub struct ShadeContext<'a> {
-    /// Setup triangles (indexed by the visibility buffer).
-    pub tris: &'a [SetupTri],
-    /// Their faces.
-    pub faces: &'a [Face],
+    /// The draw's chunks of setup triangles (indexed by the visibility buffer).
+    pub chunks: &'a [Chunk],
     /// The frame's vertices.
     pub frame: &'a [FrameVertex],
-    /// Extra vertices (ground, clipping).
-    pub extra: &'a [FrameVertex],
     /// Materials.
     pub materials: &'a [MaterialRecord],
     /// Textures.
@@ -136,19 +188,10 @@ pub struct ShadeContext<'a> {
 }
 
 impl ShadeContext<'_> {
-    #[inline]
-    fn vertex(&self, r: u32) -> &FrameVertex {
-        if r & EXTRA != 0 {
-            &self.extra[(r & !EXTRA) as usize]
-        } else {
-            &self.frame[r as usize]
-        }
-    }
-
-    /// The colour and id of pixel (px, py), covered by setup triangle `t`.
+    /// The colour and id of pixel (px, py), covered by triangle `t` (a visibility value).
     pub fn shade(&self, t: u32, px: i64, py: i64) -> ([u8; 4], u32) {
-        let tri = &self.tris[t as usize];
-        let face = &self.faces[tri.face as usize];
+        let chunk = &self.chunks[(t >> LOCAL_BITS) as usize];
+        let tri = &chunk.tris[(t & ((1 << LOCAL_BITS) - 1)) as usize];
         let edges = tri.edges();
         let mut q = [0.0f32; 3];
         for i in 0..3 {
@@ -156,28 +199,45 @@ impl ShadeContext<'_> {
         }
         let s = q[0] + q[1] + q[2];
         let b = if s > 0.0 {
-            [q[0] / s, q[1] / s, q[2] / s]
+            let r = 1.0 / s;
+            [q[0] * r, q[1] * r, q[2] * r]
         } else {
             [1.0 / 3.0; 3]
         };
-        let v = tri.v.map(|r| self.vertex(r));
+        let v = tri.v.map(|r| {
+            if r & EXTRA != 0 {
+                &chunk.extra[(r & !EXTRA) as usize]
+            } else {
+                &self.frame[r as usize]
+            }
+        });
         let uv =
             Vec2::from(v[0].uv) * b[0] + Vec2::from(v[1].uv) * b[1] + Vec2::from(v[2].uv) * b[2];
-        let face_normal = Vec3::from(face.normal);
-        let mut n = if face.flags & VERTEX_FLAT != 0 {
-            face_normal
+        // The geometric normal, facing the eye at the origin.
+        let face_normal = || {
+            let p = v.map(|v| Vec3::from(v.position));
+            let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
+            if n.dot(p[0]) > 0.0 {
+                -n
+            } else {
+                n
+            }
+        };
+        let n = if tri.flags & VERTEX_FLAT != 0 {
+            face_normal()
         } else {
-            (Vec3::from(v[0].normal) * b[0]
+            match (Vec3::from(v[0].normal) * b[0]
                 + Vec3::from(v[1].normal) * b[1]
                 + Vec3::from(v[2].normal) * b[2])
                 .try_normalize()
-                .unwrap_or(face_normal)
+            {
+                Some(n) if tri.flags & FRONT != 0 => n,
+                Some(n) => -n,
+                None => face_normal(),
+            }
         };
-        if tri.front == 0 {
-            n = -n;
-        }
         let l = &self.lighting;
-        let (base, id) = if face.flags & VERTEX_GROUND != 0 {
+        let (base, id) = if tri.flags & VERTEX_GROUND != 0 {
             let parity = (uv.x.floor() + uv.y.floor()).rem_euclid(2.0);
             let c = if parity < 0.5 {
                 l.ground_color_a
@@ -186,7 +246,7 @@ impl ShadeContext<'_> {
             };
             (Vec3::new(c[0], c[1], c[2]), GROUND_ID)
         } else {
-            (self.base_color(face, uv), face.slot)
+            (self.base_color(tri.material, tri.slot, uv), tri.slot)
         };
         let sun = Vec3::from_slice(&l.sun_direction[..3]);
         let lambert = n.dot(sun).max(0.0);
@@ -196,12 +256,12 @@ impl ShadeContext<'_> {
         (encode_pixel([c.x, c.y, c.z, 1.0]), id)
     }
 
-    fn base_color(&self, face: &Face, uv: Vec2) -> Vec3 {
-        let tint = Vec4::from(self.tints[face.slot as usize]);
+    fn base_color(&self, material: u32, slot: u32, uv: Vec2) -> Vec3 {
+        let tint = Vec4::from(self.tints[slot as usize]);
         if self.tint_mode == TintMode::Replace {
             return tint.truncate();
         }
-        let m = &self.materials[face.material as usize];
+        let m = &self.materials[material as usize];
         let mut c = Vec4::from(m.base_color);
         if m.texture_layer >= 0 {
             let tex = &self.textures[m.texture_layer as usize];
@@ -221,19 +281,26 @@ impl ShadeContext<'_> {
         ids: &mut [u32],
     ) -> (u64, u64) {
         let (mut crowd, mut ground) = (0, 0);
-        for (i, &t) in vis.iter().enumerate() {
-            if t == NO_TRIANGLE {
-                continue;
-            }
-            let px = (i % width as usize) as i64;
-            let py = (y0 as usize + i / width as usize) as i64;
-            let (c, id) = self.shade(t, px, py);
-            color[i] = c;
-            ids[i] = id;
-            if id == GROUND_ID {
-                ground += 1;
-            } else {
-                crowd += 1;
+        let w = width as usize;
+        for (row, ((vis, color), ids)) in vis
+            .chunks_exact(w)
+            .zip(color.chunks_exact_mut(w))
+            .zip(ids.chunks_exact_mut(w))
+            .enumerate()
+        {
+            let py = y0 as i64 + row as i64;
+            for (px, &t) in vis.iter().enumerate() {
+                if t == NO_TRIANGLE {
+                    continue;
+                }
+                let (c, id) = self.shade(t, px as i64, py);
+                color[px] = c;
+                ids[px] = id;
+                if id == GROUND_ID {
+                    ground += 1;
+                } else {
+                    crowd += 1;
+                }
             }
         }
         (crowd, ground)
@@ -250,6 +317,47 @@ mod tests {
         for i in 0..=255u8 {
             assert_eq!(unorm8(srgb_encode(srgb_decode(i as f32 / 255.0))), i);
         }
+    }
+
+    #[test]
+    fn the_table_encoder_rounds_like_the_formula() {
+        let mut differ = 0;
+        for i in 0..=200_000 {
+            let c = i as f32 / 200_000.0;
+            let (a, b) = (srgb_encode8(c), unorm8(srgb_encode(c)));
+            if a != b {
+                // Only where the exact value is within a hair of a half step.
+                let exact = {
+                    let c = c as f64;
+                    if c <= 0.0031308 {
+                        12.92 * c
+                    } else {
+                        1.055 * c.powf(1.0 / 2.4) - 0.055
+                    }
+                } * 255.0;
+                assert!(
+                    (exact - exact.floor() - 0.5).abs() < 1e-4,
+                    "{c}: {a} vs {b}"
+                );
+                differ += 1;
+            }
+        }
+        assert!(differ < 20, "{differ}");
+        // The start table is fine enough for two steps.
+        let e = &*SRGB_ENCODER;
+        for i in 0..SRGB_STEPS {
+            let lo = e.start[i] as usize;
+            let hi = e.start[i + 1] as usize;
+            assert!(hi - lo <= 1, "step {i}: {lo}..{hi}");
+        }
+        assert_eq!(
+            (
+                srgb_encode8(-1.0),
+                srgb_encode8(f32::NAN),
+                srgb_encode8(7.0)
+            ),
+            (0, 0, 255)
+        );
     }
 
     fn tex(w: u32, h: u32) -> Texture {

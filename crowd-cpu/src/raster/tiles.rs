@@ -4,85 +4,48 @@
 //! of every image, so rayon can hand bands to threads with safe `chunks_mut`, and a band of a 1280-wide
 //! target (colour, depth, ids, visibility: 320 KiB) stays in a core's cache.
 //!
-//! Determinism: triangles are binned in fixed-size chunks of the setup list (the chunk size does not
-//! depend on the thread count), and a tile walks the chunks in order and each chunk's list in order, so
-//! every tile sees its triangles in primitive order, the order a GPU honours. With the depth test Less,
+//! Determinism: triangles are set up and binned in chunks of a fixed number of source triangles (the
+//! chunk size does not depend on the thread count), and a tile walks the chunks in order and each
+//! chunk's list in order, so every tile sees its triangles in primitive order, the order a GPU honours.
+//! With the depth test Less,
 //! the first of two triangles at equal depth keeps the pixel, on either backend, with any thread count.
 
 use super::setup::{SetupTri, ONE};
-use rayon::prelude::*;
 
 /// Rows per tile.
 pub const TILE_ROWS: u32 = 16;
 
-/// Setup triangles per binning chunk.
-pub const BIN_CHUNK: usize = 16 * 1024;
-
 /// The visibility value of a pixel no triangle has won in this draw.
 pub const NO_TRIANGLE: u32 = u32::MAX;
 
-/// One chunk's triangles sorted by tile (a counting sort): tile `t` holds
-/// `items[offsets[t]..offsets[t + 1]]`, indices into the whole setup list.
-#[derive(Clone, Debug, Default)]
-struct ChunkBins {
-    offsets: Vec<u32>,
-    items: Vec<u32>,
-}
+/// Bits of a visibility value that hold the triangle's index within its chunk; the chunk index is
+/// above them. A chunk of `SETUP_CHUNK` (4096) source triangles makes at most 7 pieces of each.
+pub const LOCAL_BITS: u32 = 15;
 
-/// The tile lists of a frame, reused from draw to draw.
-#[derive(Clone, Debug, Default)]
-pub struct Bins {
-    chunks: Vec<ChunkBins>,
-    tiles: usize,
-}
-
-impl Bins {
-    /// Bins `tris` into `tiles` bands of [`TILE_ROWS`] rows, each triangle into every band its pixel
-    /// bounds reach.
-    pub fn build(&mut self, tris: &[SetupTri], tiles: usize) {
-        let n_chunks = tris.len().div_ceil(BIN_CHUNK);
-        self.chunks.resize_with(n_chunks, ChunkBins::default);
-        self.tiles = tiles;
-        self.chunks
-            .par_iter_mut()
-            .zip(tris.par_chunks(BIN_CHUNK))
-            .enumerate()
-            .for_each(|(k, (bins, chunk))| {
-                let base = (k * BIN_CHUNK) as u32;
-                bins.offsets.clear();
-                bins.offsets.resize(tiles + 1, 0);
-                for t in chunk {
-                    let (a, b) = band_range(t);
-                    for n in &mut bins.offsets[a + 1..=b + 1] {
-                        *n += 1;
-                    }
-                }
-                for i in 0..tiles {
-                    bins.offsets[i + 1] += bins.offsets[i];
-                }
-                bins.items.clear();
-                bins.items.resize(bins.offsets[tiles] as usize, 0);
-                // Fill with a cursor per tile (offsets[i] moves to the end of tile i, then is restored).
-                let mut cursor: Vec<u32> = bins.offsets[..tiles].to_vec();
-                for (i, t) in chunk.iter().enumerate() {
-                    let (a, b) = band_range(t);
-                    for c in &mut cursor[a..=b] {
-                        bins.items[*c as usize] = base + i as u32;
-                        *c += 1;
-                    }
-                }
-            });
+/// Sorts one chunk's triangles by tile (a counting sort): tile `t` holds
+/// `items[offsets[t]..offsets[t + 1]]`, indices into `tris`, in order. Each triangle goes into every
+/// band its pixel bounds reach.
+pub fn bin_chunk(tris: &[SetupTri], tiles: usize, offsets: &mut Vec<u32>, items: &mut Vec<u16>) {
+    offsets.clear();
+    offsets.resize(tiles + 1, 0);
+    for t in tris {
+        let (a, b) = band_range(t);
+        for n in &mut offsets[a + 1..=b + 1] {
+            *n += 1;
+        }
     }
-
-    /// The triangles of tile `tile`, in primitive order, as one list per chunk.
-    pub fn tile(&self, tile: usize) -> impl Iterator<Item = &[u32]> + '_ {
-        self.chunks.iter().map(move |c| {
-            if tile < self.tiles {
-                &c.items[c.offsets[tile] as usize..c.offsets[tile + 1] as usize]
-            } else {
-                &[][..]
-            }
-        })
+    for i in 0..tiles {
+        offsets[i + 1] += offsets[i];
+    }
+    items.clear();
+    items.resize(offsets[tiles] as usize, 0);
+    let mut cursor = offsets[..tiles].to_vec();
+    for (i, t) in tris.iter().enumerate() {
+        let (a, b) = band_range(t);
+        for c in &mut cursor[a..=b] {
+            items[*c as usize] = i as u16;
+            *c += 1;
+        }
     }
 }
 
@@ -93,6 +56,10 @@ fn band_range(t: &SetupTri) -> (usize, usize) {
         (t.bbox[3] as u32 / TILE_ROWS) as usize,
     )
 }
+
+/// Triangles at least this many pixels wide find each row's covered span by solving the edge
+/// functions instead of testing every pixel of their bounds.
+const SPAN_WIDTH: u32 = 8;
 
 /// Rasterizes triangle `index` into the band starting at row `band_y0` (`depth` and `vis` are the
 /// band's rows, `width` pixels each): every covered pixel centre whose depth is Less than the stored
@@ -120,30 +87,64 @@ pub fn raster_triangle(
     let dz2 = tri.z[2] - z0;
     let inv_area = tri.inv_area;
     let mut fragments = 0;
+    // Depth is linear in screen space (z/w): the barycentric blend of the vertices' z/w, clamped to
+    // the viewport's depth range like a GPU's fragment depth. `e` are the biased edge values.
+    let mut fragment = |i: usize, e: &[i64; 3]| {
+        let w1 = (e[1] - edges[1].bias) as f32;
+        let w2 = (e[2] - edges[2].bias) as f32;
+        let z = (z0 + (w1 * dz1 + w2 * dz2) * inv_area).clamp(0.0, 1.0);
+        let old = depth[i];
+        let pass = z < old;
+        // Branch-free: overlapping depths make this branch unpredictable.
+        depth[i] = if pass { z } else { old };
+        vis[i] = if pass { index } else { vis[i] };
+    };
+    let wide = x1 - x0 >= SPAN_WIDTH;
     for py in ry0..=ry1 {
-        let row = ((py - band_y0) * width) as usize;
-        // Biased edge values: covered iff all three are >= 0 (the top-left rule folded in).
+        let row = ((py - band_y0) * width) as usize + x0 as usize;
+        // Biased edge values at the row's first pixel: covered iff all three are >= 0 (the
+        // top-left rule folded in).
         let mut e = [0i64; 3];
         for i in 0..3 {
             e[i] = edges[i].at_pixel(x0 as i64, py as i64) + edges[i].bias;
         }
-        for px in x0..=x1 {
-            if (e[0] | e[1] | e[2]) >= 0 {
-                let w1 = (e[1] - edges[1].bias) as f32;
-                let w2 = (e[2] - edges[2].bias) as f32;
-                // Depth is linear in screen space (z/w): the barycentric blend of the vertices' z/w,
-                // clamped to the viewport's depth range like a GPU's fragment depth.
-                let z = (z0 + (w1 * dz1 + w2 * dz2) * inv_area).clamp(0.0, 1.0);
-                let i = row + px as usize;
-                fragments += 1;
-                if z < depth[i] {
-                    depth[i] = z;
-                    vis[i] = index;
+        if wide {
+            // The row's covered span, solved from the three edge functions (exact integers, so the
+            // same pixels as the per-pixel test).
+            let (mut lo, mut hi) = (0i64, (x1 - x0) as i64);
+            for i in 0..3 {
+                let a = step[i];
+                if a > 0 {
+                    if e[i] < 0 {
+                        lo = lo.max((-e[i] + a - 1) / a);
+                    }
+                } else if a < 0 {
+                    hi = if e[i] < 0 { -1 } else { hi.min(e[i] / -a) };
+                } else if e[i] < 0 {
+                    hi = -1;
                 }
             }
-            e[0] += step[0];
-            e[1] += step[1];
-            e[2] += step[2];
+            if lo > hi {
+                continue;
+            }
+            let mut e = [0, 1, 2].map(|i| e[i] + step[i] * lo);
+            for k in lo..=hi {
+                fragment(row + k as usize, &e);
+                e[0] += step[0];
+                e[1] += step[1];
+                e[2] += step[2];
+            }
+            fragments += (hi - lo + 1) as u64;
+        } else {
+            for k in 0..=(x1 - x0) as usize {
+                if (e[0] | e[1] | e[2]) >= 0 {
+                    fragment(row + k, &e);
+                    fragments += 1;
+                }
+                e[0] += step[0];
+                e[1] += step[1];
+                e[2] += step[2];
+            }
         }
     }
     fragments
