@@ -86,7 +86,9 @@ impl Placement {
 }
 
 /// One joint of a DQS palette in the kernel's layout: unit dual quaternion and the stretch applied
-/// before it (see [`crowd_core::anim::dq`]).
+/// before it (see [`crowd_core::anim::dq`]). `repr(C)`: the AVX2 kernel loads `real` and `dual` as
+/// one 8-float vector.
+#[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DqJoint {
     /// Rotation (xyzw).
@@ -236,7 +238,7 @@ impl DqsTable {
 
 /// The DQS palette of an instance: the two frames blended as dual quaternions (antipodality,
 /// normalized; stretches linearly), composed with the placement, into `out`. Returns the uniform
-/// scale when every stretch is the identity (the kernel's fast path).
+/// scale when every stretch is the same multiple of the identity (the kernel's fast path).
 pub fn blend_dq_palette(
     a: &[DqsJoint],
     b: &[DqsJoint],
@@ -247,7 +249,7 @@ pub fn blend_dq_palette(
     out.clear();
     let place = DualQuat::from_rotation_translation(placement.rotation, placement.translation);
     let s = placement.scale;
-    let mut all_rigid = true;
+    let (mut all_uniform, mut common) = (true, None::<f32>);
     out.extend(a.iter().zip(b).map(|(ja, jb)| {
         let q = DualQuat::blend(ja.dq.real, [(ja.dq, 1.0 - w), (jb.dq, w)]).normalized();
         // placement * (R, t) with the placement's scale folded into the stretch and the translation:
@@ -255,20 +257,31 @@ pub fn blend_dq_palette(
         let r = placement.rotation * q.rotation();
         let t = placement.rotation * (q.translation() * s) + place.translation();
         let dq = DualQuat::from_rotation_translation(r, t);
-        let rigid = ja.rigid && jb.rigid;
-        all_rigid &= rigid;
-        let stretch = if rigid {
+        let stretch = if ja.rigid && jb.rigid {
             glam::Mat3::IDENTITY
         } else {
             ja.stretch * (1.0 - w) + jb.stretch * w
-        };
+        } * s;
+        // The fast path needs every stretch to be the same multiple of the identity.
+        let k = stretch.x_axis.x;
+        let tol = 1e-6 * k.abs().max(1e-30);
+        all_uniform &= (stretch - glam::Mat3::IDENTITY * k)
+            .to_cols_array()
+            .iter()
+            .all(|x| x.abs() <= tol);
+        common = common.or(Some(k));
+        all_uniform &= common.is_some_and(|c| (c - k).abs() <= tol);
         DqJoint {
             real: dq.real,
             dual: dq.dual,
-            stretch: Mat3A::from(stretch * s),
+            stretch: Mat3A::from(stretch),
         }
     }));
-    all_rigid.then_some(s)
+    if all_uniform {
+        common.or(Some(s))
+    } else {
+        None
+    }
 }
 
 /// Reusable per-instance palette storage for [`pose_palette`].
@@ -515,8 +528,11 @@ fn skin_chunk_soa(
     }
 }
 
-// Runtime dispatch: the same kernels compiled for AVX2+FMA (VEX encoding, wider registers where
-// LLVM finds them), chosen once per chunk when the CPU has them.
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+
+// The portable kernels compiled again for AVX2+FMA (VEX encoding, FMA contraction where LLVM finds
+// it): the tails of the 8-wide kernels and the paths they do not cover.
 #[cfg(target_arch = "x86_64")]
 mod wide {
     use super::*;
@@ -544,34 +560,100 @@ mod wide {
     ) {
         skin_chunk_soa(src, pos, nrm, palette)
     }
+}
 
-    pub(super) fn available() -> bool {
-        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+/// Which build of the per-vertex loop runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Kernel {
+    /// glam's SIMD types at the baseline of the target (SSE2 on x86-64): runs anywhere.
+    Portable,
+    /// Eight vertices at a time in AVX2+FMA registers (x86-64 CPUs since 2013), chosen at run time.
+    Avx2,
+}
+
+impl Kernel {
+    /// Every kernel, portable first.
+    pub const ALL: [Kernel; 2] = [Kernel::Portable, Kernel::Avx2];
+
+    /// Whether this CPU can run it.
+    pub fn available(self) -> bool {
+        match self {
+            Kernel::Portable => true,
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => avx2::available(),
+            #[cfg(not(target_arch = "x86_64"))]
+            Kernel::Avx2 => false,
+        }
+    }
+
+    /// The fastest kernel this CPU runs (what [`skin_range`] and [`skin_frame`] use).
+    pub fn best() -> Kernel {
+        if Kernel::Avx2.available() {
+            Kernel::Avx2
+        } else {
+            Kernel::Portable
+        }
     }
 }
 
-/// Whether the loop runs its AVX2+FMA build on this CPU.
+/// Whether the loop runs a wider-than-baseline build on this CPU.
 pub fn uses_wide_simd() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        wide::available()
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    Kernel::best() != Kernel::Portable
 }
 
 /// Skins one range on the calling thread, into frame vertices (`dst.len()` vertices of `src`).
 pub fn skin_range(src: &[PoolVertex], dst: &mut [FrameVertex], palette: Palette<'_>, slot: u32) {
+    skin_range_with(Kernel::best(), src, dst, palette, slot)
+}
+
+/// As [`skin_range`] with a chosen kernel (one the CPU lacks falls back to [`Kernel::Portable`]);
+/// for tests and benchmarks that compare them.
+pub fn skin_range_with(
+    kernel: Kernel,
+    src: &[PoolVertex],
+    dst: &mut [FrameVertex],
+    palette: Palette<'_>,
+    slot: u32,
+) {
     let n = src.len().min(dst.len());
     let (src, dst) = (&src[..n], &mut dst[..n]);
     #[cfg(target_arch = "x86_64")]
-    if wide::available() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-        unsafe { wide::frame(src, dst, palette, slot) };
+    if kernel == Kernel::Avx2 && avx2::available() {
+        let n8 = n & !7;
+        // SAFETY: the CPU has AVX2 and FMA (checked above); `src` and `dst` hold `n >= n8` vertices;
+        // the palettes are non-empty and `last` is their last index, and the kernels clamp every
+        // joint index to it.
+        unsafe {
+            match palette {
+                Palette::Linear(pal) if !pal.is_empty() => {
+                    let last = (pal.len() - 1).min(u32::MAX as usize) as u32;
+                    avx2::lbs(pal.as_ptr(), last, src.as_ptr(), dst.as_mut_ptr(), n8, slot);
+                }
+                Palette::DualQuat {
+                    joints,
+                    uniform_scale: Some(scale),
+                } if !joints.is_empty() => {
+                    let last = (joints.len() - 1).min(u32::MAX as usize) as u32;
+                    avx2::dqs_uniform(
+                        joints.as_ptr(),
+                        last,
+                        scale,
+                        src.as_ptr(),
+                        dst.as_mut_ptr(),
+                        n8,
+                        slot,
+                    );
+                }
+                _ => {
+                    wide::frame(src, dst, palette, slot);
+                    return;
+                }
+            }
+            wide::frame(&src[n8..], &mut dst[n8..], palette, slot);
+        }
         return;
     }
+    let _ = kernel;
     skin_chunk_frame(src, dst, palette, slot)
 }
 
@@ -585,7 +667,7 @@ pub fn skin_range_soa(
     let n = src.len().min(positions.len()).min(normals.len());
     let (src, pos, nrm) = (&src[..n], &mut positions[..n], &mut normals[..n]);
     #[cfg(target_arch = "x86_64")]
-    if wide::available() {
+    if avx2::available() {
         // SAFETY: the CPU supports AVX2 and FMA (checked just above).
         unsafe { wide::soa(src, pos, nrm, palette) };
         return;

@@ -7,7 +7,8 @@ use crowd_core::lod::LodMesh;
 use crowd_core::pool::{CharacterPool, PoolEntry, PoolVertex};
 use crowd_cpu::skin::{
     blend_dq_palette, blend_linear_palette, pose_palette, skin_frame, skin_frame_soa, skin_range,
-    skin_reference, DqJoint, DqsTable, Palette, PaletteScratch, Placement, SkinError, SkinJob,
+    skin_range_with, skin_reference, DqJoint, DqsTable, Kernel, Palette, PaletteScratch, Placement,
+    SkinError, SkinJob,
 };
 use glam::{Affine3A, DVec3, Mat3, Mat4, Quat, Vec3};
 use proptest::prelude::*;
@@ -134,6 +135,38 @@ proptest! {
         prop_assert_eq!(u, None);
         let job = SkinJob { vertices: &verts, palette: Palette::DualQuat { joints: &dq, uniform_scale: u }, out_offset: 0, slot: 1 };
         check_against_reference(&job, 1e-5 * 40.0)?;
+    }
+
+    /// Every kernel this CPU has gives the same vertices (within rounding) as the portable one, for
+    /// lengths that are not multiples of the SIMD width, and the same bits for slot, material, UV.
+    #[test]
+    fn kernels_agree(
+        verts in proptest::collection::vec(vertex_strategy(12), 1..100),
+        m in palette_strategy(12, false),
+        stretched in palette_strategy(12, true),
+    ) {
+        let lin: Vec<Affine3A> = m.iter().map(|m| Affine3A::from_mat4(*m)).collect();
+        let place = Placement { rotation: Quat::from_rotation_y(1.0), scale: 1.7, translation: Vec3::ONE };
+        let (dq, u) = dq_palette_of(&m, &place);
+        let (dqs, us) = dq_palette_of(&stretched, &place);
+        let palettes = [
+            Palette::Linear(&lin),
+            Palette::DualQuat { joints: &dq, uniform_scale: u },
+            Palette::DualQuat { joints: &dqs, uniform_scale: us },
+        ];
+        for palette in palettes {
+            let mut base = vec![FrameVertex::default(); verts.len()];
+            skin_range_with(Kernel::Portable, &verts, &mut base, palette, 9);
+            for k in Kernel::ALL.into_iter().filter(|k| k.available()) {
+                let mut out = vec![FrameVertex { _pad: [7, 7], ..FrameVertex::default() }; verts.len()];
+                skin_range_with(k, &verts, &mut out, palette, 9);
+                for (i, (a, b)) in base.iter().zip(&out).enumerate() {
+                    prop_assert!(Vec3::from(a.position).distance(Vec3::from(b.position)) <= 1e-5 * 40.0, "{k:?} {i}");
+                    prop_assert!(Vec3::from(a.normal).distance(Vec3::from(b.normal)) <= 1e-5, "{k:?} {i}");
+                    prop_assert_eq!((a.slot, a.material, a.uv, a._pad), (b.slot, b.material, b.uv, b._pad));
+                }
+            }
+        }
     }
 
     /// With rigid joints and equal weights on one joint, DQS and LBS agree (both exact).

@@ -1,0 +1,388 @@
+//! AVX2+FMA kernels, eight vertices at a time, chosen at run time (see `super::Kernel`).
+//!
+//! Layout trick: the palette is blended per vertex in array-of-structs form (one joint is 16 floats,
+//! two 256-bit loads, so the four influences cost 8 loads and 8 FMAs and no gather), then the eight
+//! blended matrices are transposed into structure-of-arrays registers, where the position, the
+//! cofactor (inverse-transpose) normal and the normalization are plain 8-wide arithmetic. Positions,
+//! normals and materials of the eight source vertices come in by gathers; the results go out through
+//! 4x4 transposes straight into the 48-byte frame vertices.
+//!
+//! Everything here is `unsafe` because of raw pointers and `target_feature`; the safe wrappers in
+//! `super` check lengths and the CPU before calling.
+
+#![allow(unsafe_op_in_unsafe_fn)]
+
+use super::DqJoint;
+use crowd_core::frame::FrameVertex;
+use crowd_core::pool::PoolVertex;
+use glam::Affine3A;
+use std::arch::x86_64::*;
+
+/// Whether the CPU has what these kernels need.
+pub fn available() -> bool {
+    std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+}
+
+/// Transposes eight rows of eight floats; returns columns 0, 1, 2, 4, 5, 6 (3 and 7 are padding in
+/// both layouts this module transposes).
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn transpose8_skip_pad(r: &[__m256; 8]) -> [__m256; 6] {
+    let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+    let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+    let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+    let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+    let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+    let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+    let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+    let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+    let s0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+    let s1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+    let s2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+    let s4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+    let s5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+    let s6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+    [
+        _mm256_permute2f128_ps::<0x20>(s0, s4),
+        _mm256_permute2f128_ps::<0x20>(s1, s5),
+        _mm256_permute2f128_ps::<0x20>(s2, s6),
+        _mm256_permute2f128_ps::<0x31>(s0, s4),
+        _mm256_permute2f128_ps::<0x31>(s1, s5),
+        _mm256_permute2f128_ps::<0x31>(s2, s6),
+    ]
+}
+
+/// Writes x, y, z and a fourth word for eight vertices as 16-byte chunks at byte `offset` of each
+/// frame vertex.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn store_xyzw(
+    dst: *mut FrameVertex,
+    offset: usize,
+    x: __m256,
+    y: __m256,
+    z: __m256,
+    w: __m256,
+) {
+    let t0 = _mm256_unpacklo_ps(x, y);
+    let t1 = _mm256_unpackhi_ps(x, y);
+    let t2 = _mm256_unpacklo_ps(z, w);
+    let t3 = _mm256_unpackhi_ps(z, w);
+    let v04 = _mm256_shuffle_ps::<0x44>(t0, t2);
+    let v15 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+    let v26 = _mm256_shuffle_ps::<0x44>(t1, t3);
+    let v37 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+    let at = |i: usize| (dst.add(i) as *mut u8).add(offset) as *mut f32;
+    _mm_storeu_ps(at(0), _mm256_castps256_ps128(v04));
+    _mm_storeu_ps(at(1), _mm256_castps256_ps128(v15));
+    _mm_storeu_ps(at(2), _mm256_castps256_ps128(v26));
+    _mm_storeu_ps(at(3), _mm256_castps256_ps128(v37));
+    _mm_storeu_ps(at(4), _mm256_extractf128_ps::<1>(v04));
+    _mm_storeu_ps(at(5), _mm256_extractf128_ps::<1>(v15));
+    _mm_storeu_ps(at(6), _mm256_extractf128_ps::<1>(v26));
+    _mm_storeu_ps(at(7), _mm256_extractf128_ps::<1>(v37));
+}
+
+/// `1 / |v|` scaled vector, or `fallback` where `|v|^2` is tiny or not finite.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn normalize3(
+    x: __m256,
+    y: __m256,
+    z: __m256,
+    fx: __m256,
+    fy: __m256,
+    fz: __m256,
+) -> (__m256, __m256, __m256) {
+    let l2 = _mm256_fmadd_ps(x, x, _mm256_fmadd_ps(y, y, _mm256_mul_ps(z, z)));
+    // l2 in (1e-30, inf): NaN compares false, so it takes the fallback too.
+    let ok = _mm256_and_ps(
+        _mm256_cmp_ps::<_CMP_GT_OQ>(l2, _mm256_set1_ps(1e-30)),
+        _mm256_cmp_ps::<_CMP_LT_OQ>(l2, _mm256_set1_ps(f32::INFINITY)),
+    );
+    let inv = _mm256_div_ps(_mm256_set1_ps(1.0), _mm256_sqrt_ps(l2));
+    (
+        _mm256_blendv_ps(fx, _mm256_mul_ps(x, inv), ok),
+        _mm256_blendv_ps(fy, _mm256_mul_ps(y, inv), ok),
+        _mm256_blendv_ps(fz, _mm256_mul_ps(z, inv), ok),
+    )
+}
+
+/// Byte offsets into the palette of the four influences of eight consecutive vertices,
+/// `[influence][vertex]`, each joint index clamped to `last`: unpacked and clamped 8-wide instead
+/// of 32 scalar operations.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn joint_offsets(src: *const PoolVertex, last: u32, stride: u32) -> [[u32; 8]; 4] {
+    let idx = _mm256_setr_epi32(0, 16, 32, 48, 64, 80, 96, 112);
+    let base = src as *const i32;
+    let j01 = _mm256_i32gather_epi32::<4>(base.add(10), idx);
+    let j23 = _mm256_i32gather_epi32::<4>(base.add(11), idx);
+    let low = _mm256_set1_epi32(0xffff);
+    let lastv = _mm256_set1_epi32(last as i32);
+    let stridev = _mm256_set1_epi32(stride as i32);
+    let off = |j: __m256i| _mm256_mullo_epi32(_mm256_min_epu32(j, lastv), stridev);
+    let mut out = [[0u32; 8]; 4];
+    let js = [
+        _mm256_and_si256(j01, low),
+        _mm256_srli_epi32::<16>(j01),
+        _mm256_and_si256(j23, low),
+        _mm256_srli_epi32::<16>(j23),
+    ];
+    for (o, j) in out.iter_mut().zip(js) {
+        _mm256_storeu_si256(o.as_mut_ptr() as *mut __m256i, off(j));
+    }
+    out
+}
+
+/// Copies the UVs of eight vertices and zeroes the padding, 16 bytes per vertex.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn copy_uvs(src: *const PoolVertex, dst: *mut FrameVertex) {
+    for i in 0..8 {
+        let uv = _mm_loadl_epi64((src.add(i) as *const u8).add(32) as *const __m128i);
+        _mm_storeu_si128((dst.add(i) as *mut u8).add(32) as *mut __m128i, uv);
+    }
+}
+
+/// Gathers field `field` (a float index into the 16-float vertex) of eight consecutive vertices.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn gather(src: *const PoolVertex, field: i32) -> __m256 {
+    let idx = _mm256_setr_epi32(0, 16, 32, 48, 64, 80, 96, 112);
+    _mm256_i32gather_ps::<4>((src as *const f32).add(field as usize), idx)
+}
+
+type V3 = (__m256, __m256, __m256);
+
+/// `a x b`, eight at a time.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn cross(ax: __m256, ay: __m256, az: __m256, bx: __m256, by: __m256, bz: __m256) -> V3 {
+    (
+        _mm256_fmsub_ps(ay, bz, _mm256_mul_ps(az, by)),
+        _mm256_fmsub_ps(az, bx, _mm256_mul_ps(ax, bz)),
+        _mm256_fmsub_ps(ax, by, _mm256_mul_ps(ay, bx)),
+    )
+}
+
+/// `v + 2 r x (r x v + rw v)`: `v` rotated by the unit quaternion `(r, rw)`.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn rotate(
+    rx: __m256,
+    ry: __m256,
+    rz: __m256,
+    rw: __m256,
+    vx: __m256,
+    vy: __m256,
+    vz: __m256,
+) -> V3 {
+    let two = _mm256_set1_ps(2.0);
+    let (cx, cy, cz) = cross(rx, ry, rz, vx, vy, vz);
+    let (ux, uy, uz) = (
+        _mm256_fmadd_ps(rw, vx, cx),
+        _mm256_fmadd_ps(rw, vy, cy),
+        _mm256_fmadd_ps(rw, vz, cz),
+    );
+    let (ex, ey, ez) = cross(rx, ry, rz, ux, uy, uz);
+    (
+        _mm256_fmadd_ps(two, ex, vx),
+        _mm256_fmadd_ps(two, ey, vy),
+        _mm256_fmadd_ps(two, ez, vz),
+    )
+}
+
+/// Linear blend skinning of `n` vertices, `n` a multiple of 8.
+///
+/// # Safety
+/// AVX2 and FMA must be available; `src` and `dst` must hold `n` vertices; `pal` must hold
+/// `last + 1` matrices.
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn lbs(
+    pal: *const Affine3A,
+    last: u32,
+    src: *const PoolVertex,
+    dst: *mut FrameVertex,
+    n: usize,
+    slot: u32,
+) {
+    let slot_v = _mm256_castsi256_ps(_mm256_set1_epi32(slot as i32));
+    let sign_bit = _mm256_set1_ps(-0.0);
+    let mut base = 0;
+    while base + 8 <= n {
+        let s = src.add(base);
+        let d = dst.add(base);
+        let mut lo = [_mm256_setzero_ps(); 8];
+        let mut hi = [_mm256_setzero_ps(); 8];
+        let offs = joint_offsets(s, last, std::mem::size_of::<Affine3A>() as u32);
+        let pal_bytes = pal as *const u8;
+        for i in 0..8 {
+            let v = &*s.add(i);
+            let [p0, p1, p2, p3] =
+                [0, 1, 2, 3].map(|k| pal_bytes.add(offs[k][i] as usize) as *const f32);
+            let w = v.weights;
+            let (w0, w1, w2, w3) = (
+                _mm256_set1_ps(w[0]),
+                _mm256_set1_ps(w[1]),
+                _mm256_set1_ps(w[2]),
+                _mm256_set1_ps(w[3]),
+            );
+            let mut a = _mm256_mul_ps(w0, _mm256_loadu_ps(p0));
+            let mut b = _mm256_mul_ps(w0, _mm256_loadu_ps(p0.add(8)));
+            a = _mm256_fmadd_ps(w1, _mm256_loadu_ps(p1), a);
+            b = _mm256_fmadd_ps(w1, _mm256_loadu_ps(p1.add(8)), b);
+            a = _mm256_fmadd_ps(w2, _mm256_loadu_ps(p2), a);
+            b = _mm256_fmadd_ps(w2, _mm256_loadu_ps(p2.add(8)), b);
+            a = _mm256_fmadd_ps(w3, _mm256_loadu_ps(p3), a);
+            b = _mm256_fmadd_ps(w3, _mm256_loadu_ps(p3.add(8)), b);
+            lo[i] = a;
+            hi[i] = b;
+        }
+        // Columns of the blended matrices: c0, c1 from `lo`, c2 and t from `hi`.
+        let [c0x, c0y, c0z, c1x, c1y, c1z] = transpose8_skip_pad(&lo);
+        let [c2x, c2y, c2z, tx, ty, tz] = transpose8_skip_pad(&hi);
+        let (px, py, pz) = (gather(s, 0), gather(s, 1), gather(s, 2));
+        let (nx, ny, nz) = (gather(s, 4), gather(s, 5), gather(s, 6));
+        let mat = gather(s, 3);
+        // Position: c0 px + c1 py + c2 pz + t.
+        let ox = _mm256_fmadd_ps(
+            c0x,
+            px,
+            _mm256_fmadd_ps(c1x, py, _mm256_fmadd_ps(c2x, pz, tx)),
+        );
+        let oy = _mm256_fmadd_ps(
+            c0y,
+            px,
+            _mm256_fmadd_ps(c1y, py, _mm256_fmadd_ps(c2y, pz, ty)),
+        );
+        let oz = _mm256_fmadd_ps(
+            c0z,
+            px,
+            _mm256_fmadd_ps(c1z, py, _mm256_fmadd_ps(c2z, pz, tz)),
+        );
+        // Cofactor columns k0 = c1 x c2, k1 = c2 x c0, k2 = c0 x c1.
+        let (k0x, k0y, k0z) = cross(c1x, c1y, c1z, c2x, c2y, c2z);
+        let (k1x, k1y, k1z) = cross(c2x, c2y, c2z, c0x, c0y, c0z);
+        let (k2x, k2y, k2z) = cross(c0x, c0y, c0z, c1x, c1y, c1z);
+        let mx = _mm256_fmadd_ps(k0x, nx, _mm256_fmadd_ps(k1x, ny, _mm256_mul_ps(k2x, nz)));
+        let my = _mm256_fmadd_ps(k0y, nx, _mm256_fmadd_ps(k1y, ny, _mm256_mul_ps(k2y, nz)));
+        let mz = _mm256_fmadd_ps(k0z, nx, _mm256_fmadd_ps(k1z, ny, _mm256_mul_ps(k2z, nz)));
+        // sign(det) with det = c0 . k0: flip where negative (a mirroring blend).
+        let det = _mm256_fmadd_ps(c0x, k0x, _mm256_fmadd_ps(c0y, k0y, _mm256_mul_ps(c0z, k0z)));
+        let flip = _mm256_and_ps(det, sign_bit);
+        let (mx, my, mz) = (
+            _mm256_xor_ps(mx, flip),
+            _mm256_xor_ps(my, flip),
+            _mm256_xor_ps(mz, flip),
+        );
+        let (mx, my, mz) = normalize3(mx, my, mz, nx, ny, nz);
+        store_xyzw(d, 0, ox, oy, oz, slot_v);
+        store_xyzw(d, 16, mx, my, mz, mat);
+        copy_uvs(s, d);
+        base += 8;
+    }
+}
+
+/// Dual-quaternion skinning of `n` vertices (`n` a multiple of 8) with a palette whose stretches
+/// are all `scale * I` (the uniform fast path).
+///
+/// # Safety
+/// As [`lbs`].
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn dqs_uniform(
+    pal: *const DqJoint,
+    last: u32,
+    scale: f32,
+    src: *const PoolVertex,
+    dst: *mut FrameVertex,
+    n: usize,
+    slot: u32,
+) {
+    let slot_v = _mm256_castsi256_ps(_mm256_set1_epi32(slot as i32));
+    let scale_v = _mm256_set1_ps(scale);
+    let two = _mm256_set1_ps(2.0);
+    let mut base = 0;
+    while base + 8 <= n {
+        let s = src.add(base);
+        let d = dst.add(base);
+        let mut q = [_mm256_setzero_ps(); 8];
+        let offs = joint_offsets(s, last, std::mem::size_of::<DqJoint>() as u32);
+        let pal_bytes = pal as *const u8;
+        for (i, qi) in q.iter_mut().enumerate() {
+            let v = &*s.add(i);
+            let [p0, p1, p2, p3] =
+                [0, 1, 2, 3].map(|k| pal_bytes.add(offs[k][i] as usize) as *const f32);
+            // Antipodality against the first influence's rotation (scalar dots: no shuffles).
+            let r0 = *(p0 as *const [f32; 4]);
+            let dot = |p: *const f32| {
+                let r = *(p as *const [f32; 4]);
+                r0[0] * r[0] + r0[1] * r[1] + r0[2] * r[2] + r0[3] * r[3]
+            };
+            let w = v.weights;
+            let sw = |w: f32, p: *const f32| if dot(p) < 0.0 { -w } else { w };
+            let (w1, w2, w3) = (sw(w[1], p1), sw(w[2], p2), sw(w[3], p3));
+            let mut a = _mm256_mul_ps(_mm256_set1_ps(w[0]), _mm256_loadu_ps(p0));
+            a = _mm256_fmadd_ps(_mm256_set1_ps(w1), _mm256_loadu_ps(p1), a);
+            a = _mm256_fmadd_ps(_mm256_set1_ps(w2), _mm256_loadu_ps(p2), a);
+            a = _mm256_fmadd_ps(_mm256_set1_ps(w3), _mm256_loadu_ps(p3), a);
+            *qi = a;
+        }
+        let [rx, ry, rz, dx, dy, dz] = transpose8_skip_pad(&q);
+        // The w lanes (3 and 7) were skipped by the transpose; take them with one more pass.
+        let (rw, dw) = {
+            let t0 = _mm256_unpackhi_ps(q[0], q[1]);
+            let t2 = _mm256_unpackhi_ps(q[2], q[3]);
+            let t4 = _mm256_unpackhi_ps(q[4], q[5]);
+            let t6 = _mm256_unpackhi_ps(q[6], q[7]);
+            let s3 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+            let s7 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+            (
+                _mm256_permute2f128_ps::<0x20>(s3, s7),
+                _mm256_permute2f128_ps::<0x31>(s3, s7),
+            )
+        };
+        // Normalize by |real| (Kavan's formula below tolerates a dual part not orthogonal to it).
+        let l2 = _mm256_fmadd_ps(
+            rx,
+            rx,
+            _mm256_fmadd_ps(ry, ry, _mm256_fmadd_ps(rz, rz, _mm256_mul_ps(rw, rw))),
+        );
+        let ok = _mm256_cmp_ps::<_CMP_GT_OQ>(l2, _mm256_set1_ps(1e-30));
+        let inv = _mm256_and_ps(ok, _mm256_div_ps(_mm256_set1_ps(1.0), _mm256_sqrt_ps(l2)));
+        // Where the blend vanished, the identity rotation and no translation.
+        let (rx, ry, rz) = (
+            _mm256_mul_ps(rx, inv),
+            _mm256_mul_ps(ry, inv),
+            _mm256_mul_ps(rz, inv),
+        );
+        let rw = _mm256_blendv_ps(_mm256_set1_ps(1.0), _mm256_mul_ps(rw, inv), ok);
+        let (dx, dy, dz, dw) = (
+            _mm256_mul_ps(dx, inv),
+            _mm256_mul_ps(dy, inv),
+            _mm256_mul_ps(dz, inv),
+            _mm256_mul_ps(dw, inv),
+        );
+        let px = _mm256_mul_ps(gather(s, 0), scale_v);
+        let py = _mm256_mul_ps(gather(s, 1), scale_v);
+        let pz = _mm256_mul_ps(gather(s, 2), scale_v);
+        let (nx, ny, nz) = (gather(s, 4), gather(s, 5), gather(s, 6));
+        let mat = gather(s, 3);
+        let (ax, ay, az) = rotate(rx, ry, rz, rw, px, py, pz);
+        // + 2 (rw d - dw r + r x d)
+        let (gx, gy, gz) = cross(rx, ry, rz, dx, dy, dz);
+        let tx = _mm256_fmadd_ps(rw, dx, _mm256_fnmadd_ps(dw, rx, gx));
+        let ty = _mm256_fmadd_ps(rw, dy, _mm256_fnmadd_ps(dw, ry, gy));
+        let tz = _mm256_fmadd_ps(rw, dz, _mm256_fnmadd_ps(dw, rz, gz));
+        let ox = _mm256_fmadd_ps(two, tx, ax);
+        let oy = _mm256_fmadd_ps(two, ty, ay);
+        let oz = _mm256_fmadd_ps(two, tz, az);
+        let (mx, my, mz) = rotate(rx, ry, rz, rw, nx, ny, nz);
+        let (mx, my, mz) = normalize3(mx, my, mz, nx, ny, nz);
+        store_xyzw(d, 0, ox, oy, oz, slot_v);
+        store_xyzw(d, 16, mx, my, mz, mat);
+        copy_uvs(s, d);
+        base += 8;
+    }
+}
