@@ -2,7 +2,7 @@
 //! with other proportions) and a quadruped, each at any detail from a few hundred to a couple of
 //! hundred thousand triangles, with idle, walk and run clips.
 //!
-//! Every character is one closed surface of smooth tubes around its bones (see [`body`]), skinned
+//! Every character is one closed surface of smooth tubes around its bones (see `body.rs`), skinned
 //! with smooth weights across the joints (at most four influences, normalized), with UVs along the
 //! tubes (so it has real UV seams, tied by the mesh's seam table) and a few untextured light-coloured
 //! materials. Model space: metres, Y up, facing +Z, standing on y = 0; the skeleton's rest rotations
