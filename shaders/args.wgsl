@@ -3,18 +3,20 @@
 
 @group(0) @binding(0) var<uniform> frame: FrameUniform;
 @group(0) @binding(1) var<storage, read_write> state: array<u32>;
+@group(1) @binding(0) var<storage, read_write> args: array<u32>;
 
 fn write_grid(word: u32, threads: u32) {
     let g = grid_for(threads);
-    state[word] = g.x;
-    state[word + 1u] = g.y;
-    state[word + 2u] = g.z;
+    args[word] = g.x;
+    args[word + 1u] = g.y;
+    args[word + 2u] = g.z;
 }
 
 // Clears every counter (the scans' totals included) and records the frame's instance count.
+// (Dispatched with a bind group 1 like the others of this file, though it writes no arguments.)
 @compute @workgroup_size(1)
 fn begin() {
-    for (var w = 0u; w < A_SCAN; w++) {
+    for (var w = 0u; w < STATE_WORDS; w++) {
         state[w] = 0u;
     }
     state[S_INSTANCES] = min(frame.instance_count, frame.max_planned);
@@ -33,11 +35,11 @@ fn args_draw() {
     let vertices = min(state[S_DRAWN_VERTICES], frame.max_vertices);
     write_grid(A_TRIANGLES, indices / 3u);
     write_grid(A_VERTICES, vertices);
-    state[A_DRAW] = indices;       // index_count
-    state[A_DRAW + 1u] = 1u;       // instance_count
-    state[A_DRAW + 2u] = 0u;       // first_index
-    state[A_DRAW + 3u] = 0u;       // base_vertex
-    state[A_DRAW + 4u] = 0u;       // first_instance
+    args[A_DRAW] = indices;        // index_count
+    args[A_DRAW + 1u] = 1u;        // instance_count
+    args[A_DRAW + 2u] = 0u;        // first_index
+    args[A_DRAW + 3u] = 0u;        // base_vertex
+    args[A_DRAW + 4u] = 0u;        // first_instance
     // the stats record the app reads a frame late (crowd_gpu::layout::FrameStats)
     state[S_STATS] = state[T_VISIBLE];
     state[S_STATS + 1u] = vertices;

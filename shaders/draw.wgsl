@@ -11,6 +11,7 @@
 @group(0) @binding(3) var<storage, read> instances: array<InstanceRecord>;
 // every character's base-colour texture, one layer each, all of one size (Rgba8UnormSrgb)
 @group(0) @binding(4) var textures: texture_2d_array<f32>;
+@group(0) @binding(5) var<storage, read> characters: array<CharacterRecord>;
 
 const VERTEX_FLAT: u32 = 1u;
 const VERTEX_GROUND: u32 = 2u;
@@ -55,20 +56,46 @@ fn vs_main(v: VertexIn) -> VertexOut {
         return out;
     }
     var tint = vec4<f32>(1.0);
+    var fraction = 1.0;
     if v.slot < arrayLength(&plan) {
-        let id = plan[v.slot].id;
-        if id < arrayLength(&instances) {
-            tint = instances[id].tint;
+        let e = plan[v.slot];
+        if e.id < arrayLength(&instances) {
+            let inst = instances[e.id];
+            tint = inst.tint;
+            let ch = characters[min(inst.character, arrayLength(&characters) - 1u)];
+            fraction = f32(e.n) / f32(max(ch.vertex_count, 1u));
         }
+    }
+    out.id = v.slot;
+    if frame.debug_lod != 0u {
+        // TintMode::Replace: the level's colour replaces material and texture (still lit)
+        out.color = vec4<f32>(lod_color(fraction).rgb, 0.0);
+        let dm = materials[min(v.material, arrayLength(&materials) - 1u)];
+        out.info = vec4<u32>(0u, 0u, 0u, (v.flags & 0xffu) | (min(dm.double_sided, 1u) << 8u));
+        out.tint = vec4<f32>(1.0);
+        return out;
     }
     let m = materials[min(v.material, arrayLength(&materials) - 1u)];
     let textured = m.texture_layer >= 0;
     out.color = vec4<f32>(m.base_color.rgb, select(0.0, 1.0, textured));
     out.info = vec4<u32>(u32(max(m.texture_layer, 0)), m.wrap_u, m.wrap_v,
                          (v.flags & 0xffu) | (min(m.double_sided, 1u) << 8u));
-    out.id = v.slot;
     out.tint = tint;
     return out;
+}
+
+// crowd_cpu::frame::lod_color: blue at the coarsest level, through green, to red at full detail.
+fn lod_color(fraction: f32) -> vec4<f32> {
+    let f = clamp(fraction, 0.0, 1.0);
+    var rgb: vec3<f32>;
+    if f < 0.5 {
+        let k = f * 2.0;
+        rgb = vec3<f32>(0.0, k, 1.0 - k);
+    } else {
+        let k = (f - 0.5) * 2.0;
+        rgb = vec3<f32>(k, 1.0 - k, 0.0);
+    }
+    return vec4<f32>(0.05 + 0.95 * rgb, 1.0);
 }
 
 // crowd_cpu::raster::shade::wrap
@@ -163,11 +190,15 @@ fn shade(f: VertexOut, front: bool) -> vec4<f32> {
             base = frame.lighting.ground_color_b.rgb;
         }
     } else {
-        var c = vec4<f32>(f.color.rgb, 1.0);
-        if f.color.a > 0.5 {
-            c = c * sample_bilinear(f.info.x, f.info.y, f.info.z, f.uv);
+        if frame.debug_lod != 0u {
+            base = f.color.rgb;
+        } else {
+            var c = vec4<f32>(f.color.rgb, 1.0);
+            if f.color.a > 0.5 {
+                c = c * sample_bilinear(f.info.x, f.info.y, f.info.z, f.uv);
+            }
+            base = (c * f.tint).rgb;
         }
-        base = (c * f.tint).rgb;
     }
     let sun = frame.lighting.sun_direction.xyz;
     let lambert = max(dot(n, sun), 0.0);

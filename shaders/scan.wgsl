@@ -8,7 +8,7 @@
 // runs scan_args, then reduce for l = 0 .. top-1, scan_top on the top level (one workgroup), then
 // scan_down for l = top-1 .. 0. Each dispatch is indirect with the arguments scan_args wrote. The
 // result is the exclusive prefix sum in place, and the total at state[total_word .. total_word + 4].
-// A total-only use stops after scan_top (level 0 is then left as it was).
+// A total-only use runs total_top instead of scan_top and stops there (level 0 is left as it was).
 
 struct ScanParams {
     level: u32,
@@ -26,6 +26,8 @@ struct ScanParams {
 @group(0) @binding(1) var<storage, read_write> data: array<vec4<u32>>;
 @group(0) @binding(2) var<storage, read_write> scratch: array<vec4<u32>>;
 @group(0) @binding(3) var<storage, read_write> state: array<u32>;
+// written only by scan_args (the other entry points are dispatched from it)
+@group(1) @binding(0) var<storage, read_write> args: array<u32>;
 
 var<workgroup> shared_sums: array<vec4<u32>, 256>;
 
@@ -90,9 +92,9 @@ fn scan_args() {
             groups = 1u; // the top scan always runs, so that the total is written
         }
         let w = params.args_word + 4u * l;
-        state[w] = groups;
-        state[w + 1u] = 1u;
-        state[w + 2u] = 1u;
+        args[w] = groups;
+        args[w + 1u] = 1u;
+        args[w + 2u] = 1u;
         n = (n + SCAN_BLOCK - 1u) / SCAN_BLOCK;
     }
 }
@@ -157,6 +159,33 @@ fn scan_top(@builtin(local_invocation_index) t: u32) {
     if t == 0u {
         let w = params.total_word;
         if w + 3u < arrayLength(&state) {
+            state[w] = total.x;
+            state[w + 1u] = total.y;
+            state[w + 2u] = total.z;
+            state[w + 3u] = total.w;
+        }
+    }
+}
+
+// The top level's total only (a total-only scan must leave level 0 as it was, and with one level the
+// top level is level 0).
+@compute @workgroup_size(256)
+fn total_top(@builtin(local_invocation_index) t: u32) {
+    let l = params.level;
+    let first = 4u * t;
+    shared_sums[t] = combine(combine(load(l, first), load(l, first + 1u)),
+                             combine(load(l, first + 2u), load(l, first + 3u)));
+    for (var off = WORKGROUP / 2u; off > 0u; off = off / 2u) {
+        workgroupBarrier();
+        if t < off {
+            shared_sums[t] = combine(shared_sums[t], shared_sums[t + off]);
+        }
+    }
+    workgroupBarrier();
+    if t == 0u {
+        let w = params.total_word;
+        if w + 3u < arrayLength(&state) {
+            let total = shared_sums[0];
             state[w] = total.x;
             state[w + 1u] = total.y;
             state[w + 2u] = total.z;

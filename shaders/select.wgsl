@@ -25,6 +25,8 @@
 // paper policy: each candidate's share weight q
 @group(0) @binding(5) var<storage, read_write> weights: array<f32>;
 @group(0) @binding(6) var<storage, read_write> state: array<u32>;
+// written only by search_probe
+@group(1) @binding(0) var<storage, read_write> args: array<u32>;
 
 const POLICY_FULL: u32 = 0u;
 const POLICY_FIXED: u32 = 1u;
@@ -245,9 +247,9 @@ fn search_probe() {
     }
     state[B_COUNT] = count;
     let g = grid_for(count);
-    state[A_EVAL] = g.x;
-    state[A_EVAL + 1u] = g.y;
-    state[A_EVAL + 2u] = g.z;
+    args[A_EVAL] = g.x;
+    args[A_EVAL + 1u] = g.y;
+    args[A_EVAL + 2u] = g.z;
 }
 
 @compute @workgroup_size(256)

@@ -1,8 +1,14 @@
 // Step 5b of the frame: one thread per vertex of the frame. The vertex finds its plan entry by binary
-// search over the vertex offsets, blends its instance's two baked frames (crowd_core::anim::frame_blend),
-// skins with linear blend (crowd_core::anim::skin::lbs_vertex) or dual quaternions (dqs_vertex, with
-// the stretch split of crowd_core::anim::dq), and places the result camera-relative
-// (crowd_core::scene::instance). Every formula follows its Rust twin operation by operation.
+// search over the vertex offsets, and is skinned exactly as crowd-cpu skins it (crowd_cpu::skin): the
+// instance's two baked frames blended (crowd_core::anim::frame_blend) and composed with its placement
+// (rotation about +Y from the heading's quaternion, uniform scale, camera-relative origin of
+// crowd_core::scene::instance::origin_relative), joint by joint, then the per-vertex kernel with all
+// four influences (joint indices clamped to the palette). LBS blends the placed matrices; DQS blends
+// the pool's precomputed dual quaternions (crowd_cpu::skin::DqsTable, made on the CPU with
+// crowd_core::anim::dq::decompose) between the frames, normalizes, composes with the placement, and
+// applies the blended stretch first. The CPU forms the placed palette in f64; here it is f32 (the
+// difference is a rounding of the camera-relative translation, far below the 1e-5 tolerance near the
+// camera).
 
 @group(0) @binding(0) var<uniform> frame: FrameUniform;
 @group(0) @binding(1) var<storage, read> plan: array<PlannedInstance>;
@@ -10,7 +16,10 @@
 @group(0) @binding(3) var<storage, read> characters: array<CharacterRecord>;
 @group(0) @binding(4) var<storage, read> clips: array<ClipRecord>;
 @group(0) @binding(5) var<storage, read> vertices: array<PoolVertex>;
-@group(0) @binding(6) var<storage, read> palettes: array<PaletteMatrix>;
+// LBS: the pool's palettes, three vec4 rows per matrix (PaletteMatrix). DQS: the DQS table, five
+// vec4 per matrix (crowd_gpu::layout::DqsEntry: real, dual, stretch columns with the joint's rigid
+// flag in the first column's w and the frame's all-rigid flag in the second's).
+@group(0) @binding(6) var<storage, read> joints: array<vec4<f32>>;
 @group(0) @binding(7) var<storage, read> state: array<u32>;
 @group(0) @binding(8) var<storage, read_write> out_vertices: array<FrameVertex>;
 
@@ -54,48 +63,107 @@ fn frame_blend(rate_hz: f32, frame_count: u32, duration: f32, looping: bool, tim
     return Blend(f0, f0 + 1u, x - f32(f0));
 }
 
-// An affine matrix as its upper three rows.
-struct Affine {
-    r0: vec4<f32>,
-    r1: vec4<f32>,
-    r2: vec4<f32>,
+// Quaternion product a * b, xyzw (glam's Quat::mul_quat).
+fn qmul(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
+    return vec4<f32>(
+        a.w * b.x + a.x * b.w + a.y * b.z - a.z * b.y,
+        a.w * b.y - a.x * b.z + a.y * b.w + a.z * b.x,
+        a.w * b.z + a.x * b.y - a.y * b.x + a.z * b.w,
+        a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z);
 }
 
-// Frame-blended skinning matrix of one joint: (1 - w) * frame[f0] + w * frame[f1]
-// (crowd_core::anim::bake::lerp_palettes).
-fn joint_matrix(clip: ClipRecord, b: Blend, joint: u32) -> Affine {
-    let n = arrayLength(&palettes);
+// glam's Quat::mul_vec3.
+fn qrot(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
+    let b = q.xyz;
+    let b2 = dot(b, b);
+    return v * (q.w * q.w - b2) + b * (dot(v, b) * 2.0) + cross(b, v) * (q.w * 2.0);
+}
+
+fn conj(q: vec4<f32>) -> vec4<f32> {
+    return vec4<f32>(-q.xyz, q.w);
+}
+
+// The instance's placement (crowd_cpu::skin::Placement, crowd_cpu::frame::stages::placement).
+struct Placement {
+    rotation: vec4<f32>,
+    // scale times the rotation's matrix (glam's from_scale_rotation_translation)
+    m: mat3x3<f32>,
+    scale: f32,
+    translation: vec3<f32>,
+}
+
+fn placement(inst: InstanceRecord) -> Placement {
+    // Quat::from_rotation_y
+    let y = sin(inst.heading * 0.5);
+    let w = cos(inst.heading * 0.5);
+    let q = vec4<f32>(0.0, y, 0.0, w);
+    // the rotation matrix of (0, y, 0, w) as glam's from_quat builds it
+    let y2 = y + y;
+    let yy = y * y2;
+    let wy = w * y2;
+    let k = inst.scale;
+    let m = mat3x3<f32>(vec3<f32>(1.0 - yy, 0.0, -wy) * k, vec3<f32>(0.0, 1.0, 0.0) * k,
+                        vec3<f32>(wy, 0.0, 1.0 - yy) * k);
+    // crowd_core::scene::instance::origin_relative
+    let s = sin(inst.heading);
+    let c = cos(inst.heading);
+    let walked = inst.walk_speed * frame.time;
+    let o = (inst.position - frame.eye.xyz) + vec3<f32>(s, 0.0, c) * walked;
+    return Placement(q, m, k, o);
+}
+
+// An affine matrix: three columns and a translation.
+struct Affine {
+    m: mat3x3<f32>,
+    t: vec3<f32>,
+}
+
+fn palette_affine(i: u32) -> Affine {
+    let n = arrayLength(&joints);
+    let r0 = joints[min(3u * i, n - 1u)];
+    let r1 = joints[min(3u * i + 1u, n - 1u)];
+    let r2 = joints[min(3u * i + 2u, n - 1u)];
+    return Affine(mat3x3<f32>(vec3<f32>(r0.x, r1.x, r2.x), vec3<f32>(r0.y, r1.y, r2.y),
+                              vec3<f32>(r0.z, r1.z, r2.z)), vec3<f32>(r0.w, r1.w, r2.w));
+}
+
+// Palette index of joint j of frame f of the clip.
+fn palette_index(clip: ClipRecord, f: u32, j: u32) -> u32 {
     let last = max(clip.frame_count, 1u) - 1u;
-    let i0 = min(clip.palette_offset + min(b.f0, last) * clip.joint_count + joint, n - 1u);
-    let i1 = min(clip.palette_offset + min(b.f1, last) * clip.joint_count + joint, n - 1u);
-    let a = palettes[i0];
-    let c = palettes[i1];
+    return clip.palette_offset + min(f, last) * clip.joint_count + j;
+}
+
+// crowd_cpu::skin::blend_linear_palette for one joint: placement * ((1 - w) a + w b).
+fn lbs_joint(clip: ClipRecord, b: Blend, j: u32, pl: Placement) -> Affine {
+    let a = palette_affine(palette_index(clip, b.f0, j));
+    let c = palette_affine(palette_index(clip, b.f1, j));
     let u = 1.0 - b.w;
-    return Affine(a.row0 * u + c.row0 * b.w, a.row1 * u + c.row1 * b.w, a.row2 * u + c.row2 * b.w);
+    let m = a.m * u + c.m * b.w;
+    let t = a.t * u + c.t * b.w;
+    return Affine(pl.m * m, pl.m * t + pl.translation);
 }
 
 fn joint_of(v: PoolVertex, k: u32) -> u32 {
     return (v.joints[k / 2u] >> (16u * (k % 2u))) & 0xffffu;
 }
 
-// crowd_core::anim::skin::cofactor_normal, the 3x3 given by its columns.
-fn cofactor_normal(c0: vec3<f32>, c1: vec3<f32>, c2: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+// crowd_cpu::skin's cofactor: the normal transform of a 3x3 given by its columns.
+fn cofactor(c0: vec3<f32>, c1: vec3<f32>, c2: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
     let k0 = cross(c1, c2);
     let k1 = cross(c2, c0);
     let k2 = cross(c0, c1);
-    let det = dot(c0, k0);
     let m = k0 * n.x + k1 * n.y + k2 * n.z;
-    if det < 0.0 {
+    if dot(c0, k0) < 0.0 {
         return -m;
     }
     return m;
 }
 
-// glam's Vec3::normalize_or
+// crowd_cpu::skin's normalize_or.
 fn normalize_or(v: vec3<f32>, fallback: vec3<f32>) -> vec3<f32> {
-    let rcp = 1.0 / length(v);
-    if is_finite(rcp) && rcp > 0.0 {
-        return v * rcp;
+    let l2 = dot(v, v);
+    if l2 > 1e-30 && is_finite(l2) {
+        return v * (1.0 / sqrt(l2));
     }
     return fallback;
 }
@@ -105,149 +173,33 @@ struct Skinned {
     n: vec3<f32>,
 }
 
-fn col(m: Affine, c: u32) -> vec3<f32> {
-    return vec3<f32>(m.r0[c], m.r1[c], m.r2[c]);
-}
-
-// crowd_core::anim::skin::lbs_vertex: blend the matrices, transform once, normal by the cofactor.
-fn skin_lbs(v: PoolVertex, clip: ClipRecord, b: Blend) -> Skinned {
-    var m = Affine(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
+// crowd_cpu::skin::lbs_kernel.
+fn skin_lbs(v: PoolVertex, clip: ClipRecord, b: Blend, pl: Placement) -> Skinned {
+    let last = clip.joint_count - 1u;
+    var c0 = vec3<f32>(0.0);
+    var c1 = vec3<f32>(0.0);
+    var c2 = vec3<f32>(0.0);
+    var t = vec3<f32>(0.0);
     for (var k = 0u; k < 4u; k++) {
+        let m = lbs_joint(clip, b, min(joint_of(v, k), last), pl);
         let w = v.weights[k];
-        let j = joint_of(v, k);
-        if w == 0.0 || j >= clip.joint_count {
-            continue;
-        }
-        let a = joint_matrix(clip, b, j);
-        m = Affine(m.r0 + a.r0 * w, m.r1 + a.r1 * w, m.r2 + a.r2 * w);
+        c0 += m.m[0] * w;
+        c1 += m.m[1] * w;
+        c2 += m.m[2] * w;
+        t += m.t * w;
     }
-    let p = v.position;
-    // glam transform_point3: x_axis * p.x + y_axis * p.y + z_axis * p.z + w_axis
-    let q = col(m, 0u) * p.x + col(m, 1u) * p.y + col(m, 2u) * p.z + col(m, 3u);
-    let n = normalize_or(cofactor_normal(col(m, 0u), col(m, 1u), col(m, 2u), v.normal), v.normal);
-    return Skinned(q, n);
+    let p = c0 * v.position.x + c1 * v.position.y + c2 * v.position.z + t;
+    return Skinned(p, normalize_or(cofactor(c0, c1, c2, v.normal), v.normal));
 }
 
-// ---- dual quaternions (crowd_core::anim::dq) ----
+// ---- dual quaternions (crowd_core::anim::dq, crowd_cpu::skin::blend_dq_palette, dqs_kernel) ----
 
 struct DualQuat {
     real: vec4<f32>,
     dual: vec4<f32>,
 }
 
-// Quaternion product a * b, xyzw (glam's Quat::mul).
-fn qmul(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
-    return vec4<f32>(
-        a.w * b.x + a.x * b.w + a.y * b.z - a.z * b.y,
-        a.w * b.y - a.x * b.z + a.y * b.w + a.z * b.x,
-        a.w * b.z + a.x * b.y - a.y * b.x + a.z * b.w,
-        a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z);
-}
-
-// glam's Quat::from_rotation_axes (DirectXMath's XMQuaternionRotationMatrix), columns x, y, z.
-fn quat_from_axes(x: vec3<f32>, y: vec3<f32>, z: vec3<f32>) -> vec4<f32> {
-    let m00 = x.x; let m01 = x.y; let m02 = x.z;
-    let m10 = y.x; let m11 = y.y; let m12 = y.z;
-    let m20 = z.x; let m21 = z.y; let m22 = z.z;
-    if m22 <= 0.0 {
-        let dif10 = m11 - m00;
-        let omm22 = 1.0 - m22;
-        if dif10 <= 0.0 {
-            let four_xsq = omm22 - dif10;
-            let inv4x = 0.5 / sqrt(four_xsq);
-            return vec4<f32>(four_xsq * inv4x, (m01 + m10) * inv4x, (m02 + m20) * inv4x, (m12 - m21) * inv4x);
-        }
-        let four_ysq = omm22 + dif10;
-        let inv4y = 0.5 / sqrt(four_ysq);
-        return vec4<f32>((m01 + m10) * inv4y, four_ysq * inv4y, (m12 + m21) * inv4y, (m20 - m02) * inv4y);
-    }
-    let sum10 = m11 + m00;
-    let opm22 = 1.0 + m22;
-    if sum10 <= 0.0 {
-        let four_zsq = opm22 - sum10;
-        let inv4z = 0.5 / sqrt(four_zsq);
-        return vec4<f32>((m02 + m20) * inv4z, (m12 + m21) * inv4z, four_zsq * inv4z, (m01 - m10) * inv4z);
-    }
-    let four_wsq = opm22 + sum10;
-    let inv4w = 0.5 / sqrt(four_wsq);
-    return vec4<f32>((m12 - m21) * inv4w, (m20 - m02) * inv4w, (m01 - m10) * inv4w, four_wsq * inv4w);
-}
-
-// One DQS joint: rigid part and the stretch applied before it.
-struct DqsJoint {
-    dq: DualQuat,
-    stretch: mat3x3<f32>,
-    rigid: bool,
-}
-
-// crowd_core::anim::dq::polar in f32: rotation r and stretch s with a = r s. The Rust side iterates
-// in f64 to 1e-12; here the same iteration stops at f32 precision, which moves the result by about
-// 1e-7 of the joint's scale, far inside the 1e-5 tolerance of DESIGN.md.
-fn polar(a: mat3x3<f32>) -> array<mat3x3<f32>, 2> {
-    let det = determinant(a);
-    let ident = mat3x3<f32>(vec3<f32>(1.0, 0.0, 0.0), vec3<f32>(0.0, 1.0, 0.0), vec3<f32>(0.0, 0.0, 1.0));
-    if !(abs(det) > 1e-30) || !is_finite(det) {
-        return array<mat3x3<f32>, 2>(ident, a);
-    }
-    let sign = select(-1.0, 1.0, det >= 0.0);
-    let start = a * sign;
-    let ata = transpose(start) * start;
-    let s2 = (ata[0].x + ata[1].y + ata[2].z) / 3.0;
-    let off = ata - ident * s2;
-    var conformal = true;
-    for (var c = 0u; c < 3u; c++) {
-        let o = abs(off[c]);
-        if o.x > 1e-7 * s2 || o.y > 1e-7 * s2 || o.z > 1e-7 * s2 {
-            conformal = false;
-        }
-    }
-    var r = start;
-    if conformal {
-        r = start * (1.0 / sqrt(s2));
-    } else {
-        for (var it = 0u; it < 30u; it++) {
-            // R^-T = cofactor(R) / det(R)
-            let d = determinant(r);
-            let cof = mat3x3<f32>(cross(r[1], r[2]), cross(r[2], r[0]), cross(r[0], r[1]));
-            let next = (r + cof * (1.0 / d)) * 0.5;
-            let diff = next - r;
-            let delta = max(max(max(abs(diff[0].x), abs(diff[0].y)), max(abs(diff[0].z), abs(diff[1].x))),
-                            max(max(abs(diff[1].y), abs(diff[1].z)), max(abs(diff[2].x), max(abs(diff[2].y), abs(diff[2].z)))));
-            r = next;
-            if delta < 1e-7 {
-                break;
-            }
-        }
-    }
-    let s = transpose(r) * a;
-    return array<mat3x3<f32>, 2>(r, s);
-}
-
-// crowd_core::anim::dq::decompose
-fn decompose(m: Affine) -> DqsJoint {
-    let a = mat3x3<f32>(col(m, 0u), col(m, 1u), col(m, 2u));
-    let rs = polar(a);
-    let r = rs[0];
-    let s = rs[1];
-    let q = normalize(quat_from_axes(r[0], r[1], r[2]));
-    let t = col(m, 3u);
-    let dual = qmul(vec4<f32>(t, 0.0), q) * 0.5;
-    let ident = mat3x3<f32>(vec3<f32>(1.0, 0.0, 0.0), vec3<f32>(0.0, 1.0, 0.0), vec3<f32>(0.0, 0.0, 1.0));
-    let e = s - ident;
-    var rigid = true;
-    for (var c = 0u; c < 3u; c++) {
-        let o = abs(e[c]);
-        if o.x > 1e-6 || o.y > 1e-6 || o.z > 1e-6 {
-            rigid = false;
-        }
-    }
-    if rigid {
-        return DqsJoint(DualQuat(q, dual), ident, true);
-    }
-    return DqsJoint(DualQuat(q, dual), s, false);
-}
-
-// crowd_core::anim::dq::DualQuat::normalized
+// DualQuat::normalized
 fn dq_normalized(q: DualQuat) -> DualQuat {
     let len = length(q.real);
     if !(len > 1e-20) || !is_finite(len) {
@@ -258,67 +210,103 @@ fn dq_normalized(q: DualQuat) -> DualQuat {
     return DualQuat(real, dual - real * dot(real, dual));
 }
 
-fn dq_transform_point(q_in: DualQuat, p: vec3<f32>) -> vec3<f32> {
-    let q = dq_normalized(q_in);
-    let r = q.real.xyz;
-    let rw = q.real.w;
-    let d = q.dual.xyz;
-    let dw = q.dual.w;
-    let rotated = p + 2.0 * cross(r, cross(r, p) + rw * p);
-    return rotated + 2.0 * (rw * d - dw * r + cross(r, d));
+// DualQuat::from_rotation_translation
+fn dq_from_rt(r: vec4<f32>, t: vec3<f32>) -> DualQuat {
+    let real = normalize(r);
+    return DualQuat(real, qmul(vec4<f32>(t, 0.0), real) * 0.5);
 }
 
-fn dq_transform_vector(q_in: DualQuat, v: vec3<f32>) -> vec3<f32> {
-    let q = dq_normalized(q_in);
-    let r = q.real.xyz;
-    let rw = q.real.w;
+// DualQuat::translation
+fn dq_translation(q: DualQuat) -> vec3<f32> {
+    return (qmul(q.dual, conj(q.real)) * 2.0).xyz;
+}
+
+// One joint of the instance's DQS palette (crowd_cpu::skin::DqJoint).
+struct DqJoint {
+    real: vec4<f32>,
+    dual: vec4<f32>,
+    stretch: mat3x3<f32>,
+}
+
+// crowd_cpu::skin::blend_dq_palette for one joint; `place_t` is the placement's dual-quaternion
+// translation, computed once.
+fn dqs_joint(clip: ClipRecord, b: Blend, j: u32, pl: Placement, place_t: vec3<f32>) -> DqJoint {
+    let n = arrayLength(&joints);
+    let ia = min(5u * palette_index(clip, b.f0, j), n - 5u);
+    let ib = min(5u * palette_index(clip, b.f1, j), n - 5u);
+    let ra = joints[ia];
+    let rb = joints[ib];
+    // DualQuat::blend with pivot ja.real over [(ja, 1 - w), (jb, w)]
+    var wa = 1.0 - b.w;
+    if dot(ra, ra) < 0.0 {
+        wa = -wa;
+    }
+    var wb = b.w;
+    if dot(rb, ra) < 0.0 {
+        wb = -wb;
+    }
+    let q = dq_normalized(DualQuat(ra * wa + rb * wb, joints[ia + 1u] * wa + joints[ib + 1u] * wb));
+    let r = qmul(pl.rotation, q.real);
+    let t = qrot(pl.rotation, dq_translation(q) * pl.scale) + place_t;
+    let dq = dq_from_rt(r, t);
+    let rigid = joints[ia + 2u].w != 0.0 && joints[ib + 2u].w != 0.0;
+    var stretch = mat3x3<f32>(vec3<f32>(1.0, 0.0, 0.0), vec3<f32>(0.0, 1.0, 0.0), vec3<f32>(0.0, 0.0, 1.0));
+    if !rigid {
+        let sa = mat3x3<f32>(joints[ia + 2u].xyz, joints[ia + 3u].xyz, joints[ia + 4u].xyz);
+        let sb = mat3x3<f32>(joints[ib + 2u].xyz, joints[ib + 3u].xyz, joints[ib + 4u].xyz);
+        stretch = sa * (1.0 - b.w) + sb * b.w;
+    }
+    return DqJoint(dq.real, dq.dual, stretch * pl.scale);
+}
+
+fn qrotate(r: vec3<f32>, rw: f32, v: vec3<f32>) -> vec3<f32> {
     return v + 2.0 * cross(r, cross(r, v) + rw * v);
 }
 
-// crowd_core::anim::skin::dqs_vertex over the frame-blended matrices.
-fn skin_dqs(v: PoolVertex, clip: ClipRecord, b: Blend) -> Skinned {
-    var joints: array<DqsJoint, 4>;
-    var weights = vec4<f32>(0.0);
-    var used = 0u;
-    var all_rigid = true;
-    for (var k = 0u; k < 4u; k++) {
-        let w = v.weights[k];
-        let j = joint_of(v, k);
-        if w == 0.0 || j >= clip.joint_count {
-            continue;
-        }
-        let dj = decompose(joint_matrix(clip, b, j));
-        joints[used] = dj;
-        weights[used] = w;
-        all_rigid = all_rigid && dj.rigid;
-        used++;
+// crowd_cpu::skin::dqs_kernel; `uniform_scale` when every joint of both frames is rigid.
+fn skin_dqs(v: PoolVertex, clip: ClipRecord, b: Blend, pl: Placement) -> Skinned {
+    let place = dq_from_rt(pl.rotation, pl.translation);
+    let place_t = dq_translation(place);
+    let last = clip.joint_count - 1u;
+    let q0 = dqs_joint(clip, b, min(joint_of(v, 0u), last), pl, place_t);
+    let q1 = dqs_joint(clip, b, min(joint_of(v, 1u), last), pl, place_t);
+    let q2 = dqs_joint(clip, b, min(joint_of(v, 2u), last), pl, place_t);
+    let q3 = dqs_joint(clip, b, min(joint_of(v, 3u), last), pl, place_t);
+    let w = v.weights;
+    let w1 = select(w[1], -w[1], dot(q0.real, q1.real) < 0.0);
+    let w2 = select(w[2], -w[2], dot(q0.real, q2.real) < 0.0);
+    let w3 = select(w[3], -w[3], dot(q0.real, q3.real) < 0.0);
+    let real = q0.real * w[0] + q1.real * w1 + q2.real * w2 + q3.real * w3;
+    let dual = q0.dual * w[0] + q1.dual * w1 + q2.dual * w2 + q3.dual * w3;
+    let p = v.position;
+    let n = v.normal;
+    var ps: vec3<f32>;
+    var ns: vec3<f32>;
+    let n_joints = arrayLength(&joints);
+    let fa = min(5u * palette_index(clip, b.f0, 0u), n_joints - 5u);
+    let fb = min(5u * palette_index(clip, b.f1, 0u), n_joints - 5u);
+    let uniform_scale = joints[fa + 3u].w != 0.0 && joints[fb + 3u].w != 0.0;
+    if uniform_scale {
+        ps = p * pl.scale;
+        ns = n;
+    } else {
+        let c0 = q0.stretch[0] * w[0] + q1.stretch[0] * w[1] + q2.stretch[0] * w[2] + q3.stretch[0] * w[3];
+        let c1 = q0.stretch[1] * w[0] + q1.stretch[1] * w[1] + q2.stretch[1] * w[2] + q3.stretch[1] * w[3];
+        let c2 = q0.stretch[2] * w[0] + q1.stretch[2] * w[1] + q2.stretch[2] * w[2] + q3.stretch[2] * w[3];
+        ps = c0 * p.x + c1 * p.y + c2 * p.z;
+        ns = cofactor(c0, c1, c2, n);
     }
-    if used == 0u {
-        return Skinned(v.position, v.normal);
+    let len2 = dot(real, real);
+    if len2 <= 1e-30 || !is_finite(len2) {
+        return Skinned(ps, normalize_or(ns, n));
     }
-    var p = v.position;
-    var n = v.normal;
-    if !all_rigid {
-        var s = mat3x3<f32>(vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0));
-        for (var k = 0u; k < used; k++) {
-            s += joints[k].stretch * weights[k];
-        }
-        p = s * v.position;
-        n = cofactor_normal(s[0], s[1], s[2], v.normal);
-    }
-    // DualQuat::blend with the first influence as the pivot of antipodality
-    let pivot = joints[0].dq.real;
-    var sum = DualQuat(vec4<f32>(0.0), vec4<f32>(0.0));
-    for (var k = 0u; k < used; k++) {
-        var w = weights[k];
-        if dot(joints[k].dq.real, pivot) < 0.0 {
-            w = -w;
-        }
-        sum = DualQuat(sum.real + joints[k].dq.real * w, sum.dual + joints[k].dq.dual * w);
-    }
-    let q = dq_transform_point(sum, p);
-    let nn = normalize_or(dq_transform_vector(sum, n), v.normal);
-    return Skinned(q, nn);
+    let inv = 1.0 / sqrt(len2);
+    let rr = real * inv;
+    let dd = dual * inv;
+    let r = rr.xyz;
+    let d = dd.xyz;
+    let out_p = qrotate(r, rr.w, ps) + 2.0 * (rr.w * d - dd.w * r + cross(r, d));
+    return Skinned(out_p, normalize_or(qrotate(r, rr.w, ns), n));
 }
 
 @compute @workgroup_size(256)
@@ -331,34 +319,27 @@ fn skin(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) t
     }
     let slot = find_slot(g, planned);
     let p = plan[slot];
-    let inst = instances[p.id];
+    let inst = instances[min(p.id, arrayLength(&instances) - 1u)];
     let ch = characters[min(inst.character, arrayLength(&characters) - 1u)];
     let local = min(g - p.vertex_offset, max(ch.vertex_count, 1u) - 1u);
     let v = vertices[min(ch.vertex_offset + local, arrayLength(&vertices) - 1u)];
     let clip = clips[min(ch.clip_offset + inst.clip, arrayLength(&clips) - 1u)];
-    // crowd_core::scene::instance::clip_time
-    let clip_t = inst.time_offset + inst.speed * frame.time;
-    let b = frame_blend(clip.rate_hz, clip.frame_count, clip.duration, (clip.flags & 1u) != 0u, clip_t);
-    var s: Skinned;
-    if frame.skin_method == 1u {
-        s = skin_dqs(v, clip, b);
-    } else {
-        s = skin_lbs(v, clip, b);
+    var s = Skinned(v.position, v.normal);
+    // an empty palette copies the source vertex (crowd_cpu::skin's kernels)
+    if clip.joint_count > 0u {
+        // crowd_core::scene::instance::clip_time
+        let clip_t = inst.time_offset + inst.speed * frame.time;
+        let b = frame_blend(clip.rate_hz, clip.frame_count, clip.duration, (clip.flags & 1u) != 0u, clip_t);
+        let pl = placement(inst);
+        if frame.skin_method == 1u {
+            s = skin_dqs(v, clip, b, pl);
+        } else {
+            s = skin_lbs(v, clip, b, pl);
+        }
     }
-    // crowd_core::scene::instance::model_relative applied to the skinned point and normal
-    let sn = sin(inst.heading);
-    let cs = cos(inst.heading);
-    let k = inst.scale;
-    let walked = inst.walk_speed * frame.time;
-    let o = (inst.position - frame.eye.xyz) + vec3<f32>(sn, 0.0, cs) * walked;
-    let x_axis = vec3<f32>(cs * k, 0.0, -sn * k);
-    let y_axis = vec3<f32>(0.0, k, 0.0);
-    let z_axis = vec3<f32>(sn * k, 0.0, cs * k);
-    let world = x_axis * s.p.x + y_axis * s.p.y + z_axis * s.p.z + o;
-    let normal = vec3<f32>(cs * s.n.x + sn * s.n.z, s.n.y, -sn * s.n.x + cs * s.n.z);
     var flags = 0u;
-    if (v.flags & 1u) != 0u {
+    if (ch.flags & 1u) != 0u {
         flags = VERTEX_FLAT;
     }
-    out_vertices[g] = FrameVertex(world, slot, normal, v.material, v.uv, flags, 0u);
+    out_vertices[g] = FrameVertex(s.p, slot, s.n, v.material, v.uv, flags, 0u);
 }

@@ -143,6 +143,11 @@ struct FrameUniform {
     max_planned: u32,
     // Camera near plane (crowd_core::policy::View::near)
     near: f32,
+    // 1: `--debug lod`, each instance coloured by its level (crowd_cpu::frame::lod_color)
+    debug_lod: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 // crowd_core::policy::Candidate (20 bytes): a visible instance as the policies see it.
@@ -185,16 +190,21 @@ const B_HI: u32 = 19u;
 const B_PROBE: u32 = 20u;         // f32 bits being tested this round
 const B_RESULT: u32 = 21u;        // f32 bits of the parameter found
 const B_COUNT: u32 = 22u;         // candidates the round evaluates (0 when it has nothing to do)
-const A_VISIBLE: u32 = 24u;       // dispatch args (x, y, z) over the visible list
-const A_TRIANGLES: u32 = 28u;     // over the drawn triangles
-const A_VERTICES: u32 = 32u;      // over the drawn vertices
-const A_EVAL: u32 = 36u;          // over the candidates of a budget-search round
-const A_DRAW: u32 = 40u;          // DrawIndexedIndirectArgs (5 words)
-const S_STATS: u32 = 48u;         // crowd_gpu::layout::FrameStats: visible, vertices, triangles, overflow
-const A_SCAN: u32 = 52u;          // scan level dispatch args: 4 words per level, MAX_SCAN_LEVELS per scan
+const S_STATS: u32 = 24u;         // crowd_gpu::layout::FrameStats: visible, vertices, triangles, overflow
+const STATE_WORDS: u32 = 28u;
+
+// Word indices into the `args` buffer: the dispatch and draw arguments the GPU writes for itself. A
+// buffer cannot be an indirect argument and a writable storage binding of the same dispatch, so
+// these live apart from `state`, bound (as @group(1)) only by the one-thread kernels that write them.
+const A_VISIBLE: u32 = 0u;        // dispatch args (x, y, z) over the visible list
+const A_TRIANGLES: u32 = 4u;      // over the drawn triangles
+const A_VERTICES: u32 = 8u;       // over the drawn vertices
+const A_EVAL: u32 = 12u;          // over the candidates of a budget-search round
+const A_DRAW: u32 = 16u;          // DrawIndexedIndirectArgs (5 words)
+const A_SCAN: u32 = 24u;          // scan level dispatch args: 4 words per level, MAX_SCAN_LEVELS per scan
 const MAX_SCAN_LEVELS: u32 = 4u;
 const SCAN_SLOTS: u32 = 3u;       // cull scan, plan scan, level sum
-const STATE_WORDS: u32 = 100u;    // A_SCAN + 4 * MAX_SCAN_LEVELS * SCAN_SLOTS
+const ARGS_WORDS: u32 = 72u;      // A_SCAN + 4 * MAX_SCAN_LEVELS * SCAN_SLOTS
 
 // f32 helpers with Rust's semantics (WGSL leaves NaN in min, max and comparisons to the driver).
 fn is_nan(x: f32) -> bool {

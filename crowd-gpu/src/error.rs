@@ -54,6 +54,15 @@ pub enum GpuError {
         /// The device's value.
         have: u64,
     },
+    /// An instance names a character or clip that the pool does not have (crowd-cpu refuses the
+    /// same frames).
+    #[error("instance {index}: {what}")]
+    BadInstance {
+        /// Instance index.
+        index: usize,
+        /// What is wrong.
+        what: String,
+    },
     /// Input that the pipeline cannot use (an instance naming a character that is not in the pool, ...).
     #[error("invalid input: {0}")]
     Invalid(String),

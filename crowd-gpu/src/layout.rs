@@ -20,7 +20,7 @@ pub struct LodEntry {
     pub _pad: u32,
 }
 
-/// Everything of a frame that is not per instance (a uniform, 320 bytes).
+/// Everything of a frame that is not per instance (a uniform, 336 bytes).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
 pub struct FrameUniform {
@@ -56,6 +56,29 @@ pub struct FrameUniform {
     pub max_planned: u32,
     /// Camera near plane distance.
     pub near: f32,
+    /// 1 to colour each instance by its level (`--debug lod`).
+    pub debug_lod: u32,
+    /// Padding.
+    pub _pad0: u32,
+    /// Padding.
+    pub _pad1: u32,
+    /// Padding.
+    pub _pad2: u32,
+}
+
+/// One entry of the DQS table (80 bytes), parallel to the pool's palettes: the skinning matrix
+/// decomposed by `crowd_core::anim::dq::decompose` (what crowd-cpu's `DqsTable` holds), read by
+/// skin.wgsl as five vec4.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct DqsEntry {
+    /// Rotation quaternion (xyzw).
+    pub real: [f32; 4],
+    /// Translation part.
+    pub dual: [f32; 4],
+    /// Stretch columns; `stretch[0][3]` is 1 when the joint is rigid, `stretch[1][3]` is 1 when every
+    /// joint of this entry's frame is rigid.
+    pub stretch: [[f32; 4]; 3],
 }
 
 /// Parameters of one level of one scan (a uniform, 48 bytes).
@@ -82,7 +105,8 @@ pub struct ScanParams {
     pub offsets: [u32; 4],
 }
 
-/// Word indices into the `state` buffer (same names as in structs.wgsl; a test checks them).
+/// Word indices into the `state` buffer (`S_*`, `T_*`, `B_*`) and the `args` buffer (`A_*`), the
+/// same names as in structs.wgsl (a test checks them).
 pub mod words {
     /// Cull scan total (x: instances inside the frustum).
     pub const T_VISIBLE: u32 = 0;
@@ -112,26 +136,28 @@ pub mod words {
     pub const B_RESULT: u32 = 21;
     /// Candidates this round evaluates.
     pub const B_COUNT: u32 = 22;
-    /// Dispatch args over the visible list.
-    pub const A_VISIBLE: u32 = 24;
-    /// Dispatch args over the drawn triangles.
-    pub const A_TRIANGLES: u32 = 28;
-    /// Dispatch args over the drawn vertices.
-    pub const A_VERTICES: u32 = 32;
-    /// Dispatch args over a search round's candidates.
-    pub const A_EVAL: u32 = 36;
-    /// DrawIndexedIndirectArgs.
-    pub const A_DRAW: u32 = 40;
     /// The [`super::FrameStats`] record.
-    pub const S_STATS: u32 = 48;
+    pub const S_STATS: u32 = 24;
+    /// Size of the state buffer in words.
+    pub const STATE_WORDS: u32 = 28;
+    /// Dispatch args over the visible list (a word of the `args` buffer, like every `A_*`).
+    pub const A_VISIBLE: u32 = 0;
+    /// Dispatch args over the drawn triangles.
+    pub const A_TRIANGLES: u32 = 4;
+    /// Dispatch args over the drawn vertices.
+    pub const A_VERTICES: u32 = 8;
+    /// Dispatch args over a search round's candidates.
+    pub const A_EVAL: u32 = 12;
+    /// DrawIndexedIndirectArgs.
+    pub const A_DRAW: u32 = 16;
     /// Scan dispatch args, 4 words per level, `MAX_SCAN_LEVELS` levels per scan.
-    pub const A_SCAN: u32 = 52;
+    pub const A_SCAN: u32 = 24;
     /// Most levels of one scan (1024^4 elements).
     pub const MAX_SCAN_LEVELS: u32 = 4;
     /// Scan argument slots per frame: cull, plan, level sum.
     pub const SCAN_SLOTS: u32 = 3;
-    /// Size of the state buffer in words.
-    pub const STATE_WORDS: u32 = 100;
+    /// Size of the args buffer in words.
+    pub const ARGS_WORDS: u32 = 72;
 }
 
 /// A character's LOD facts for the policies (32 bytes; written every frame, since `tri_factor`

@@ -8,5 +8,19 @@ pub mod error;
 
 pub use device::GpuContext;
 pub use error::{GpuError, Result};
+pub mod bindings;
+pub mod capacity;
+pub mod frame;
 pub mod layout;
+pub mod pipelines;
+pub mod pool_upload;
+pub mod readback;
+pub mod scan;
 pub mod shaders;
+pub mod stats;
+pub mod timestamps;
+
+pub use frame::{GpuCrowd, GpuCrowdConfig};
+pub use headless::{Headless, HeadlessFrame, Readback};
+pub use layout::FrameStats;
+pub mod headless;

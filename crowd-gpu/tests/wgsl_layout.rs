@@ -239,6 +239,7 @@ fn state_words_match() {
         ("MAX_SCAN_LEVELS", MAX_SCAN_LEVELS),
         ("SCAN_SLOTS", SCAN_SLOTS),
         ("STATE_WORDS", STATE_WORDS),
+        ("ARGS_WORDS", ARGS_WORDS),
     ] {
         assert_eq!(constant(name), v, "{name}");
     }
