@@ -272,8 +272,27 @@ fn record(r: &Report) {
     t.2 += 1;
 }
 
+/// The backends of one property, made once and reused from case to case (as an app reuses its
+/// renderer; the GPU's set-up is the slow part).
+struct Backends {
+    reference: Reference,
+    cpu: Cpu,
+    gpu: Option<Box<dyn Backend>>,
+    /// Which pair the property compares.
+    pair: Pair,
+}
+
+/// The pair a property compares.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Pair {
+    /// The CPU frame against the independent reference (no GPU needed).
+    CpuReference,
+    /// The GPU frame against the CPU frame (skips loudly without an adapter).
+    GpuCpu,
+}
+
 /// Runs one case through every pair; the reports of the failing pairs as an error.
-fn check(pool: &CharacterPool, c: &Case) -> Result<(), TestCaseError> {
+fn check(pool: &CharacterPool, b: &mut Backends, c: &Case) -> Result<(), TestCaseError> {
     let (instances, camera) = scene(pool, c);
     let visible = candidates(pool, &instances, &camera, c.time)
         .map_err(|e| TestCaseError::fail(e.to_string()))?
@@ -288,14 +307,14 @@ fn check(pool: &CharacterPool, c: &Case) -> Result<(), TestCaseError> {
         image: c.image,
     };
     let tol = Tolerances::default();
-    let mut reference = Reference::new(pool.clone());
-    let mut cpu = Cpu::new(pool.clone()).map_err(|e| TestCaseError::fail(e.to_string()))?;
-    let r = run_pair(pool, &request, &mut reference, &mut cpu, &tol)
-        .map_err(|e| TestCaseError::fail(e.to_string()))?;
-    record(&r);
-    prop_assert!(r.ok, "cpu vs reference, {c:?}\n{r}");
-    if let Some(mut g) = gpu_for(pool) {
-        let r = run_pair(pool, &request, &mut cpu, g.as_mut(), &tol)
+    if b.pair == Pair::CpuReference {
+        let r = run_pair(pool, &request, &mut b.reference, &mut b.cpu, &tol)
+            .map_err(|e| TestCaseError::fail(e.to_string()))?;
+        record(&r);
+        prop_assert!(r.ok, "cpu vs reference, {c:?}\n{r}");
+    }
+    if let Some(g) = b.gpu.as_mut() {
+        let r = run_pair(pool, &request, &mut b.cpu, g.as_mut(), &tol)
             .map_err(|e| TestCaseError::fail(e.to_string()))?;
         record(&r);
         prop_assert!(r.ok, "gpu vs cpu, {c:?}\n{r}");
@@ -305,23 +324,41 @@ fn check(pool: &CharacterPool, c: &Case) -> Result<(), TestCaseError> {
 
 fn run_property(
     name: &str,
+    pair: Pair,
     cases: u32,
     pool: &CharacterPool,
     strategy: impl Strategy<Value = Case>,
 ) {
+    let gpu = match pair {
+        Pair::CpuReference => None,
+        Pair::GpuCpu => match gpu_for(pool) {
+            Some(g) => Some(g),
+            None => return,
+        },
+    };
+    let backends = std::cell::RefCell::new(Backends {
+        reference: Reference::new(pool.clone()),
+        cpu: Cpu::new(pool.clone()).expect("cpu backend"),
+        gpu,
+        pair,
+    });
     let mut runner = TestRunner::new(Config {
         cases,
         max_shrink_iters: 32,
         ..Config::default()
     });
-    let result = runner.run(&strategy, |c| check(pool, &c));
+    let result = runner.run(&strategy, |c| check(pool, &mut backends.borrow_mut(), &c));
     let t = *TIES.lock().unwrap();
     eprintln!(
         "{name}: {cases} cases; suite so far: {} comparisons, near ties exempted {} of {} decisions ({:.4}%)",
         t.2,
         t.0,
         t.1,
-        if t.1 > 0 { 100.0 * t.0 as f64 / t.1 as f64 } else { 0.0 }
+        if t.1 > 0 {
+            100.0 * t.0 as f64 / t.1 as f64
+        } else {
+            0.0
+        }
     );
     if let Err(e) = result {
         panic!("{name}: {e}");
@@ -334,26 +371,82 @@ fn run_property(
     );
 }
 
+fn small_counts() -> impl Strategy<Value = usize> {
+    prop_oneof![2 => 0usize..8, 6 => 8usize..300, 1 => 300usize..3000]
+}
+
+fn big_counts() -> impl Strategy<Value = usize> {
+    prop_oneof![1 => 5_000usize..20_000, 1 => Just(100_000usize)]
+}
+
+fn fixture_counts() -> impl Strategy<Value = usize> {
+    prop_oneof![1 => 0usize..4, 4 => 4usize..200]
+}
+
 #[test]
-fn backends_agree_on_random_crowds() {
-    let counts = prop_oneof![2 => 0usize..8, 6 => 8usize..300, 1 => 300usize..3000];
+fn cpu_matches_reference_on_random_crowds() {
+    let s = case(small_counts(), true);
     run_property(
-        "random crowds",
+        "cpu/reference random crowds",
+        Pair::CpuReference,
         CASES_MAIN,
         procedural(),
-        case(counts, true),
+        s,
     );
 }
 
 #[test]
-fn backends_agree_on_big_crowds() {
-    let counts = prop_oneof![1 => 5_000usize..20_000, 1 => Just(100_000usize)];
-    run_property("big crowds", CASES_BIG, procedural(), case(counts, false));
+fn cpu_matches_reference_on_big_crowds() {
+    let s = case(big_counts(), false);
+    run_property(
+        "cpu/reference big crowds",
+        Pair::CpuReference,
+        CASES_BIG,
+        procedural(),
+        s,
+    );
 }
 
 #[test]
-fn backends_agree_on_the_real_characters() {
+fn cpu_matches_reference_on_the_real_characters() {
     let Some(pool) = fixtures() else { return };
-    let counts = prop_oneof![1 => 0usize..4, 4 => 4usize..200];
-    run_property("fixtures", CASES_FIXTURES, pool, case(counts, true));
+    let s = case(fixture_counts(), true);
+    run_property(
+        "cpu/reference fixtures",
+        Pair::CpuReference,
+        CASES_FIXTURES,
+        pool,
+        s,
+    );
+}
+
+#[test]
+fn gpu_matches_cpu_on_random_crowds() {
+    let s = case(small_counts(), true);
+    run_property(
+        "gpu/cpu random crowds",
+        Pair::GpuCpu,
+        CASES_MAIN,
+        procedural(),
+        s,
+    );
+}
+
+#[test]
+fn gpu_matches_cpu_on_big_crowds() {
+    let s = case(big_counts(), false);
+    run_property(
+        "gpu/cpu big crowds",
+        Pair::GpuCpu,
+        CASES_BIG,
+        procedural(),
+        s,
+    );
+}
+
+#[test]
+fn gpu_matches_cpu_on_the_real_characters() {
+    let Some(pool) = fixtures() else { return };
+    let s = case(fixture_counts(), true);
+    run_property("gpu/cpu fixtures", Pair::GpuCpu, CASES_FIXTURES, pool, s);
 }

@@ -29,8 +29,17 @@ pub struct Tolerances {
     pub cull_eps: f32,
     /// Relative nudge of the distances when looking for level near ties.
     pub policy_eps: f32,
-    /// Positions: largest distance over the instance's height (character height times scale).
+    /// Positions: largest distance over the instance's height (character height times scale),
+    /// plus [`Tolerances::position_ulps`] roundings of the coordinates' own size.
     pub position: f32,
+    /// Positions: `f32` roundings of the largest coordinate allowed on top of
+    /// [`Tolerances::position`] (two independent `f32` results of the same point differ by about
+    /// that; 1e-5 of a 1.8 m character is one rounding at 150 m from the camera).
+    pub position_ulps: f32,
+    /// As [`Tolerances::position_ulps`] for DQS: crowd-cpu's DQS carries the camera-relative
+    /// translation inside the dual quaternion, whose decoding loses about 3 bits (measured: up to
+    /// 7 roundings of the distance), so far instances need more than LBS.
+    pub position_ulps_dqs: f32,
     /// Normals: largest distance between the unit normals.
     pub normal: f32,
     /// Colour: largest difference per channel, in 1/255 steps.
@@ -47,6 +56,8 @@ impl Default for Tolerances {
             cull_eps: 1e-6,
             policy_eps: 1e-5,
             position: 1e-5,
+            position_ulps: 4.0,
+            position_ulps_dqs: 16.0,
             normal: 1e-4,
             color: 1,
             depth: 1e-5,
@@ -287,10 +298,17 @@ pub fn compare(
         "indices",
         "identical instance-local indices",
     );
+    let ulps = match request.method {
+        crowd_core::anim::SkinMethod::Linear => tol.position_ulps,
+        crowd_core::anim::SkinMethod::DualQuat => tol.position_ulps_dqs,
+    };
     let mut pq = Quantity::new(
         names::POSITIONS,
         "x height",
-        &format!("{:e} of the instance height", tol.position),
+        &format!(
+            "{:e} of the instance height + {} ulp of the coordinates",
+            tol.position, ulps
+        ),
     );
     let mut normq = Quantity::new(names::NORMALS, "unit", &format!("{:e}", tol.normal));
     let mut attq = Quantity::new(
@@ -346,7 +364,13 @@ pub fn compare(
         };
         for (k, (u, v)) in xa.iter().zip(xb).enumerate() {
             let dp = dist(u.position, v.position) / height;
-            pq.record(dp <= tol.position, false, dp as f64, || {
+            let size = u
+                .position
+                .iter()
+                .chain(&v.position)
+                .fold(0f32, |m, x| m.max(x.abs()));
+            let allowed = tol.position + ulps * f32::EPSILON * size / height;
+            pq.record(dp <= allowed, false, dp as f64, || {
                 format!(
                     "instance {id} vertex {k}: {:?} (a) vs {:?} (b), {dp:e} of height {height}",
                     u.position, v.position

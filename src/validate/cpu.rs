@@ -1,19 +1,15 @@
-//! The CPU backend as the comparison drives it: `crowd_cpu::frame::CpuCrowd` for the plan and the
-//! buffers, `crowd_cpu::raster` for the image. CpuCrowd skins with LBS; for DQS the frame vertex
-//! buffer is re-skinned from the CPU's own plan with `crowd_cpu::skin` (the CPU's DQS kernels).
+//! The CPU backend as the comparison drives it: `crowd_cpu::frame::CpuCrowd` for the plan, the
+//! buffers and the image (`crowd_cpu::raster`); [`rasterize`] draws any frame buffers the same way.
 
 use super::backend::{Backend, FrameImage, FrameOutput, FrameRequest};
-use super::reference::{clip_of, image_of};
+use super::reference::image_of;
 use super::ValidateError;
 use crowd_core::anim::SkinMethod;
 use crowd_core::frame::{FramePlan, FrameVertex, InstanceRecord};
 use crowd_core::pool::CharacterPool;
-use crowd_core::scene::instance::{clip_time, origin_relative};
 use crowd_core::scene::Camera;
 use crowd_cpu::frame::{CpuConfig, CpuCrowd, RenderOptions};
 use crowd_cpu::raster::{FrameInput, Ground, GroundMesh, Lighting, Rasterizer, RenderTarget};
-use crowd_cpu::skin::{pose_palette, skin_frame, DqsTable, PaletteScratch, Placement, SkinJob};
-use glam::Quat;
 
 /// Draws `vertices` / `indices` as `CpuCrowd::render` does (default light, instance tints
 /// multiplied, the ground square around the camera), onto a target of the camera's size.
@@ -63,67 +59,37 @@ fn cpu_err(e: impl std::fmt::Display) -> ValidateError {
     }
 }
 
-/// The CPU backend.
+/// The CPU backend: one `CpuCrowd` per skinning method (the method is fixed at construction).
 #[derive(Debug)]
 pub struct Cpu {
-    crowd: CpuCrowd,
-    dqs: Option<DqsTable>,
+    pool: CharacterPool,
+    linear: Option<CpuCrowd>,
+    dual_quat: Option<CpuCrowd>,
 }
 
 impl Cpu {
     /// A CPU backend over `pool`.
     pub fn new(pool: CharacterPool) -> Result<Self, ValidateError> {
         Ok(Cpu {
-            crowd: CpuCrowd::new(pool, CpuConfig::default()).map_err(cpu_err)?,
-            dqs: None,
+            pool,
+            linear: None,
+            dual_quat: None,
         })
     }
 
-    /// Re-skins the last frame with DQS into `out` from the CPU's plan.
-    fn skin_dqs(&mut self, request: &FrameRequest<'_>, out: &mut [FrameVertex]) {
-        let pool = self.crowd.pool();
-        let dqs = self.dqs.get_or_insert_with(|| DqsTable::new(pool));
-        let plan = self.crowd.plan();
-        let eye = request.camera.position;
-        let mut scratch: Vec<PaletteScratch> = Vec::with_capacity(plan.instances.len());
-        for e in &plan.instances {
-            let inst = &request.instances[e.id as usize];
-            let mut s = PaletteScratch::default();
-            if let Some(clip) = clip_of(pool, inst) {
-                let placement = Placement {
-                    rotation: Quat::from_rotation_y(inst.heading),
-                    scale: inst.scale,
-                    translation: origin_relative(inst, eye, request.time),
-                };
-                pose_palette(
-                    pool,
-                    Some(dqs),
-                    clip,
-                    clip_time(inst, request.time),
-                    &placement,
-                    SkinMethod::DualQuat,
-                    &mut s,
-                );
-            }
-            scratch.push(s);
+    fn crowd(&mut self, method: SkinMethod) -> Result<&mut CpuCrowd, ValidateError> {
+        let slot = match method {
+            SkinMethod::Linear => &mut self.linear,
+            SkinMethod::DualQuat => &mut self.dual_quat,
+        };
+        if slot.is_none() {
+            let config = CpuConfig {
+                skin: method,
+                ..CpuConfig::default()
+            };
+            *slot = Some(CpuCrowd::new(self.pool.clone(), config).map_err(cpu_err)?);
         }
-        let jobs: Vec<SkinJob<'_>> = plan
-            .instances
-            .iter()
-            .zip(&scratch)
-            .enumerate()
-            .map(|(slot, (e, s))| {
-                let ch = request.instances[e.id as usize].character as usize;
-                SkinJob {
-                    vertices: &pool.vertices_of(ch)[..e.n as usize],
-                    palette: s.palette(SkinMethod::DualQuat),
-                    out_offset: e.vertex_offset as usize,
-                    slot: slot as u32,
-                }
-            })
-            .collect();
-        // The jobs come from the CPU's own plan: in order, in range.
-        let _ = skin_frame(&jobs, out);
+        Ok(slot.as_mut().expect("made above"))
     }
 }
 
@@ -133,40 +99,27 @@ impl Backend for Cpu {
     }
 
     fn frame(&mut self, request: &FrameRequest<'_>) -> Result<FrameOutput, ValidateError> {
-        self.crowd.set_policy(request.policy, request.budget);
-        self.crowd
+        let name = self.name();
+        let crowd = self.crowd(request.method)?;
+        crowd.set_policy(request.policy, request.budget);
+        crowd
             .update(request.instances, &request.camera, request.time)
             .map_err(cpu_err)?;
-        let plan = self.crowd.plan().clone();
-        let mut vertices = self.crowd.vertices().to_vec();
-        if request.method == SkinMethod::DualQuat {
-            self.skin_dqs(request, &mut vertices);
-        }
-        let indices = self.crowd.indices().to_vec();
-        let image = if !request.image {
-            None
-        } else if request.method == SkinMethod::Linear {
+        let image = if request.image {
             let cam = request.camera;
             let mut target = RenderTarget::new(cam.width, cam.height).map_err(cpu_err)?;
-            self.crowd
+            crowd
                 .render(&mut target, &RenderOptions::default())
                 .map_err(cpu_err)?;
             Some(image_of(&target))
         } else {
-            Some(rasterize(
-                self.crowd.pool(),
-                request.instances,
-                &plan,
-                &vertices,
-                &indices,
-                &request.camera,
-            )?)
+            None
         };
         Ok(FrameOutput {
-            backend: self.name(),
-            plan,
-            vertices,
-            indices,
+            backend: name,
+            plan: crowd.plan().clone(),
+            vertices: crowd.vertices().to_vec(),
+            indices: crowd.indices().to_vec(),
             image,
         })
     }

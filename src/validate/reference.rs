@@ -17,7 +17,7 @@ use crowd_core::policy::{Candidate, SelectInput, Sequential, View};
 use crowd_core::pool::{CharacterPool, ClipRecord};
 use crowd_core::scene::instance::{clip_time, model_relative, origin_relative, sphere_relative};
 use crowd_core::shading::VERTEX_FLAT;
-use glam::{Mat3, Mat4, Quat, Vec3, Vec4};
+use glam::{DMat3, DMat4, Mat3, Quat, Vec3};
 
 /// The clip record of an instance, or `None` when it names a character or clip the pool lacks.
 pub fn clip_of<'p>(pool: &'p CharacterPool, inst: &InstanceRecord) -> Option<&'p ClipRecord> {
@@ -104,20 +104,27 @@ pub fn walk(collapse: &[u32], mut i: u32, n: u32) -> u32 {
     i
 }
 
-/// The LBS palette of an instance: `model * ((1 - w) A + w B)` per joint.
-pub fn lbs_palette(pool: &CharacterPool, inst: &InstanceRecord, eye: Vec3, time: f32) -> Vec<Mat4> {
+/// The LBS palette of an instance: `model * ((1 - w) A + w B)` per joint, in `f64` (the
+/// camera-relative translation may be large against a joint's).
+pub fn lbs_palette(
+    pool: &CharacterPool,
+    inst: &InstanceRecord,
+    eye: Vec3,
+    time: f32,
+) -> Vec<DMat4> {
     let Some(clip) = clip_of(pool, inst) else {
         return Vec::new();
     };
     let (f0, f1, w) = blend_of(clip, inst, time);
-    let model = model_relative(inst, eye, time);
+    let w = w as f64;
+    let model = model_relative(inst, eye, time).as_dmat4();
     let a = pool.palette_frame(clip, f0);
     let b = pool.palette_frame(clip, f1);
     a.iter()
         .zip(b)
         .map(|(a, b)| {
-            let (a, b) = (a.to_mat4(), b.to_mat4());
-            let mut m = Mat4::ZERO;
+            let (a, b) = (a.to_mat4().as_dmat4(), b.to_mat4().as_dmat4());
+            let mut m = DMat4::ZERO;
             for k in 0..4 {
                 *m.col_mut(k) = a.col(k) * (1.0 - w) + b.col(k) * w;
             }
@@ -136,69 +143,68 @@ fn blend_of(clip: &ClipRecord, inst: &InstanceRecord, time: f32) -> (u32, u32, f
     )
 }
 
-/// The DQS palette of an instance: each joint's two frames decomposed, blended as dual quaternions
-/// (stretches linearly) and composed with the placement `P x = Rp (s x) + o`:
-/// `P (R S v + t) = (Rp R)(s S v) + (s Rp t + o)`.
-pub fn dqs_palette(
-    pool: &CharacterPool,
-    inst: &InstanceRecord,
-    eye: Vec3,
-    time: f32,
-) -> Vec<DqsJoint> {
+/// The DQS palette of an instance in model space: each joint's two frames decomposed and blended as
+/// dual quaternions (stretches linearly). The placement is applied after skinning
+/// ([`place`]), so that the large camera-relative translation never passes through a dual
+/// quaternion (whose translation decodes with a cancellation).
+pub fn dqs_palette(pool: &CharacterPool, inst: &InstanceRecord, time: f32) -> Vec<DqsJoint> {
     let Some(clip) = clip_of(pool, inst) else {
         return Vec::new();
     };
     let (f0, f1, w) = blend_of(clip, inst, time);
-    let rp = Quat::from_rotation_y(inst.heading);
-    let s = inst.scale;
-    let o = origin_relative(inst, eye, time);
     let a = pool.palette_frame(clip, f0);
     let b = pool.palette_frame(clip, f1);
     a.iter()
         .zip(b)
         .map(|(a, b)| {
             let (ja, jb) = (decompose(&a.to_mat4()), decompose(&b.to_mat4()));
-            let q = DualQuat::blend(ja.dq.real, [(ja.dq, 1.0 - w), (jb.dq, w)]).normalized();
-            let stretch = if ja.rigid && jb.rigid {
-                Mat3::IDENTITY
-            } else {
-                ja.stretch * (1.0 - w) + jb.stretch * w
-            };
+            let dq = DualQuat::blend(ja.dq.real, [(ja.dq, 1.0 - w), (jb.dq, w)]).normalized();
+            let rigid = ja.rigid && jb.rigid;
             DqsJoint {
-                dq: DualQuat::from_rotation_translation(
-                    rp * q.rotation(),
-                    rp * (q.translation() * s) + o,
-                ),
-                stretch: stretch * s,
-                rigid: false,
+                dq,
+                stretch: if rigid {
+                    Mat3::IDENTITY
+                } else {
+                    ja.stretch * (1.0 - w) + jb.stretch * w
+                },
+                rigid,
             }
         })
         .collect()
 }
 
-/// LBS of one vertex: the weighted matrix sum, the point through it, the normal through its
-/// inverse transpose, normalized (the normal as given when the matrix is singular).
-pub fn lbs(pal: &[Mat4], joints: [u32; 4], weights: [f32; 4], p: Vec3, n: Vec3) -> (Vec3, Vec3) {
-    let mut m = Mat4::ZERO;
+/// A model-space point and normal placed camera-relative: `Rp (s p) + o` and `Rp n`.
+pub fn place(inst: &InstanceRecord, eye: Vec3, time: f32, p: Vec3, n: Vec3) -> (Vec3, Vec3) {
+    let rp = Quat::from_rotation_y(inst.heading);
+    let o = origin_relative(inst, eye, time);
+    let n = rp * n;
+    let n = if inst.scale < 0.0 { -n } else { n };
+    (rp * (p * inst.scale) + o, n.normalize_or(n))
+}
+
+/// LBS of one vertex, in `f64`: the weighted matrix sum, the point through it, the normal through
+/// its inverse transpose, normalized (the normal as given when the matrix is singular).
+pub fn lbs(pal: &[DMat4], joints: [u32; 4], weights: [f32; 4], p: Vec3, n: Vec3) -> (Vec3, Vec3) {
+    let mut m = DMat4::ZERO;
     for k in 0..4 {
         if weights[k] == 0.0 {
             continue;
         }
         if let Some(j) = pal.get(joints[k] as usize) {
             for c in 0..4 {
-                *m.col_mut(c) += j.col(c) * weights[k];
+                *m.col_mut(c) += j.col(c) * weights[k] as f64;
             }
         }
     }
-    let q = m * Vec4::new(p.x, p.y, p.z, 1.0);
-    let a = Mat3::from_mat4(m);
+    let q = m.transform_point3(p.as_dvec3());
+    let a = DMat3::from_mat4(m);
     let det = a.determinant();
     let normal = if det.abs() > 0.0 && det.is_finite() {
-        (a.inverse().transpose() * n).normalize_or(n)
+        (a.inverse().transpose() * n.as_dvec3()).normalize_or(n.as_dvec3())
     } else {
-        n
+        n.as_dvec3()
     };
-    (q.truncate(), normal)
+    (q.as_vec3(), normal.as_vec3())
 }
 
 /// The reference backend: the pool and nothing cached.
@@ -263,14 +269,17 @@ impl Backend for Reference {
             let verts = &pool.vertices_of(ch)[..e.n as usize];
             let (lin, dq) = match request.method {
                 SkinMethod::Linear => (lbs_palette(pool, inst, eye, request.time), Vec::new()),
-                SkinMethod::DualQuat => (Vec::new(), dqs_palette(pool, inst, eye, request.time)),
+                SkinMethod::DualQuat => (Vec::new(), dqs_palette(pool, inst, request.time)),
             };
             for v in verts {
                 let joints = [v.joint(0), v.joint(1), v.joint(2), v.joint(3)];
                 let (p, n) = (Vec3::from(v.position), Vec3::from(v.normal));
                 let (p, n) = match request.method {
                     SkinMethod::Linear => lbs(&lin, joints, v.weights, p, n),
-                    SkinMethod::DualQuat => dqs_vertex(&dq, joints, v.weights, p, n),
+                    SkinMethod::DualQuat => {
+                        let (p, n) = dqs_vertex(&dq, joints, v.weights, p, n);
+                        place(inst, eye, request.time, p, n)
+                    }
                 };
                 vertices.push(FrameVertex {
                     position: p.to_array(),
