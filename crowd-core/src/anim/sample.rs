@@ -133,22 +133,24 @@ fn normalize_quat(q: Vec4) -> Option<Vec4> {
 /// Spherical linear interpolation of quaternions (xyzw) along the shortest path; the inputs need not
 /// be exactly unit (glTF files store them rounded), the result is normalized by the caller.
 pub fn slerp(a: Vec4, b: Vec4, s: f32) -> Vec4 {
-    let (Some(a), Some(mut b)) = (normalize_quat(a), normalize_quat(b)) else {
+    let (Some(a), Some(b)) = (normalize_quat(a), normalize_quat(b)) else {
         return a.lerp(b, s);
     };
-    let mut dot = a.dot(b);
-    if dot < 0.0 {
+    // In f64, with the angle from atan2(|a - b|, |a + b|) (exact for small angles, where acos of a
+    // dot product near 1 loses half the digits).
+    let (a, mut b) = (a.as_dvec4(), b.as_dvec4());
+    if a.dot(b) < 0.0 {
         // q and -q are the same rotation: go the short way round.
         b = -b;
-        dot = -dot;
     }
-    if dot > 0.9995 {
-        // Nearly parallel: sin(theta) is tiny and the lerp is exact to f32 precision.
-        return a.lerp(b, s);
-    }
-    let theta = dot.min(1.0).acos();
+    let s = s as f64;
+    let half = (a - b).length().atan2((a + b).length()); // theta / 2
+    let theta = 2.0 * half;
     let sin_theta = theta.sin();
-    let wa = ((1.0 - s) * theta).sin() / sin_theta;
-    let wb = (s * theta).sin() / sin_theta;
-    a * wa + b * wb
+    let r = if sin_theta < 1e-9 {
+        a.lerp(b, s)
+    } else {
+        a * (((1.0 - s) * theta).sin() / sin_theta) + b * ((s * theta).sin() / sin_theta)
+    };
+    r.as_vec4()
 }
