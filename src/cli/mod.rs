@@ -4,4 +4,5 @@ pub mod inspect;
 pub mod lod;
 pub mod pose;
 pub mod render;
+pub mod render_gpu;
 pub mod validate;

@@ -77,8 +77,9 @@ pub struct Args {
 
 /// Runs `crowd render`.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    // The GPU branch lives in render_gpu.rs (crowd-gpu, issue 7).
     if args.backend == Backend::Gpu {
-        bail!("--backend gpu is not wired into crowd render yet; use --backend cpu");
+        return super::render_gpu::run(args);
     }
     if !args.time.is_finite() {
         bail!("--time {} is not a finite number of seconds", args.time);
