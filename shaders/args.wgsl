@@ -28,13 +28,19 @@ fn args_visible() {
     write_grid(A_VISIBLE, state[T_VISIBLE]);
 }
 
-// After allocation: the dispatches over the drawn triangles and vertices, and the draw itself.
+// After allocation: the dispatches over the drawn triangles and vertices (one per chunk of the
+// frame buffers), and the draw itself.
 @compute @workgroup_size(1)
 fn args_draw() {
     let indices = min(state[S_DRAWN_INDICES], frame.max_indices);
     let vertices = min(state[S_DRAWN_VERTICES], frame.max_vertices);
-    write_grid(A_TRIANGLES, indices / 3u);
-    write_grid(A_VERTICES, vertices);
+    let triangles = indices / 3u;
+    for (var k = 0u; k < MAX_CHUNKS; k++) {
+        let t0 = min(triangles, k * frame.triangle_chunk);
+        write_grid(A_TRIANGLE_CHUNKS + 4u * k, min(triangles - t0, frame.triangle_chunk));
+        let v0 = min(vertices, k * frame.vertex_chunk);
+        write_grid(A_VERTEX_CHUNKS + 4u * k, min(vertices - v0, frame.vertex_chunk));
+    }
     args[A_DRAW] = indices;        // index_count
     args[A_DRAW + 1u] = 1u;        // instance_count
     args[A_DRAW + 2u] = 0u;        // first_index

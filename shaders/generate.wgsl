@@ -10,7 +10,9 @@
 @group(0) @binding(3) var<storage, read> triangles: array<u32>;
 @group(0) @binding(4) var<storage, read> collapse: array<u32>;
 @group(0) @binding(5) var<storage, read> state: array<u32>;
-@group(0) @binding(6) var<storage, read_write> indices: array<u32>;
+// this dispatch's chunk of the frame index buffer: triangles chunk.base .. chunk.base + chunk.len
+@group(1) @binding(0) var<uniform> chunk: ChunkParams;
+@group(1) @binding(1) var<storage, read_write> indices: array<u32>;
 
 // The last plan entry whose index offset is at most `index` (entries with t = 0 never own an index).
 fn find_slot(index: u32, count: u32) -> u32 {
@@ -45,10 +47,11 @@ fn walk(base: u32, start: u32, n: u32, count: u32) -> u32 {
 
 @compute @workgroup_size(256)
 fn generate(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) t: u32) {
-    let g = linear_id(wg, t);
-    let index_count = min(state[S_DRAWN_INDICES], arrayLength(&indices));
+    let local_id = linear_id(wg, t);
+    let g = chunk.base + local_id;
     let planned = min(state[S_DRAWN_PLANNED], arrayLength(&plan));
-    if 3u * g + 2u >= index_count || planned == 0u {
+    if local_id >= chunk.len || 3u * local_id + 2u >= arrayLength(&indices)
+        || 3u * g + 2u >= state[S_DRAWN_INDICES] || planned == 0u {
         return;
     }
     let p = plan[find_slot(3u * g, planned)];
@@ -60,6 +63,6 @@ fn generate(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_inde
         if first + k < arrayLength(&triangles) {
             i = triangles[first + k];
         }
-        indices[3u * g + k] = p.vertex_offset + walk(ch.vertex_offset, i, p.n, ch.vertex_count);
+        indices[3u * local_id + k] = p.vertex_offset + walk(ch.vertex_offset, i, p.n, ch.vertex_count);
     }
 }

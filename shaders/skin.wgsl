@@ -21,7 +21,9 @@
 // flag in the first column's w and the frame's all-rigid flag in the second's).
 @group(0) @binding(6) var<storage, read> joints: array<vec4<f32>>;
 @group(0) @binding(7) var<storage, read> state: array<u32>;
-@group(0) @binding(8) var<storage, read_write> out_vertices: array<FrameVertex>;
+// this dispatch's chunk of the frame vertex buffer: vertices chunk.base .. chunk.base + chunk.len
+@group(1) @binding(0) var<uniform> chunk: ChunkParams;
+@group(1) @binding(1) var<storage, read_write> out_vertices: array<FrameVertex>;
 
 const VERTEX_FLAT: u32 = 1u;
 
@@ -311,10 +313,11 @@ fn skin_dqs(v: PoolVertex, clip: ClipRecord, b: Blend, pl: Placement) -> Skinned
 
 @compute @workgroup_size(256)
 fn skin(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) t: u32) {
-    let g = linear_id(wg, t);
-    let count = min(state[S_DRAWN_VERTICES], arrayLength(&out_vertices));
+    let local_id = linear_id(wg, t);
+    let g = chunk.base + local_id;
     let planned = min(state[S_DRAWN_PLANNED], arrayLength(&plan));
-    if g >= count || planned == 0u {
+    if local_id >= chunk.len || local_id >= arrayLength(&out_vertices)
+        || g >= state[S_DRAWN_VERTICES] || planned == 0u {
         return;
     }
     let slot = find_slot(g, planned);
@@ -341,5 +344,5 @@ fn skin(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) t
     if (ch.flags & 1u) != 0u {
         flags = VERTEX_FLAT;
     }
-    out_vertices[g] = FrameVertex(s.p, slot, s.n, v.material, v.uv, flags, 0u);
+    out_vertices[local_id] = FrameVertex(s.p, slot, s.n, v.material, v.uv, flags, 0u);
 }

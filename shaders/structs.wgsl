@@ -145,9 +145,10 @@ struct FrameUniform {
     near: f32,
     // 1: `--debug lod`, each instance coloured by its level (crowd_cpu::frame::lod_color)
     debug_lod: u32,
+    // frame vertices per vertex-buffer chunk, triangles per index-buffer chunk
+    vertex_chunk: u32,
+    triangle_chunk: u32,
     _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
 }
 
 // crowd_core::policy::Candidate (20 bytes): a visible instance as the policies see it.
@@ -197,14 +198,26 @@ const STATE_WORDS: u32 = 28u;
 // buffer cannot be an indirect argument and a writable storage binding of the same dispatch, so
 // these live apart from `state`, bound (as @group(1)) only by the one-thread kernels that write them.
 const A_VISIBLE: u32 = 0u;        // dispatch args (x, y, z) over the visible list
-const A_TRIANGLES: u32 = 4u;      // over the drawn triangles
-const A_VERTICES: u32 = 8u;       // over the drawn vertices
-const A_EVAL: u32 = 12u;          // over the candidates of a budget-search round
-const A_DRAW: u32 = 16u;          // DrawIndexedIndirectArgs (5 words)
-const A_SCAN: u32 = 24u;          // scan level dispatch args: 4 words per level, MAX_SCAN_LEVELS per scan
+const A_EVAL: u32 = 4u;           // over the candidates of a budget-search round
+const A_DRAW: u32 = 8u;           // DrawIndexedIndirectArgs (5 words)
+const A_TRIANGLE_CHUNKS: u32 = 16u; // per index-buffer chunk: args over its triangles (4 words each)
+const A_VERTEX_CHUNKS: u32 = 80u; // per vertex-buffer chunk: args over its vertices (4 words each)
+const MAX_CHUNKS: u32 = 16u;      // chunks a frame buffer may be split into (one binding each)
+const A_SCAN: u32 = 144u;         // scan level dispatch args: 4 words per level, MAX_SCAN_LEVELS per scan
 const MAX_SCAN_LEVELS: u32 = 4u;
 const SCAN_SLOTS: u32 = 3u;       // cull scan, plan scan, level sum
-const ARGS_WORDS: u32 = 72u;      // A_SCAN + 4 * MAX_SCAN_LEVELS * SCAN_SLOTS
+const ARGS_WORDS: u32 = 192u;     // A_SCAN + 4 * MAX_SCAN_LEVELS * SCAN_SLOTS
+
+// crowd_gpu::layout::ChunkParams (16 bytes): the part of a frame buffer one dispatch writes through
+// its own binding, since a buffer may be larger than the largest storage binding.
+struct ChunkParams {
+    // first element (vertex, or triangle) of the chunk in the whole buffer
+    base: u32,
+    // elements in the chunk
+    len: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
 
 // f32 helpers with Rust's semantics (WGSL leaves NaN in min, max and comparisons to the driver).
 fn is_nan(x: f32) -> bool {

@@ -13,6 +13,10 @@ pub struct Capacities {
     pub vertices: u32,
     /// Frame indices (three per triangle).
     pub indices: u32,
+    /// Vertices per chunk of the frame vertex buffer (each chunk is one storage binding of skin).
+    pub vertex_chunk: u32,
+    /// Triangles per chunk of the frame index buffer (one storage binding of generate each).
+    pub triangle_chunk: u32,
     /// What had to be capped, and why (empty when nothing was).
     pub capped: Vec<String>,
 }
@@ -25,8 +29,9 @@ impl Capacities {
     /// every instance at full detail). The vertex capacity also holds every instance at its
     /// coarsest level (the policies never go below it, whatever the budget); the index capacity
     /// follows from the largest triangles-per-vertex ratio of the pool's levels, so a frame within
-    /// the vertex capacity always fits. Capped to the device's largest storage binding (and the
-    /// largest buffer), which is reported in `capped`.
+    /// the vertex capacity always fits. The frame buffers are split into chunks of one storage
+    /// binding each; they are capped to the device's largest buffer (and to `MAX_CHUNKS` bindings),
+    /// which is reported in `capped`.
     pub fn new(
         limits: &wgpu::Limits,
         pool: &PoolBuffers,
@@ -36,7 +41,8 @@ impl Capacities {
         let mut capped = Vec::new();
         let binding = limits
             .max_storage_buffer_binding_size
-            .min(limits.max_buffer_size);
+            .min(limits.max_buffer_size)
+            .min(u32::MAX as u64);
         let instances = instances.max(1);
         let max_instances =
             (binding / std::mem::size_of::<InstanceRecord>() as u64).min(u32::MAX as u64) as u32;
@@ -53,11 +59,18 @@ impl Capacities {
         let want_vertices = budget
             .map_or(everything, |b| b.min(everything).max(least))
             .max(1);
-        let max_vertices = binding / VERTEX_BYTES;
+        // The frame buffers may be larger than one binding: skin and generate then write them in
+        // chunks of at most one binding each (offsets multiples of 256 bytes, the largest storage
+        // offset alignment WebGPU allows), up to MAX_CHUNKS chunks and the largest buffer.
+        let whole = limits.max_buffer_size;
+        let chunks = crate::layout::words::MAX_CHUNKS as u64;
+        let vertex_chunk = (binding / VERTEX_BYTES / 256 * 256).clamp(256, u32::MAX as u64 / 2);
+        let max_vertices = (whole / VERTEX_BYTES).min(chunks * vertex_chunk);
         let vertices = if want_vertices > max_vertices {
             capped.push(format!(
                 "frame vertices capped at {max_vertices} of {want_vertices} wanted \
-                 (max_storage_buffer_binding_size {binding} bytes / {VERTEX_BYTES}); \
+                 (max_buffer_size {whole} bytes, or {chunks} bindings of \
+                 max_storage_buffer_binding_size {binding} bytes, / {VERTEX_BYTES}); \
                  frames beyond it are clamped and counted in FrameStats::overflow"
             ));
             max_vertices
@@ -66,11 +79,13 @@ impl Capacities {
         };
         let want_indices =
             (3.0 * (vertices as f64 * pool.max_triangles_per_vertex).ceil()).max(3.0) as u64;
-        let max_indices = binding / 4;
+        let triangle_chunk = (binding / 12 / 256 * 256).clamp(256, u32::MAX as u64 / 4);
+        let max_indices = (whole / 4).min(chunks * triangle_chunk * 3);
         let indices = if want_indices > max_indices {
             capped.push(format!(
                 "frame indices capped at {max_indices} of {want_indices} wanted \
-                 (max_storage_buffer_binding_size {binding} bytes / 4)"
+                 (max_buffer_size {whole} bytes, or {chunks} bindings of \
+                 max_storage_buffer_binding_size {binding} bytes, / 4)"
             ));
             max_indices
         } else {
@@ -81,6 +96,8 @@ impl Capacities {
             instances,
             vertices: clamp32(vertices),
             indices: clamp32(indices) / 3 * 3,
+            vertex_chunk: vertex_chunk as u32,
+            triangle_chunk: triangle_chunk as u32,
             capped,
         }
     }

@@ -149,14 +149,38 @@ impl GpuContext {
         instance: wgpu::Instance,
         adapter: wgpu::Adapter,
     ) -> Result<GpuContext> {
+        Self::from_adapter_with_limits(instance, adapter, |_| {}).await
+    }
+
+    /// As [`GpuContext::new`], with the device's limits lowered by `lower` from the adapter's (tests
+    /// use it to exercise buffer splitting and capacity caps with small bindings).
+    pub fn new_with_limits(lower: impl FnOnce(&mut wgpu::Limits)) -> Result<GpuContext> {
+        pollster::block_on(async {
+            let desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+            let backends = format!("{:?}", desc.backends);
+            let instance = wgpu::Instance::new(desc);
+            let adapter = wgpu::util::initialize_adapter_from_env_or_default(&instance, None)
+                .await
+                .map_err(|_| GpuError::NoAdapter { backends })?;
+            Self::from_adapter_with_limits(instance, adapter, lower).await
+        })
+    }
+
+    async fn from_adapter_with_limits(
+        instance: wgpu::Instance,
+        adapter: wgpu::Adapter,
+        lower: impl FnOnce(&mut wgpu::Limits),
+    ) -> Result<GpuContext> {
+        let mut limits = adapter.limits();
+        lower(&mut limits);
         let info = adapter.get_info();
-        check_limits(&info.name, &adapter.limits())?;
+        check_limits(&info.name, &limits)?;
         check_downlevel(&info.name, &adapter.get_downlevel_capabilities())?;
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
                 label: Some("crowd"),
                 required_features: optional_features(&adapter),
-                required_limits: adapter.limits(),
+                required_limits: limits,
                 experimental_features: wgpu::ExperimentalFeatures::disabled(),
                 memory_hints: wgpu::MemoryHints::Performance,
                 trace: wgpu::Trace::Off,
@@ -192,7 +216,16 @@ impl GpuContext {
 /// For tests: a context, or `None` after printing "SKIPPED: no GPU adapter" when there is none.
 /// Panics instead when `CROWD_REQUIRE_GPU=1` (CI), so that a missing driver cannot pass silently.
 pub fn test_context(test: &str) -> Option<GpuContext> {
-    match GpuContext::new() {
+    test_context_with_limits(test, |_| {})
+}
+
+/// As [`test_context`], with the device's limits lowered by `lower` (see
+/// [`GpuContext::new_with_limits`]).
+pub fn test_context_with_limits(
+    test: &str,
+    lower: impl FnOnce(&mut wgpu::Limits),
+) -> Option<GpuContext> {
+    match GpuContext::new_with_limits(lower) {
         Ok(c) => Some(c),
         Err(e) => {
             if std::env::var("CROWD_REQUIRE_GPU").is_ok_and(|v| v == "1") {

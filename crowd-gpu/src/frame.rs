@@ -98,6 +98,11 @@ struct FrameResources {
     bg_skin: wgpu::BindGroup,
     bg_skin_dqs: Option<wgpu::BindGroup>,
     bg_draw: wgpu::BindGroup,
+    /// Group 1 of skin per vertex-buffer chunk.
+    vertex_groups: Vec<wgpu::BindGroup>,
+    /// Group 1 of generate per index-buffer chunk.
+    triangle_groups: Vec<wgpu::BindGroup>,
+    _chunk_params: wgpu::Buffer,
 }
 
 fn begin<'e>(
@@ -244,7 +249,6 @@ impl FrameResources {
                 e(&pool.triangles),
                 e(&pool.collapse),
                 e(&state),
-                e(&indices),
             ],
         );
         let skin_group = |joints: &wgpu::Buffer| {
@@ -261,12 +265,91 @@ impl FrameResources {
                     e(&pool.vertices),
                     e(joints),
                     e(&state),
-                    e(&vertices),
                 ],
             )
         };
         let bg_skin = skin_group(&pool.palettes);
         let bg_skin_dqs = dqs.map(skin_group);
+        // The frame buffers in chunks of one binding each (DESIGN.md: split what is larger than the
+        // adapter's largest binding): chunk k's parameters at 256 * k in one uniform buffer.
+        let vertex_chunks = caps.vertices.div_ceil(caps.vertex_chunk).max(1);
+        let triangles = caps.indices / 3;
+        let triangle_chunks = triangles.div_ceil(caps.triangle_chunk).max(1);
+        let mut chunk_bytes = vec![0u8; 256 * (vertex_chunks + triangle_chunks) as usize];
+        let mut put = |slot: u32, base: u32, len: u32| {
+            let p = crate::layout::ChunkParams {
+                base,
+                len,
+                _pad0: 0,
+                _pad1: 0,
+            };
+            let at = 256 * slot as usize;
+            chunk_bytes[at..at + 16].copy_from_slice(bytemuck::bytes_of(&p));
+        };
+        for k in 0..vertex_chunks {
+            let base = k * caps.vertex_chunk;
+            put(k, base, caps.vertex_chunk.min(caps.vertices - base));
+        }
+        for k in 0..triangle_chunks {
+            let base = k * caps.triangle_chunk;
+            put(
+                vertex_chunks + k,
+                base,
+                caps.triangle_chunk.min(triangles - base.min(triangles)),
+            );
+        }
+        let chunk_params = wgpu::util::DeviceExt::create_buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("chunk params"),
+                contents: &chunk_bytes,
+                usage: U::UNIFORM,
+            },
+        );
+        let chunk_group = |slot: u32, buffer: &wgpu::Buffer, offset: u64, size: u64| {
+            bindings::group(
+                device,
+                "frame buffer chunk",
+                &p.chunk_layout,
+                &[
+                    wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer: &chunk_params,
+                        offset: 256 * slot as u64,
+                        size: wgpu::BufferSize::new(16),
+                    }),
+                    wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer,
+                        offset,
+                        size: wgpu::BufferSize::new(size.max(16)),
+                    }),
+                ],
+            )
+        };
+        let vb = std::mem::size_of::<FrameVertex>() as u64;
+        let vertex_groups: Vec<wgpu::BindGroup> = (0..vertex_chunks)
+            .map(|k| {
+                let base = (k * caps.vertex_chunk) as u64;
+                let len = (caps.vertex_chunk as u64).min(caps.vertices as u64 - base);
+                chunk_group(
+                    k,
+                    &vertices,
+                    base * vb,
+                    (len * vb).min(vertices.size() - base * vb),
+                )
+            })
+            .collect();
+        let triangle_groups: Vec<wgpu::BindGroup> = (0..triangle_chunks)
+            .map(|k| {
+                let base = (k * caps.triangle_chunk) as u64;
+                let len = (caps.triangle_chunk as u64).min((triangles as u64).saturating_sub(base));
+                chunk_group(
+                    vertex_chunks + k,
+                    &indices,
+                    base * 12,
+                    (len * 12).min(indices.size() - base * 12),
+                )
+            })
+            .collect();
         let bg_draw = bindings::group(
             device,
             "draw",
@@ -304,6 +387,9 @@ impl FrameResources {
             bg_skin,
             bg_skin_dqs,
             bg_draw,
+            vertex_groups,
+            triangle_groups,
+            _chunk_params: chunk_params,
         }
     }
 }
@@ -552,9 +638,9 @@ impl GpuCrowd {
             max_planned: self.caps.instances,
             near: camera.near,
             debug_lod: u32::from(self.debug_lod),
+            vertex_chunk: self.caps.vertex_chunk,
+            triangle_chunk: self.caps.triangle_chunk,
             _pad0: 0,
-            _pad1: 0,
-            _pad2: 0,
         };
         queue.write_buffer(&self.res.uniform, 0, bytemuck::bytes_of(&uniform));
         self.ground = false;
@@ -684,7 +770,11 @@ impl GpuCrowd {
             let mut pass = begin(encoder, ts, 3, "generate");
             pass.set_pipeline(&p.generate);
             pass.set_bind_group(0, &r.bg_generate, &[]);
-            pass.dispatch_workgroups_indirect(&r.args, (A_TRIANGLES * 4) as u64);
+            for (k, g) in r.triangle_groups.iter().enumerate() {
+                pass.set_bind_group(1, g, &[]);
+                let at = (A_TRIANGLE_CHUNKS + 4 * k as u32) * 4;
+                pass.dispatch_workgroups_indirect(&r.args, at as u64);
+            }
         }
         {
             let mut pass = begin(encoder, ts, 4, "skin");
@@ -694,7 +784,11 @@ impl GpuCrowd {
                 _ => &r.bg_skin,
             };
             pass.set_bind_group(0, group, &[]);
-            pass.dispatch_workgroups_indirect(&r.args, (A_VERTICES * 4) as u64);
+            for (k, g) in r.vertex_groups.iter().enumerate() {
+                pass.set_bind_group(1, g, &[]);
+                let at = (A_VERTEX_CHUNKS + 4 * k as u32) * 4;
+                pass.dispatch_workgroups_indirect(&r.args, at as u64);
+            }
         }
         self.stats
             .record(encoder, &r.state, (S_STATS * 4) as u64, self.frame);

@@ -58,12 +58,26 @@ pub struct FrameUniform {
     pub near: f32,
     /// 1 to colour each instance by its level (`--debug lod`).
     pub debug_lod: u32,
+    /// Frame vertices per vertex-buffer chunk.
+    pub vertex_chunk: u32,
+    /// Triangles per index-buffer chunk.
+    pub triangle_chunk: u32,
+    /// Padding.
+    pub _pad0: u32,
+}
+
+/// One chunk of a frame buffer that a dispatch writes through its own binding (16 bytes).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ChunkParams {
+    /// First element (vertex or triangle) of the chunk.
+    pub base: u32,
+    /// Elements in the chunk.
+    pub len: u32,
     /// Padding.
     pub _pad0: u32,
     /// Padding.
     pub _pad1: u32,
-    /// Padding.
-    pub _pad2: u32,
 }
 
 /// One entry of the DQS table (80 bytes), parallel to the pool's palettes: the skinning matrix
@@ -142,22 +156,24 @@ pub mod words {
     pub const STATE_WORDS: u32 = 28;
     /// Dispatch args over the visible list (a word of the `args` buffer, like every `A_*`).
     pub const A_VISIBLE: u32 = 0;
-    /// Dispatch args over the drawn triangles.
-    pub const A_TRIANGLES: u32 = 4;
-    /// Dispatch args over the drawn vertices.
-    pub const A_VERTICES: u32 = 8;
     /// Dispatch args over a search round's candidates.
-    pub const A_EVAL: u32 = 12;
+    pub const A_EVAL: u32 = 4;
     /// DrawIndexedIndirectArgs.
-    pub const A_DRAW: u32 = 16;
+    pub const A_DRAW: u32 = 8;
+    /// Per index-buffer chunk: dispatch args over its triangles, 4 words each.
+    pub const A_TRIANGLE_CHUNKS: u32 = 16;
+    /// Per vertex-buffer chunk: dispatch args over its vertices, 4 words each.
+    pub const A_VERTEX_CHUNKS: u32 = 80;
+    /// Chunks a frame buffer may be split into.
+    pub const MAX_CHUNKS: u32 = 16;
     /// Scan dispatch args, 4 words per level, `MAX_SCAN_LEVELS` levels per scan.
-    pub const A_SCAN: u32 = 24;
+    pub const A_SCAN: u32 = 144;
     /// Most levels of one scan (1024^4 elements).
     pub const MAX_SCAN_LEVELS: u32 = 4;
     /// Scan argument slots per frame: cull, plan, level sum.
     pub const SCAN_SLOTS: u32 = 3;
     /// Size of the args buffer in words.
-    pub const ARGS_WORDS: u32 = 72;
+    pub const ARGS_WORDS: u32 = 192;
 }
 
 /// A character's LOD facts for the policies (32 bytes; written every frame, since `tri_factor`

@@ -17,11 +17,14 @@ pub const CULL: &[Slot] = &[Uniform, Read, Read, Read, ReadWrite, ReadWrite, Rea
 pub const SELECT: &[Slot] = &[Uniform, Read, Read, Read, ReadWrite, ReadWrite, ReadWrite];
 /// Bindings of allocate.wgsl: frame, candidates, elements, plan, state.
 pub const ALLOCATE: &[Slot] = &[Uniform, Read, Read, ReadWrite, ReadWrite];
-/// Bindings of generate.wgsl: plan, instances, characters, triangles, collapse, state, indices.
-pub const GENERATE: &[Slot] = &[Read, Read, Read, Read, Read, Read, ReadWrite];
+/// Bindings of generate.wgsl: plan, instances, characters, triangles, collapse, state (group 1:
+/// [`CHUNK`] with the index buffer).
+pub const GENERATE: &[Slot] = &[Read, Read, Read, Read, Read, Read];
+/// Group 1 of generate and skin: the chunk's parameters and its window of the frame buffer.
+pub const CHUNK: &[Slot] = &[Uniform, ReadWrite];
 /// Bindings of skin.wgsl: frame, plan, instances, characters, clips, vertices, joints (palettes or
-/// the DQS table), state, out.
-pub const SKIN: &[Slot] = &[Uniform, Read, Read, Read, Read, Read, Read, Read, ReadWrite];
+/// the DQS table), state (group 1: [`CHUNK`] with the vertex buffer).
+pub const SKIN: &[Slot] = &[Uniform, Read, Read, Read, Read, Read, Read, Read];
 /// Bindings of draw.wgsl: frame, materials, plan, instances, textures, characters.
 pub const DRAW: &[Slot] = &[Uniform, Read, Read, Read, TextureArray, Read];
 
@@ -43,6 +46,8 @@ pub struct TargetFormats {
 pub struct Pipelines {
     /// The args group's layout (group 1 of the argument-writing kernels).
     pub args_group_layout: wgpu::BindGroupLayout,
+    /// The chunk group's layout (group 1 of generate and skin).
+    pub chunk_layout: wgpu::BindGroupLayout,
     /// args.wgsl layout.
     pub args_layout: wgpu::BindGroupLayout,
     /// cull.wgsl layout.
@@ -99,6 +104,7 @@ impl Pipelines {
         let c = wgpu::ShaderStages::COMPUTE;
         let args_layout = bindings::layout(device, "args", c, ARGS);
         let args_group_layout = bindings::layout(device, "args group", c, ARGS_GROUP);
+        let chunk_layout = bindings::layout(device, "chunk", c, CHUNK);
         let with_args = |l: &wgpu::BindGroupLayout, m: &wgpu::ShaderModule, e: &str| {
             compute_with_args(device, l, &args_group_layout, m, e)
         };
@@ -131,10 +137,17 @@ impl Pipelines {
             paper_remainder: sel("paper_remainder"),
             select_emit: sel("select_emit"),
             allocate: bindings::compute(device, &allocate_layout, &allocate, "allocate"),
-            generate: bindings::compute(device, &generate_layout, &generate, "generate"),
-            skin: bindings::compute(device, &skin_layout, &skin, "skin"),
+            generate: compute_with_args(
+                device,
+                &generate_layout,
+                &chunk_layout,
+                &generate,
+                "generate",
+            ),
+            skin: compute_with_args(device, &skin_layout, &chunk_layout, &skin, "skin"),
             draw: draw_pipeline(device, &draw_layout, targets),
             args_group_layout,
+            chunk_layout,
             args_layout,
             cull_layout,
             select_layout,
@@ -156,8 +169,8 @@ pub const FRAME_VERTEX_ATTRIBUTES: [wgpu::VertexAttribute; 6] = wgpu::vertex_att
     5 => Uint32,
 ];
 
-/// A compute pipeline whose layout has `group0` and the args group as group 1 (the kernels that
-/// write dispatch arguments).
+/// A compute pipeline whose layout has `group0` and `args` as group 1 (the args group of the
+/// kernels that write dispatch arguments, or the chunk group of generate and skin).
 fn compute_with_args(
     device: &wgpu::Device,
     group0: &wgpu::BindGroupLayout,

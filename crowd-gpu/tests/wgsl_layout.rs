@@ -5,7 +5,7 @@ use crowd_core::frame::{FrameVertex, InstanceRecord, PlannedInstance};
 use crowd_core::policy::Candidate;
 use crowd_core::pool::{CharacterRecord, ClipRecord, MaterialRecord, PaletteMatrix, PoolVertex};
 use crowd_core::shading::Lighting;
-use crowd_gpu::layout::{CharSelect, FrameUniform, LodEntry, ScanParams};
+use crowd_gpu::layout::{CharSelect, ChunkParams, FrameUniform, LodEntry, ScanParams};
 use crowd_gpu::shaders::{Stage, STRUCTS};
 use std::mem::{offset_of, size_of};
 
@@ -142,6 +142,12 @@ fn wgsl_structs_match_the_rust_records() {
     );
     check(
         &m,
+        "ChunkParams",
+        size_of::<ChunkParams>(),
+        fields!(ChunkParams: base, len, _pad0, _pad1),
+    );
+    check(
+        &m,
         "LodEntry",
         size_of::<LodEntry>(),
         fields!(LodEntry: tri_count, level_up, error, _pad),
@@ -159,7 +165,8 @@ fn wgsl_structs_match_the_rust_records() {
         size_of::<FrameUniform>(),
         fields!(FrameUniform:
         view_proj, planes, eye, lighting, time, instance_count, policy, skin_method, budget,
-        param_a, param_b, projection_scale, max_vertices, max_indices, max_planned, near),
+        param_a, param_b, projection_scale, max_vertices, max_indices, max_planned, near,
+        debug_lod, vertex_chunk, triangle_chunk, _pad0),
     );
 }
 
@@ -230,8 +237,9 @@ fn state_words_match() {
         ("B_RESULT", B_RESULT),
         ("B_COUNT", B_COUNT),
         ("A_VISIBLE", A_VISIBLE),
-        ("A_TRIANGLES", A_TRIANGLES),
-        ("A_VERTICES", A_VERTICES),
+        ("A_TRIANGLE_CHUNKS", A_TRIANGLE_CHUNKS),
+        ("A_VERTEX_CHUNKS", A_VERTEX_CHUNKS),
+        ("MAX_CHUNKS", MAX_CHUNKS),
         ("A_EVAL", A_EVAL),
         ("A_DRAW", A_DRAW),
         ("S_STATS", S_STATS),
