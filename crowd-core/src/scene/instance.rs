@@ -35,6 +35,12 @@ pub fn rotate_y(v: Vec3, s: f32, c: f32) -> Vec3 {
 #[inline]
 pub fn origin_relative(inst: &InstanceRecord, eye: Vec3, t: f32) -> Vec3 {
     let (s, c) = heading_sin_cos(inst);
+    origin_relative_sc(inst, eye, t, s, c)
+}
+
+/// [`origin_relative`] with the heading's sine and cosine already known.
+#[inline]
+pub fn origin_relative_sc(inst: &InstanceRecord, eye: Vec3, t: f32, s: f32, c: f32) -> Vec3 {
     let walked = inst.walk_speed * t;
     (Vec3::from(inst.position) - eye) + Vec3::new(s, 0.0, c) * walked
 }
@@ -69,7 +75,7 @@ pub fn sphere_relative(inst: &InstanceRecord, bounds: [f32; 4], eye: Vec3, t: f3
     let k = inst.scale;
     let local = Vec3::new(bounds[0] * k, bounds[1] * k, bounds[2] * k);
     Sphere {
-        center: origin_relative(inst, eye, t) + rotate_y(local, s, c),
+        center: origin_relative_sc(inst, eye, t, s, c) + rotate_y(local, s, c),
         radius: bounds[3] * k,
     }
 }

@@ -168,6 +168,7 @@ pub struct CpuCrowd {
     time: f32,
     margins: Vec<f32>,
     counts: Vec<u32>,
+    scratch: Vec<Candidate>,
     candidates: Vec<Candidate>,
     levels: Vec<u32>,
     plan: FramePlan,
@@ -194,6 +195,7 @@ impl CpuCrowd {
             time: 0.0,
             margins: Vec::new(),
             counts: Vec::new(),
+            scratch: Vec::new(),
             candidates: Vec::new(),
             levels: Vec::new(),
             plan: FramePlan::default(),
@@ -247,6 +249,7 @@ impl CpuCrowd {
             time,
             &mut self.margins,
             &mut self.counts,
+            &mut self.scratch,
             &mut self.candidates,
         );
         if let Some(index) = bad {

@@ -9,7 +9,7 @@ use crowd_core::frame::{FramePlan, FrameVertex, InstanceRecord, PlannedInstance}
 use crowd_core::lod::walk;
 use crowd_core::policy::Candidate;
 use crowd_core::pool::CharacterPool;
-use crowd_core::scene::instance::{clip_time, origin_relative, sphere_relative};
+use crowd_core::scene::instance::{clip_time, origin_relative};
 use crowd_core::shading::VERTEX_FLAT;
 use glam::{Quat, Vec3};
 use rayon::prelude::*;
@@ -36,7 +36,9 @@ pub fn clip_bounds(pool: &CharacterPool, inst: &InstanceRecord) -> Option<[f32; 
 }
 
 /// Culls every instance: fills `margins` (one per instance; NaN for an invalid instance) and
-/// `candidates` (the kept ones, in instance order). Returns the first invalid instance, if any.
+/// `candidates` (the kept ones, in instance order). Each chunk of [`CULL_CHUNK`] instances writes
+/// its candidates into its own block of `scratch` (sized to the instance count), and the blocks are
+/// then packed together at their prefix-summed offsets. Returns the first invalid instance, if any.
 #[allow(clippy::too_many_arguments)]
 pub fn cull(
     pool: &CharacterPool,
@@ -46,29 +48,42 @@ pub fn cull(
     time: f32,
     margins: &mut Vec<f32>,
     counts: &mut Vec<u32>,
+    scratch: &mut Vec<Candidate>,
     candidates: &mut Vec<Candidate>,
 ) -> Option<usize> {
     margins.resize(instances.len(), 0.0);
+    scratch.resize(instances.len(), Candidate::default());
     let chunks = instances.len().div_ceil(CULL_CHUNK);
     counts.resize(chunks + 1, 0);
     margins
         .par_chunks_mut(CULL_CHUNK)
         .zip(instances.par_chunks(CULL_CHUNK))
+        .zip(scratch.par_chunks_mut(CULL_CHUNK))
         .zip(counts[..chunks].par_iter_mut())
-        .for_each(|((m, inst), count)| {
-            let mut kept = 0u32;
+        .enumerate()
+        .for_each(|(k, (((m, inst), out), count))| {
+            let mut kept = 0usize;
             let mut bad = false;
-            for (m, i) in m.iter_mut().zip(inst) {
-                *m = match clip_bounds(pool, i) {
-                    Some(b) => cull_instance(frustum, i, b, eye, time).1,
-                    None => {
-                        bad = true;
-                        f32::NAN
-                    }
+            for (j, (m, i)) in m.iter_mut().zip(inst).enumerate() {
+                let Some(b) = clip_bounds(pool, i) else {
+                    bad = true;
+                    *m = f32::NAN;
+                    continue;
                 };
-                kept += u32::from(Frustum::keeps(*m));
+                let (s, margin) = cull_instance(frustum, i, b, eye, time);
+                *m = margin;
+                if Frustum::keeps(margin) {
+                    out[kept] = Candidate {
+                        id: (k * CULL_CHUNK + j) as u32,
+                        character: i.character,
+                        distance: s.center.length(),
+                        radius: s.radius,
+                        scale: i.scale,
+                    };
+                    kept += 1;
+                }
             }
-            *count = if bad { BAD_CHUNK } else { kept };
+            *count = if bad { BAD_CHUNK } else { kept as u32 };
         });
     if let Some(c) = counts[..chunks].iter().position(|&c| c == BAD_CHUNK) {
         let first = c * CULL_CHUNK;
@@ -85,34 +100,15 @@ pub fn cull(
     }
     candidates.resize(sum as usize, Candidate::default());
     let starts = &counts[..];
-    let margins = &margins[..];
+    let scratch = &scratch[..];
     for_each_group(
         candidates,
         0..chunks,
-        1,
+        4,
         &|g| starts[g] as usize,
         &|g, out| {
             let first = g * CULL_CHUNK;
-            let end = (first + CULL_CHUNK).min(instances.len());
-            let mut o = out.iter_mut();
-            for id in first..end {
-                if !Frustum::keeps(margins[id]) {
-                    continue;
-                }
-                let inst = &instances[id];
-                // Valid: checked above.
-                let b = clip_bounds(pool, inst).unwrap_or_default();
-                let s = sphere_relative(inst, b, eye, time);
-                if let Some(c) = o.next() {
-                    *c = Candidate {
-                        id: id as u32,
-                        character: inst.character,
-                        distance: s.center.length(),
-                        radius: s.radius,
-                        scale: inst.scale,
-                    };
-                }
-            }
+            out.copy_from_slice(&scratch[first..first + out.len()]);
         },
     );
     None
