@@ -344,7 +344,8 @@ fn run_property(
     });
     let mut runner = TestRunner::new(Config {
         cases,
-        max_shrink_iters: 32,
+        // Shrinking re-runs whole frames; a few steps already give a readable case.
+        max_shrink_iters: 8,
         ..Config::default()
     });
     let result = runner.run(&strategy, |c| check(pool, &mut backends.borrow_mut(), &c));
