@@ -306,7 +306,7 @@ fn chart(path: &Path, name: &str, lod: &LodMesh, rows: &[Row], diag: f32) -> any
         .collect();
     let measured: Vec<(f64, f64)> = rows
         .iter()
-        .filter(|r| r.measured > 0.0 && r.triangles > 0)
+        .filter(|r| r.ratio < 1.0 && r.measured > 0.0 && r.triangles > 0)
         .map(|r| (r.triangles as f64, r.measured as f64))
         .collect();
     let xs = bound.iter().chain(&measured).map(|p| p.0);
@@ -336,7 +336,11 @@ fn chart(path: &Path, name: &str, lod: &LodMesh, rows: &[Row], diag: f32) -> any
         if !labels {
             mesh.disable_x_axis().disable_y_axis();
         }
-        mesh.x_desc("triangles").y_desc("error").draw()?;
+        mesh.x_desc("triangles")
+            .y_desc("error / diagonal")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&|y| format!("{y:.0e}"))
+            .draw()?;
         let s = c.draw_series(LineSeries::new(bound.iter().copied(), &BLUE))?;
         if labels {
             s.label("stored bound")

@@ -27,10 +27,9 @@ pub const SAMPLING_ALLOWANCE: f32 = 0.05;
 /// Float steps of the mesh's largest coordinate added for rounding.
 pub const ROUNDING_ULPS: f32 = 64.0;
 
-/// Samples whose distance is at least this fraction of the bound so far are looked at more closely.
+/// Grid points whose distance is at least this fraction of the bound so far are looked at more
+/// closely (the points halfway to their grid neighbours).
 const REFINE: f32 = 0.5;
-/// Subdivisions of a full-mesh face sampled densely near the maximum.
-const DENSE: usize = 8;
 
 /// Grid points per mean full-mesh edge length on a changed face.
 const GRID: f32 = 2.0;
@@ -85,13 +84,10 @@ pub fn track(w: &Welded, positions: &[Vec3], steps: &[(u32, u32)]) -> Vec<f32> {
         (total / faces.len().max(1) as f32).max(f32::MIN_POSITIVE)
     };
     let mut hints: Vec<u32> = Vec::new();
-    let mut hot: Vec<u32> = Vec::new();
-    let mut hot_mark = vec![u32::MAX; faces.len()];
     let mut running = 0.0f32;
     let mut out = Vec::with_capacity(steps.len());
     let tri = |live: &Live, f: u32| live.faces[f as usize].map(|g| live.positions[g as usize]);
-    for (step, &(u, v)) in steps.iter().enumerate() {
-        let step = step as u32;
+    for &(u, v) in steps {
         live.collapse(u, v, &mut dead, &mut changed);
         live.tidy(v);
         fan.clear();
@@ -131,36 +127,7 @@ pub fn track(w: &Welded, positions: &[Vec3], steps: &[(u32, u32)]) -> Vec<f32> {
                 let f = fan[bi];
                 attach[s as usize] = f;
                 face_samples[f as usize].push(s);
-                // Near the maximum, sample this sample's full-mesh face densely (below).
-                let h = home[s as usize];
-                if bd >= REFINE * REFINE * floor2.max(worst) && hot_mark[h as usize] != step {
-                    hot_mark[h as usize] = step;
-                    hot.push(h);
-                }
             }
-            for &h in &hot {
-                let (a, b, c) = (
-                    corner(h as usize, 0),
-                    corner(h as usize, 1),
-                    corner(h as usize, 2),
-                );
-                let inv = 1.0 / DENSE as f32;
-                for i in 0..=DENSE {
-                    for j in 0..=DENSE - i {
-                        let p = a + (b - a) * (i as f32 * inv) + (c - a) * (j as f32 * inv);
-                        let stop = (running * running).max(worst);
-                        let mut d = f32::INFINITY;
-                        for t in &fan_tris {
-                            d = d.min(point_triangle_dist2(p, t[0], t[1], t[2]));
-                            if d <= stop {
-                                break;
-                            }
-                        }
-                        worst = worst.max(d);
-                    }
-                }
-            }
-            hot.clear();
         }
         // Simplified to full, on the faces whose shape changed: a grid of points as fine as the
         // full mesh's edges, each point's exact distance to the full surface.

@@ -58,7 +58,7 @@ impl Default for LodOptions {
     fn default() -> Self {
         LodOptions {
             cost: CostKind::Quadric,
-            weight_threshold: 0.5,
+            weight_threshold: 0.8,
             keep_seams: true,
             poses: Vec::new(),
         }
