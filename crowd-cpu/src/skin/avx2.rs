@@ -145,12 +145,38 @@ unsafe fn copy_uvs(src: *const PoolVertex, dst: *mut FrameVertex) {
     }
 }
 
-/// Gathers field `field` (a float index into the 16-float vertex) of eight consecutive vertices.
+/// Position, material and normal of eight consecutive vertices (the first 32 bytes of each),
+/// `[px, py, pz, material, nx, ny, nz]`: eight loads and a transpose (cheaper than seven gathers,
+/// which would load every float separately).
 #[inline]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn gather(src: *const PoolVertex, field: i32) -> __m256 {
-    let idx = _mm256_setr_epi32(0, 16, 32, 48, 64, 80, 96, 112);
-    _mm256_i32gather_ps::<4>((src as *const f32).add(field as usize), idx)
+unsafe fn load_front(src: *const PoolVertex) -> [__m256; 7] {
+    let r: [__m256; 8] = std::array::from_fn(|i| _mm256_loadu_ps(src.add(i) as *const f32));
+    let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+    let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+    let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+    let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+    let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+    let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+    let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+    let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+    let s0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+    let s1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+    let s2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+    let s3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+    let s4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+    let s5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+    let s6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+    let s7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+    [
+        _mm256_permute2f128_ps::<0x20>(s0, s4),
+        _mm256_permute2f128_ps::<0x20>(s1, s5),
+        _mm256_permute2f128_ps::<0x20>(s2, s6),
+        _mm256_permute2f128_ps::<0x20>(s3, s7),
+        _mm256_permute2f128_ps::<0x31>(s0, s4),
+        _mm256_permute2f128_ps::<0x31>(s1, s5),
+        _mm256_permute2f128_ps::<0x31>(s2, s6),
+    ]
 }
 
 type V3 = (__m256, __m256, __m256);
@@ -243,9 +269,7 @@ pub unsafe fn lbs(
         // Columns of the blended matrices: c0, c1 from `lo`, c2 and t from `hi`.
         let [c0x, c0y, c0z, c1x, c1y, c1z] = transpose8_skip_pad(&lo);
         let [c2x, c2y, c2z, tx, ty, tz] = transpose8_skip_pad(&hi);
-        let (px, py, pz) = (gather(s, 0), gather(s, 1), gather(s, 2));
-        let (nx, ny, nz) = (gather(s, 4), gather(s, 5), gather(s, 6));
-        let mat = gather(s, 3);
+        let [px, py, pz, mat, nx, ny, nz] = load_front(s);
         // Position: c0 px + c1 py + c2 pz + t.
         let ox = _mm256_fmadd_ps(
             c0x,
@@ -321,7 +345,11 @@ pub unsafe fn dqs_uniform(
                 r0[0] * r[0] + r0[1] * r[1] + r0[2] * r[2] + r0[3] * r[3]
             };
             let w = v.weights;
-            let sw = |w: f32, p: *const f32| if dot(p) < 0.0 { -w } else { w };
+            // Branch-free (the signs are data, a branch would mispredict): the dot's sign bit
+            // flips the weight's.
+            let sw = |w: f32, p: *const f32| {
+                f32::from_bits(w.to_bits() ^ (dot(p).to_bits() & 0x8000_0000))
+            };
             let (w1, w2, w3) = (sw(w[1], p1), sw(w[2], p2), sw(w[3], p3));
             let mut a = _mm256_mul_ps(_mm256_set1_ps(w[0]), _mm256_loadu_ps(p0));
             a = _mm256_fmadd_ps(_mm256_set1_ps(w1), _mm256_loadu_ps(p1), a);
@@ -364,11 +392,12 @@ pub unsafe fn dqs_uniform(
             _mm256_mul_ps(dz, inv),
             _mm256_mul_ps(dw, inv),
         );
-        let px = _mm256_mul_ps(gather(s, 0), scale_v);
-        let py = _mm256_mul_ps(gather(s, 1), scale_v);
-        let pz = _mm256_mul_ps(gather(s, 2), scale_v);
-        let (nx, ny, nz) = (gather(s, 4), gather(s, 5), gather(s, 6));
-        let mat = gather(s, 3);
+        let [px, py, pz, mat, nx, ny, nz] = load_front(s);
+        let (px, py, pz) = (
+            _mm256_mul_ps(px, scale_v),
+            _mm256_mul_ps(py, scale_v),
+            _mm256_mul_ps(pz, scale_v),
+        );
         let (ax, ay, az) = rotate(rx, ry, rz, rw, px, py, pz);
         // + 2 (rw d - dw r + r x d)
         let (gx, gy, gz) = cross(rx, ry, rz, dx, dy, dz);
