@@ -9,7 +9,8 @@
 @group(0) @binding(1) var<storage, read> materials: array<MaterialRecord>;
 @group(0) @binding(2) var<storage, read> plan: array<PlannedInstance>;
 @group(0) @binding(3) var<storage, read> instances: array<InstanceRecord>;
-// every character's base-colour texture, one layer each, all of one size (Rgba8UnormSrgb)
+// every character's base-colour texture, one layer each, all of one size (Rgba8Unorm: sRGB-encoded
+// bytes, decoded here by texel_linear exactly as the CPU's table is made)
 @group(0) @binding(4) var textures: texture_2d_array<f32>;
 @group(0) @binding(5) var<storage, read> characters: array<CharacterRecord>;
 
@@ -114,7 +115,22 @@ fn wrap(i: i32, size: i32, mode: u32) -> i32 {
     return ((i % size) + size) % size;
 }
 
-// crowd_cpu::raster::shade::sample_bilinear on the layer (texels decoded from sRGB by the format).
+// crowd_cpu::raster::shade::srgb_decode of one byte value (the CPU's SRGB_TO_LINEAR table entry).
+fn srgb_decode(c: f32) -> f32 {
+    if c <= 0.04045 {
+        return c / 12.92;
+    }
+    return pow((c + 0.055) / 1.055, 2.4);
+}
+
+// A texel of the unorm array as the CPU reads it: rgb decoded from sRGB, alpha linear. The unorm
+// value is rebuilt as byte / 255 first, as the CPU's table is indexed.
+fn texel_linear(t: vec4<f32>) -> vec4<f32> {
+    let b = round(t * 255.0) / 255.0;
+    return vec4<f32>(srgb_decode(b.r), srgb_decode(b.g), srgb_decode(b.b), b.a);
+}
+
+// crowd_cpu::raster::shade::sample_bilinear on the layer.
 fn sample_bilinear(layer: u32, wrap_u: u32, wrap_v: u32, uv: vec2<f32>) -> vec4<f32> {
     let dims = vec2<i32>(textureDimensions(textures));
     let x = uv.x * f32(dims.x) - 0.5;
@@ -131,10 +147,10 @@ fn sample_bilinear(layer: u32, wrap_u: u32, wrap_v: u32, uv: vec2<f32>) -> vec4<
     let y0 = wrap(iy, dims.y, wrap_v);
     let y1 = wrap(iy + 1, dims.y, wrap_v);
     let l = i32(layer);
-    let t00 = textureLoad(textures, vec2<i32>(x0, y0), l, 0);
-    let t10 = textureLoad(textures, vec2<i32>(x1, y0), l, 0);
-    let t01 = textureLoad(textures, vec2<i32>(x0, y1), l, 0);
-    let t11 = textureLoad(textures, vec2<i32>(x1, y1), l, 0);
+    let t00 = texel_linear(textureLoad(textures, vec2<i32>(x0, y0), l, 0));
+    let t10 = texel_linear(textureLoad(textures, vec2<i32>(x1, y0), l, 0));
+    let t01 = texel_linear(textureLoad(textures, vec2<i32>(x0, y1), l, 0));
+    let t11 = texel_linear(textureLoad(textures, vec2<i32>(x1, y1), l, 0));
     let top = t00 * (1.0 - ax) + t10 * ax;
     let bottom = t01 * (1.0 - ax) + t11 * ax;
     return top * (1.0 - ay) + bottom * ay;

@@ -202,7 +202,8 @@ impl PoolBuffers {
     }
 }
 
-/// The pool's textures at their common size in one `Rgba8UnormSrgb` array texture.
+/// The pool's textures at their common size in one `Rgba8Unorm` array texture (the shader decodes
+/// sRGB with the CPU's formula, so that no driver's decoding table can differ from it).
 fn upload_textures(
     device: &wgpu::Device,
     queue: &wgpu::Queue,
@@ -231,7 +232,7 @@ fn upload_textures(
         mip_level_count: 1,
         sample_count: 1,
         dimension: wgpu::TextureDimension::D2,
-        format: wgpu::TextureFormat::Rgba8UnormSrgb,
+        format: wgpu::TextureFormat::Rgba8Unorm,
         usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
         view_formats: &[],
     });
