@@ -108,7 +108,8 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
         b.iter(|| crowd_core::plan::allocate(&input, &levels, inst.len(), u64::MAX, &mut plan))
     });
     g.bench_function("generate", |b| {
-        b.iter(|| stages::generate(pool, inst, &plan, &mut indices))
+        let mut cache = stages::LevelCache::default();
+        b.iter(|| stages::generate(pool, inst, &plan, &mut cache, &mut indices))
     });
     g.bench_function("skin", |b| {
         b.iter(|| {

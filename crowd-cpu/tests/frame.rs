@@ -109,13 +109,25 @@ fn reference_levels(
 
 #[test]
 fn default_scene_plan_is_prefix_sums_and_indices_stay_in_their_instance() {
-    let (scene, _) = default_scene();
+    let (scene, pool) = default_scene();
     let mut c = crowd(PolicySpec::default(), None);
     for t in [0.0, 1.0, 7.5] {
         c.update(&scene.instances, &scene.camera, t).unwrap();
         check_plan(c.plan(), scene.instances.len());
         check_indices(c.plan(), c.indices());
         assert_eq!(c.vertices().len() as u64, c.plan().vertices);
+        // Indices are the collapse-map walk of the instance's level, plus its offset.
+        for e in c.plan().instances.iter().step_by(97) {
+            let ch = scene.instances[e.id as usize].character as usize;
+            let (tris, collapse) = (pool.triangles_of(ch), pool.collapse_of(ch));
+            let got = &c.indices()[e.index_offset as usize..(e.index_offset + 3 * e.t) as usize];
+            for (tri, g) in tris[..e.t as usize].iter().zip(got.chunks_exact(3)) {
+                for k in 0..3 {
+                    let want = crowd_core::lod::walk(collapse, tri[k], e.n) + e.vertex_offset;
+                    assert_eq!(g[k], want, "instance {}", e.id);
+                }
+            }
+        }
         for (k, v) in c.vertices().iter().enumerate().step_by(997) {
             let e = c.plan().instances[v.slot as usize];
             assert!((e.vertex_offset..e.vertex_offset + e.n).contains(&(k as u32)));

@@ -174,6 +174,7 @@ pub struct CpuCrowd {
     plan: FramePlan,
     vertices: Vec<FrameVertex>,
     indices: Vec<u32>,
+    levels_cache: stages::LevelCache,
     tints: Vec<[f32; 4]>,
     debug_tints: Vec<[f32; 4]>,
     slot_chars: Vec<u32>,
@@ -201,6 +202,7 @@ impl CpuCrowd {
             plan: FramePlan::default(),
             vertices: Vec::new(),
             indices: Vec::new(),
+            levels_cache: stages::LevelCache::default(),
             tints: Vec::new(),
             debug_tints: Vec::new(),
             slot_chars: Vec::new(),
@@ -289,7 +291,13 @@ impl CpuCrowd {
         alloc?;
 
         let t = Instant::now();
-        stages::generate(&self.pool, instances, &self.plan, &mut self.indices);
+        stages::generate(
+            &self.pool,
+            instances,
+            &self.plan,
+            &mut self.levels_cache,
+            &mut self.indices,
+        );
         self.timings.generate = ms(t);
 
         let t = Instant::now();

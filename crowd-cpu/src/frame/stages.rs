@@ -114,22 +114,88 @@ pub fn cull(
     None
 }
 
-/// Writes every planned instance's triangles at its level into `indices` (resized), each index
-/// walked through the collapse map below `n` and offset by the instance's `vertex_offset`.
+/// The instance-local index lists of the (character, level) pairs a frame uses, extracted once per
+/// frame and shared by every instance at that level (most of a crowd shares a few levels per
+/// character). Buffers are reused from frame to frame.
+#[derive(Clone, Debug, Default)]
+pub struct LevelCache {
+    /// Per character, per level: where its list starts in `local`, or `NONE`.
+    start: Vec<Vec<u32>>,
+    /// The (character, level) pairs of the current frame, in the order of their lists.
+    keys: Vec<(u32, PlannedInstance)>,
+    /// The lists, back to back: triangles `0..t` of the level, each index walked below `n`.
+    local: Vec<u32>,
+}
+
+const NONE: u32 = u32::MAX;
+
+impl LevelCache {
+    /// Distinct (character, level) pairs extracted for the last frame.
+    pub fn levels(&self) -> usize {
+        self.keys.len()
+    }
+}
+
+/// Writes every planned instance's triangles at its level into `indices` (resized): triangles
+/// `0..t` of its character, each index walked through the collapse map below `n` ([`walk`]), plus
+/// the instance's `vertex_offset`. The walks are done once per (character, level) in `cache`, then
+/// copied with the offset added.
 pub fn generate(
     pool: &CharacterPool,
     instances: &[InstanceRecord],
     plan: &FramePlan,
+    cache: &mut LevelCache,
     indices: &mut Vec<u32>,
 ) {
+    // Forget last frame's levels; size the tables for this pool.
+    for (c, e) in cache.keys.drain(..) {
+        cache.start[c as usize][e.n as usize] = NONE;
+    }
+    if cache.start.len() != pool.characters.len() {
+        cache.start = pool
+            .characters
+            .iter()
+            .map(|r| vec![NONE; r.vertex_count as usize + 1])
+            .collect();
+    }
     let p = &plan.instances[..];
+    let mut len = 0usize;
+    for e in p {
+        let c = instances[e.id as usize].character;
+        let slot = &mut cache.start[c as usize][e.n as usize];
+        if *slot == NONE {
+            *slot = len as u32;
+            cache.keys.push((
+                c,
+                PlannedInstance {
+                    index_offset: len as u32,
+                    vertex_offset: 0,
+                    ..*e
+                },
+            ));
+            len += 3 * e.t as usize;
+        }
+    }
+    cache.local.resize(len, 0);
+    let keys = &cache.keys[..];
+    let kstart = |g: usize| keys.get(g).map_or(len, |k| k.1.index_offset as usize);
+    for_each_group(&mut cache.local, 0..keys.len(), 1, &kstart, &|g, out| {
+        let (c, e) = &keys[g];
+        write_indices(pool, *c as usize, e, out);
+    });
+
     let total = 3 * plan.triangles as usize;
     indices.resize(total, 0);
     let start = |g: usize| p.get(g).map_or(total, |e| e.index_offset as usize);
+    let (table, local) = (&cache.start, &cache.local);
     for_each_group(indices, 0..p.len(), LEAF, &start, &|g, out| {
         let e = &p[g];
         let c = instances[e.id as usize].character as usize;
-        write_indices(pool, c, e, out);
+        let from = table[c][e.n as usize] as usize;
+        let n = out.len();
+        for (o, &l) in out.iter_mut().zip(&local[from..from + n]) {
+            *o = l + e.vertex_offset;
+        }
     });
 }
 
