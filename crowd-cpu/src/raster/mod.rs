@@ -59,7 +59,7 @@ use clip::{clip_triangle, outcode, ClipVertex};
 use crowd_core::frame::FrameVertex;
 use crowd_core::material::Texture;
 use crowd_core::pool::MaterialRecord;
-use glam::{Mat4, Vec2, Vec3, Vec4};
+use glam::{Mat4, Vec2, Vec3};
 use rayon::prelude::*;
 use setup::{guard_band, SetupOutcome, SetupTri, Viewport, EXTRA};
 use shade::ShadeContext;
@@ -248,14 +248,30 @@ const SETUP_CHUNK: usize = 4096;
 /// The most chunks a draw may have: chunk indices sit above `LOCAL_BITS` in a visibility value.
 const MAX_CHUNKS: usize = (1 << (32 - tiles::LOCAL_BITS)) - 1;
 
-/// A vertex transformed once per draw: clip position, outcode, and (when inside every plane) its
-/// snapped screen position. Shared by the ~6 triangles around it in a mesh.
+/// A vertex transformed once per draw (20 bytes: it is read by the ~6 triangles around it in a mesh,
+/// and a frame holds millions): its outcode and, when inside every plane, its snapped screen position.
+/// Clipping, which is rare, recomputes the clip position from the vertex.
 #[derive(Clone, Copy, Debug, Default)]
 struct Projected {
-    clip: Vec4,
     /// Outcode (bits 0..6), or [`NO_SCREEN`] when it is inside the planes but cannot be projected.
     code: u32,
-    screen: setup::ScreenVertex,
+    x: i32,
+    y: i32,
+    z: f32,
+    inv_w: f32,
+}
+
+impl Projected {
+    #[inline]
+    fn screen(&self, v: u32) -> setup::ScreenVertex {
+        setup::ScreenVertex {
+            x: self.x,
+            y: self.y,
+            z: self.z,
+            inv_w: self.inv_w,
+            v,
+        }
+    }
 }
 
 /// Outcode bit of a vertex inside every plane that still has no screen position (w = 0).
@@ -302,9 +318,10 @@ pub struct Rasterizer {
 struct Source<'a> {
     buffer: &'static str,
     vertices: &'a [FrameVertex],
-    /// The vertices projected; their screen references are `EXTRA | i` for the ground, whose vertices
-    /// are copied to the front of its chunk's extra vertices.
     projected: &'a [Projected],
+    /// OR-ed into references to `vertices`: 0 for the frame, `EXTRA` for the ground, whose vertices
+    /// are copied to the front of its chunk's extra vertices.
+    reference: u32,
     ground: bool,
 }
 
@@ -316,6 +333,7 @@ struct SetupContext<'a> {
     materials: &'a [MaterialRecord],
     tints: usize,
     tiles: usize,
+    view_proj: Mat4,
 }
 
 impl Rasterizer {
@@ -350,30 +368,40 @@ impl Rasterizer {
             materials: input.materials,
             tints: input.tints.len(),
             tiles: height.div_ceil(TILE_ROWS) as usize,
+            view_proj: input.view_proj,
         };
         let vp = input.view_proj;
-        let project = |(i, v): (usize, &FrameVertex), reference: u32| {
+        let project = |v: &FrameVertex| {
             let clip = vp * Vec3::from(v.position).extend(1.0);
-            let mut code = outcode(clip, ctx.guard_x, ctx.guard_y);
-            let mut screen = setup::ScreenVertex::default();
-            if code == 0 {
-                match ctx.viewport.project(clip, reference | i as u32) {
-                    Some(s) => screen = s,
-                    None => code = NO_SCREEN,
-                }
+            let code = outcode(clip, ctx.guard_x, ctx.guard_y);
+            if code != 0 {
+                return Projected {
+                    code,
+                    ..Projected::default()
+                };
             }
-            Projected { clip, code, screen }
+            match ctx.viewport.project(clip, 0) {
+                Some(s) => Projected {
+                    code: 0,
+                    x: s.x,
+                    y: s.y,
+                    z: s.z,
+                    inv_w: s.inv_w,
+                },
+                None => Projected {
+                    code: NO_SCREEN,
+                    ..Projected::default()
+                },
+            }
         };
         input
             .vertices
             .par_iter()
-            .enumerate()
-            .map(|iv| project(iv, 0))
+            .map(project)
             .collect_into_vec(&mut self.projected);
         self.ground_projected.clear();
         if let Some(g) = input.ground {
-            self.ground_projected
-                .extend(g.vertices.iter().enumerate().map(|iv| project(iv, EXTRA)));
+            self.ground_projected.extend(g.vertices.iter().map(project));
         }
 
         self.chunks.resize_with(1 + frame_chunks, Chunk::default);
@@ -386,6 +414,7 @@ impl Rasterizer {
                 buffer: "ground",
                 vertices: &g.vertices,
                 projected: &self.ground_projected,
+                reference: EXTRA,
                 ground: true,
             };
             setup_chunk(ground, &src, 0, &g.indices, &ctx);
@@ -400,6 +429,7 @@ impl Rasterizer {
             buffer: "frame",
             vertices: input.vertices,
             projected: &self.projected,
+            reference: 0,
             ground: false,
         };
         frame_chunks
@@ -603,11 +633,11 @@ fn setup_triangle(
     let codes = [p[0].code, p[1].code, p[2].code];
     let any = codes[0] | codes[1] | codes[2];
     if any == 0 {
-        let sv = [p[0].screen, p[1].screen, p[2].screen];
+        let sv = [0, 1, 2].map(|j| p[j].screen(src.reference | idx[j]));
         count(out, setup::setup(&ctx.viewport, sv, !double_sided, flat));
         return Ok(());
     }
-    if codes[0] & codes[1] & codes[2] != 0 || !p.iter().all(|p| p.clip.is_finite()) {
+    if codes[0] & codes[1] & codes[2] != 0 {
         out.stats.rejected += 1;
         return Ok(());
     }
@@ -616,16 +646,22 @@ fn setup_triangle(
         out.stats.offscreen += 1;
         return Ok(());
     }
-    out.stats.clipped += 1;
-    let cv = [0, 1, 2].map(|j| {
-        let v = &src.vertices[idx[j] as usize];
+    // The same product as the projection pass, so the same bits.
+    let cv = idx.map(|i| {
+        let v = &src.vertices[i as usize];
+        let position = Vec3::from(v.position);
         ClipVertex {
-            clip: p[j].clip,
-            position: Vec3::from(v.position),
+            clip: ctx.view_proj * position.extend(1.0),
+            position,
             normal: Vec3::from(v.normal),
             uv: Vec2::from(v.uv),
         }
     });
+    if !cv.iter().all(|c| c.clip.is_finite()) {
+        out.stats.rejected += 1;
+        return Ok(());
+    }
+    out.stats.clipped += 1;
     let poly = clip_triangle(&cv, any & clip::ALL_PLANES, ctx.guard_x, ctx.guard_y);
     let base = out.extra.len() as u32;
     let mut screen = [setup::ScreenVertex::default(); clip::MAX_POLYGON];

@@ -137,6 +137,15 @@ pub struct ScreenVertex {
     pub v: u32,
 }
 
+/// Rounds to the nearest integer, ties to even, as a GPU's float-to-fixed conversion does: adding and
+/// subtracting 1.5 * 2^52 in f64 leaves the integer the default rounding mode picks (exact for
+/// |v| < 2^51; callers pass |v| < 2^27). Cheaper than `round_ties_even` on baseline x86-64.
+#[inline]
+pub fn snap(v: f32) -> i32 {
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    ((v as f64 + MAGIC) - MAGIC) as i32
+}
+
 /// The viewport: target size in pixels.
 #[derive(Clone, Copy, Debug)]
 pub struct Viewport {
@@ -166,8 +175,8 @@ impl Viewport {
         }
         let scale = ONE as f32;
         Some(ScreenVertex {
-            x: (sx * scale).round_ties_even() as i32,
-            y: (sy * scale).round_ties_even() as i32,
+            x: snap(sx * scale),
+            y: snap(sy * scale),
             z,
             inv_w,
             v,
@@ -240,6 +249,24 @@ pub fn setup(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn snapping_rounds_ties_to_even() {
+        for v in [
+            0.5f32,
+            1.5,
+            2.5,
+            -0.5,
+            -1.5,
+            3.49,
+            3.51,
+            -7.5,
+            1e7 + 0.5,
+            -67_108_863.0,
+        ] {
+            assert_eq!(snap(v), v.round_ties_even() as i32, "{v}");
+        }
+    }
 
     #[test]
     fn guard_band_keeps_coordinates_small() {
