@@ -77,7 +77,7 @@ pub struct Scans {
 }
 
 impl Scans {
-    /// Scans over `elements` (capacity `capacity` vec4<u32>) with counts and totals in `state`; the
+    /// Scans over `elements` (capacity `capacity` `vec4<u32>`) with counts and totals in `state`; the
     /// dispatch arguments go to the args buffer bound through `args_group_layout`.
     pub fn new(
         device: &wgpu::Device,
