@@ -1,7 +1,7 @@
 //! From a scene's characters to a [`CharacterPool`]: each character's progressive mesh and clip bakes,
 //! built in parallel (one task per character: a scene has few characters and many instances).
 
-use crowd_core::anim::{bake_all, BakeOptions};
+use crowd_core::anim::{bake_all, bake_clip, BakeOptions, BakedClip};
 use crowd_core::lod::cache::{build_cached, CacheOutcome};
 use crowd_core::lod::{LodMesh, LodOptions};
 use crowd_core::pool::{CharacterPool, PoolEntry};
@@ -74,10 +74,28 @@ pub fn prepare_pool(
     }
     let lod_ms = t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
-    let bakes: Vec<_> = characters
-        .par_iter()
-        .map(|c| bake_all(c, &options.bake))
+    // One task per clip (a scene has a few characters with several clips each: per-character
+    // tasks leave a core idle while the biggest character bakes).
+    let jobs: Vec<(usize, usize)> = characters
+        .iter()
+        .enumerate()
+        .flat_map(|(c, ch)| (0..ch.clips.len().max(1)).map(move |k| (c, k)))
         .collect();
+    let baked: Vec<Vec<BakedClip>> = jobs
+        .par_iter()
+        .map(|&(c, k)| {
+            let ch = &characters[c];
+            if ch.clips.is_empty() {
+                bake_all(ch, &options.bake)
+            } else {
+                vec![bake_clip(ch, k, &options.bake)]
+            }
+        })
+        .collect();
+    let mut bakes: Vec<Vec<BakedClip>> = vec![Vec::new(); characters.len()];
+    for (&(c, _), b) in jobs.iter().zip(baked) {
+        bakes[c].extend(b);
+    }
     let bake_ms = t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
     let entries: Vec<PoolEntry<'_>> = characters
