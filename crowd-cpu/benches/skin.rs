@@ -1,23 +1,32 @@
 //! CPU skinning throughput (position and normal, 4 influences), LBS and DQS:
-//! - `skin_100k_1core`: 100k vertices (in cache), on the calling thread only;
-//! - `skin_2m_2cores`: 2M vertices (far beyond L2) on the rayon pool, against a plain parallel copy
-//!   of the same bytes (read each 64-byte pool vertex, write each 48-byte frame vertex) measured in
-//!   the same run: the machine's memory-bandwidth bound for this traffic.
+//! - `skin_100k_1core`: 100k vertices, on the calling thread only, with a copy peer on one core;
+//! - `skin_2m_2cores`: 2M vertices (far beyond L2) on a two-thread rayon pool, against a plain
+//!   parallel copy of the same bytes (read each 64-byte pool vertex, write each 48-byte frame vertex)
+//!   measured in the same run: the bound the machine's memory bandwidth sets for this traffic.
+//!
+//! Before criterion's groups, a best-of-N table is printed (the fastest of N runs of each workload,
+//! interleaved): on a shared machine whose other tenants take most of the CPU, the best run is the
+//! closest to what the code does on an idle one, and the interleaving keeps the ratios to the copy
+//! peer fair. Criterion's means are printed after it.
 //!
 //! Run: `cargo bench -p crowd-cpu --bench skin`. Figures go to crowd-cpu/SKINNING.md.
 
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{criterion_group, Criterion, Throughput};
 use crowd_core::frame::FrameVertex;
 use crowd_core::pool::PoolVertex;
 use crowd_cpu::skin::{
-    blend_dq_palette, skin_frame, skin_range, DqJoint, Palette, Placement, SkinJob,
+    blend_dq_palette, skin_frame, skin_range_with, DqJoint, Kernel, Palette, Placement, SkinJob,
 };
 use glam::{Affine3A, Quat, Vec3};
 use rayon::prelude::*;
 use std::hint::black_box;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 const JOINTS: usize = 32;
+const SMALL: usize = 100_000;
+const LARGE: usize = 2_000_000;
+/// Vertices per job in the large case: instance-sized ranges, as a frame has them.
+const PER_JOB: usize = 2500;
 
 struct Lcg(u64);
 impl Lcg {
@@ -30,6 +39,7 @@ impl Lcg {
     }
 }
 
+/// Random vertices with four non-zero influences each, among `JOINTS` joints.
 fn vertices(n: usize) -> Vec<PoolVertex> {
     let mut g = Lcg(7);
     (0..n)
@@ -37,7 +47,7 @@ fn vertices(n: usize) -> Vec<PoolVertex> {
             let p = [g.f() * 2.0 - 1.0, g.f() * 2.0, g.f() * 2.0 - 1.0];
             let nrm = Vec3::new(g.f() - 0.5, g.f() - 0.5, g.f() - 0.5).normalize_or(Vec3::Y);
             let j: [u32; 4] = [0; 4].map(|_| (g.f() * JOINTS as f32) as u32 % JOINTS as u32);
-            let mut w = [g.f() + 0.5, g.f(), g.f(), g.f() * 0.5];
+            let mut w = [g.f() + 0.5, g.f() + 0.01, g.f() + 0.01, g.f() * 0.5 + 0.01];
             w.sort_by(|a, b| b.total_cmp(a));
             let s: f32 = w.iter().sum();
             PoolVertex {
@@ -53,6 +63,7 @@ fn vertices(n: usize) -> Vec<PoolVertex> {
         .collect()
 }
 
+/// Random rigid joints with a uniform scale, as an LBS and a DQS palette.
 fn palettes() -> (Vec<Affine3A>, Vec<DqJoint>, Option<f32>) {
     let mut g = Lcg(11);
     let lin: Vec<Affine3A> = (0..JOINTS)
@@ -74,19 +85,147 @@ fn palettes() -> (Vec<Affine3A>, Vec<DqJoint>, Option<f32>) {
     (lin, dq, u)
 }
 
-fn one_core(c: &mut Criterion) {
-    let n = 100_000;
-    let verts = vertices(n);
+/// The copy peer: the same bytes read and written, no maths.
+fn copy(src: &[PoolVertex], dst: &mut [FrameVertex]) {
+    for (v, o) in src.iter().zip(dst.iter_mut()) {
+        *o = FrameVertex {
+            position: v.position,
+            slot: v.flags,
+            normal: v.normal,
+            material: v.material,
+            uv: v.uv,
+            _pad: v.joints,
+        };
+    }
+    black_box(dst);
+}
+
+fn jobs<'a>(src: &'a [PoolVertex], palette: Palette<'a>) -> Vec<SkinJob<'a>> {
+    (0..src.len() / PER_JOB)
+        .map(|k| SkinJob {
+            vertices: &src[k * PER_JOB..(k + 1) * PER_JOB],
+            palette,
+            out_offset: k * PER_JOB,
+            slot: k as u32,
+        })
+        .collect()
+}
+
+fn two_threads() -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .expect("a two-thread pool")
+}
+
+/// Best of `runs` interleaved runs of each workload, as throughput.
+fn best_of(runs: usize, work: &mut [(&str, &mut dyn FnMut())]) -> Vec<f64> {
+    let mut best = vec![f64::MAX; work.len()];
+    for _ in 0..runs {
+        for (k, (_, f)) in work.iter_mut().enumerate() {
+            let t = Instant::now();
+            f();
+            best[k] = best[k].min(t.elapsed().as_secs_f64());
+        }
+    }
+    best
+}
+
+fn table() {
     let (lin, dq, u) = palettes();
-    let mut out = vec![FrameVertex::default(); n];
+    let lin_p = Palette::Linear(&lin);
+    let dq_p = Palette::DualQuat {
+        joints: &dq,
+        uniform_scale: u,
+    };
+    println!("best-of table (kernel {:?})", Kernel::best());
+    println!("| case | workload | best run | M vertices/s | GB/s moved | vs copy |");
+    println!("| --- | --- | ---: | ---: | ---: | ---: |");
+    let bytes = (std::mem::size_of::<PoolVertex>() + std::mem::size_of::<FrameVertex>()) as f64;
+    let print = |case: &str, names: &[&str], n: usize, best: &[f64]| {
+        for (name, t) in names.iter().zip(best) {
+            println!(
+                "| {case} | {name} | {:.3} ms | {:.1} | {:.2} | {:.0}% |",
+                t * 1e3,
+                n as f64 / t / 1e6,
+                n as f64 * bytes / t / 1e9,
+                100.0 * best[0] / t
+            );
+        }
+    };
+    {
+        let src = vertices(SMALL);
+        let mut out = vec![FrameVertex::default(); SMALL];
+        let out = std::cell::RefCell::new(&mut out[..]);
+        let mut w: Vec<(&str, &mut dyn FnMut())> = vec![];
+        let mut c = || copy(&src, &mut out.borrow_mut());
+        let mut l = || skin_range_with(Kernel::best(), &src, &mut out.borrow_mut(), lin_p, 0);
+        let mut d = || skin_range_with(Kernel::best(), &src, &mut out.borrow_mut(), dq_p, 0);
+        let mut lp = || skin_range_with(Kernel::Portable, &src, &mut out.borrow_mut(), lin_p, 0);
+        w.push(("copy", &mut c));
+        w.push(("lbs", &mut l));
+        w.push(("dqs", &mut d));
+        w.push(("lbs portable", &mut lp));
+        let names: Vec<&str> = w.iter().map(|x| x.0).collect();
+        let best = best_of(200, &mut w);
+        print("100k, 1 core", &names, SMALL, &best);
+    }
+    {
+        let base = vertices(PER_JOB);
+        let src: Vec<PoolVertex> = (0..LARGE).map(|i| base[i % PER_JOB]).collect();
+        let mut out = vec![FrameVertex::default(); LARGE];
+        let out = std::cell::RefCell::new(&mut out[..]);
+        let pool = two_threads();
+        let (lj, dj) = (jobs(&src, lin_p), jobs(&src, dq_p));
+        let mut c = || {
+            let mut o = out.borrow_mut();
+            let o: &mut [FrameVertex] = &mut o;
+            pool.install(|| {
+                src.par_chunks(crowd_cpu::skin::CHUNK)
+                    .zip(o.par_chunks_mut(crowd_cpu::skin::CHUNK))
+                    .for_each(|(s, d)| copy(s, d))
+            })
+        };
+        let mut l = || {
+            let mut o = out.borrow_mut();
+            let o: &mut [FrameVertex] = &mut o;
+            pool.install(|| skin_frame(&lj, o).unwrap())
+        };
+        let mut d = || {
+            let mut o = out.borrow_mut();
+            let o: &mut [FrameVertex] = &mut o;
+            pool.install(|| skin_frame(&dj, o).unwrap())
+        };
+        let mut w: Vec<(&str, &mut dyn FnMut())> =
+            vec![("copy", &mut c), ("lbs", &mut l), ("dqs", &mut d)];
+        let names: Vec<&str> = w.iter().map(|x| x.0).collect();
+        let best = best_of(30, &mut w);
+        print("2M, 2 cores", &names, LARGE, &best);
+    }
+}
+
+fn one_core(c: &mut Criterion) {
+    let verts = vertices(SMALL);
+    let (lin, dq, u) = palettes();
+    let mut out = vec![FrameVertex::default(); SMALL];
     let mut g = c.benchmark_group("skin_100k_1core");
-    g.throughput(Throughput::Elements(n as u64));
+    g.throughput(Throughput::Elements(SMALL as u64));
+    g.bench_function("copy", |b| b.iter(|| copy(black_box(&verts), &mut out)));
     g.bench_function("lbs", |b| {
-        b.iter(|| skin_range(black_box(&verts), &mut out, Palette::Linear(&lin), 0))
+        b.iter(|| {
+            skin_range_with(
+                Kernel::best(),
+                black_box(&verts),
+                &mut out,
+                Palette::Linear(&lin),
+                0,
+            )
+        })
     });
     g.bench_function("dqs", |b| {
         b.iter(|| {
-            skin_range(
+            skin_range_with(
+                Kernel::best(),
                 black_box(&verts),
                 &mut out,
                 Palette::DualQuat {
@@ -98,66 +237,39 @@ fn one_core(c: &mut Criterion) {
         })
     });
     g.finish();
-    println!(
-        "wide SIMD build in use: {}",
-        crowd_cpu::skin::uses_wide_simd()
-    );
 }
 
 fn two_cores(c: &mut Criterion) {
-    let n = 2_000_000;
-    // Instance-sized ranges, as a frame has them.
-    let per = 2500;
-    let verts = vertices(per);
+    let base = vertices(PER_JOB);
     let (lin, dq, u) = palettes();
-    let src: Vec<PoolVertex> = (0..n).map(|i| verts[i % per]).collect();
-    let mut out = vec![FrameVertex::default(); n];
-    fn jobs<'a>(src: &'a [PoolVertex], per: usize, palette: Palette<'a>) -> Vec<SkinJob<'a>> {
-        (0..src.len() / per)
-            .map(|k| SkinJob {
-                vertices: &src[k * per..(k + 1) * per],
-                palette,
-                out_offset: k * per,
-                slot: k as u32,
-            })
-            .collect()
-    }
-    let lin_jobs = jobs(&src, per, Palette::Linear(&lin));
+    let src: Vec<PoolVertex> = (0..LARGE).map(|i| base[i % PER_JOB]).collect();
+    let mut out = vec![FrameVertex::default(); LARGE];
+    let lin_jobs = jobs(&src, Palette::Linear(&lin));
     let dq_jobs = jobs(
         &src,
-        per,
         Palette::DualQuat {
             joints: &dq,
             uniform_scale: u,
         },
     );
-    let bytes = n * (std::mem::size_of::<PoolVertex>() + std::mem::size_of::<FrameVertex>());
+    let pool = two_threads();
+    let bytes = LARGE * (std::mem::size_of::<PoolVertex>() + std::mem::size_of::<FrameVertex>());
     let mut g = c.benchmark_group("skin_2m_2cores");
     g.throughput(Throughput::Bytes(bytes as u64));
     g.bench_function("copy", |b| {
         b.iter(|| {
-            src.par_chunks(crowd_cpu::skin::CHUNK)
-                .zip(out.par_chunks_mut(crowd_cpu::skin::CHUNK))
-                .for_each(|(s, d)| {
-                    for (v, o) in s.iter().zip(d.iter_mut()) {
-                        *o = FrameVertex {
-                            position: v.position,
-                            slot: v.flags,
-                            normal: v.normal,
-                            material: v.material,
-                            uv: v.uv,
-                            _pad: v.joints,
-                        };
-                    }
-                    black_box(&d);
-                })
+            pool.install(|| {
+                src.par_chunks(crowd_cpu::skin::CHUNK)
+                    .zip(out.par_chunks_mut(crowd_cpu::skin::CHUNK))
+                    .for_each(|(s, d)| copy(s, d))
+            })
         })
     });
     g.bench_function("lbs", |b| {
-        b.iter(|| skin_frame(black_box(&lin_jobs), &mut out).unwrap())
+        b.iter(|| pool.install(|| skin_frame(black_box(&lin_jobs), &mut out).unwrap()))
     });
     g.bench_function("dqs", |b| {
-        b.iter(|| skin_frame(black_box(&dq_jobs), &mut out).unwrap())
+        b.iter(|| pool.install(|| skin_frame(black_box(&dq_jobs), &mut out).unwrap()))
     });
     g.finish();
 }
@@ -170,4 +282,12 @@ fn config() -> Criterion {
 }
 
 criterion_group! { name = benches; config = config(); targets = one_core, two_cores }
-criterion_main!(benches);
+
+fn main() {
+    // `cargo test --benches` runs this binary with `--bench` absent: keep that quick.
+    if std::env::args().any(|a| a == "--bench") {
+        table();
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

@@ -135,6 +135,14 @@ unsafe fn joint_offsets(src: *const PoolVertex, last: u32, stride: u32) -> [[u32
     out
 }
 
+/// Offset `k` of vertex `i`, read back from memory: a volatile load keeps LLVM from turning the
+/// 32 reads into lane extracts (two vector-port uops each, where a load is free on a load port).
+#[inline(always)]
+fn offset(offs: &[[u32; 8]; 4], k: usize, i: usize) -> usize {
+    // SAFETY: a plain read of an initialized local array element.
+    unsafe { std::ptr::read_volatile(&offs[k][i]) as usize }
+}
+
 /// Copies the UVs of eight vertices and zeroes the padding, 16 bytes per vertex.
 #[inline]
 #[target_feature(enable = "avx2,fma")]
@@ -247,7 +255,7 @@ pub unsafe fn lbs(
         for i in 0..8 {
             let v = &*s.add(i);
             let [p0, p1, p2, p3] =
-                [0, 1, 2, 3].map(|k| pal_bytes.add(offs[k][i] as usize) as *const f32);
+                [0, 1, 2, 3].map(|k| pal_bytes.add(offset(&offs, k, i)) as *const f32);
             let w = v.weights;
             let (w0, w1, w2, w3) = (
                 _mm256_set1_ps(w[0]),
@@ -337,7 +345,7 @@ pub unsafe fn dqs_uniform(
         for (i, qi) in q.iter_mut().enumerate() {
             let v = &*s.add(i);
             let [p0, p1, p2, p3] =
-                [0, 1, 2, 3].map(|k| pal_bytes.add(offs[k][i] as usize) as *const f32);
+                [0, 1, 2, 3].map(|k| pal_bytes.add(offset(&offs, k, i)) as *const f32);
             // Antipodality against the first influence's rotation (scalar dots: no shuffles).
             let r0 = *(p0 as *const [f32; 4]);
             let dot = |p: *const f32| {
