@@ -64,7 +64,7 @@ fn quality_against_meshopt() {
             weight_threshold: std::env::var("LOD_WEIGHT")
                 .ok()
                 .and_then(|s| s.parse().ok())
-                .unwrap_or(0.5),
+                .unwrap_or(LodOptions::default().weight_threshold),
             ..LodOptions::default()
         };
         let qem = lod::build(m, &base).unwrap();

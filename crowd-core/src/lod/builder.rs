@@ -108,7 +108,16 @@ struct Builder<'a> {
     scratch_u: Vec<u32>,
     scratch_v: Vec<u32>,
     scratch_c: Vec<(u8, f64, u32, bool, bool)>,
+    /// Cost added to a collapse that leaves a seam (see [`SEAM_FLOOR`]).
+    seam_floor: f64,
 }
+
+/// A collapse that leaves a seam costs this many times its geometric cost...
+const SEAM_FACTOR: f64 = 8.0;
+/// ...plus the cost of a deviation of this fraction of the mean edge length, so that seams wait
+/// for the cheap clean collapses without stopping the mesh from getting coarse (a strict "clean
+/// collapses first" order cost CesiumMan three times meshoptimizer's error at 5% of its triangles).
+const SEAM_FLOOR: f64 = 0.25;
 
 /// Orders the collapses of `w` (welded from `mesh`) with `cost`.
 pub fn order(
@@ -142,6 +151,15 @@ pub fn order(
         scratch_u: Vec::new(),
         scratch_v: Vec::new(),
         scratch_c: Vec::new(),
+        seam_floor: {
+            let total: f64 = w
+                .faces
+                .iter()
+                .map(|f| (w.positions[f[1] as usize] - w.positions[f[0] as usize]).length() as f64)
+                .sum();
+            let mean = total / w.faces.len().max(1) as f64;
+            (SEAM_FLOOR * mean).powi(2)
+        },
     };
     for g in 0..groups as u32 {
         b.refresh(g);
@@ -285,12 +303,12 @@ impl Builder<'_> {
             let cost = if cost.is_finite() { cost } else { f64::MAX };
             cands.push((u8::from(weight_broken), cost, v, weight_broken, false));
         }
-        // Seams only matter for points with copies; find out before sorting, as they change the tier.
+        // Seams only matter for points with copies; find out before sorting, as they change the cost.
         if self.w.members.row(u).len() > 1 {
             for c in cands.iter_mut() {
                 if let Some((_, seam)) = self.member_targets(u, c.2) {
                     if seam && self.options.keep_seams && !self.mesh.flat_shaded {
-                        c.0 += 1;
+                        c.1 = c.1 * SEAM_FACTOR + self.seam_floor;
                     }
                     c.4 = seam;
                 }

@@ -1,5 +1,23 @@
 //! Continuous LOD: the collapse map of a character and the runtime that extracts any level as a prefix
 //! (PAPER.md "Continuous LOD"; METHODS.md "Progressive meshes and the collapse map").
+//!
+//! The builder ([`build`]) works on the welded mesh ([`topology`]): one point per seam group, so
+//! copies of a point (UV or normal seams, a triangle soup's corners) move in one step, each onto the
+//! copy of the target that shares its triangle (or the one with its material and the nearest UV),
+//! and no crack opens. [`builder`] orders the collapses with a heap and the rules of issue 3 (flip,
+//! border sliding, link condition, materials, skin weights, never stopping while a legal collapse
+//! remains); [`cost`] has the costs; [`bound`] replays the order to track the stored error;
+//! [`assemble`] renumbers everything into a [`LodMesh`]; [`measure`] is the independent Hausdorff
+//! measurement; [`cache`] stores the result on disk.
+//!
+//! Flat-shaded soups (Fox.glb): every vertex of a soup belongs to one triangle, and after collapses a
+//! surviving triangle may hold vertices that came from other triangles, whose stored normals are
+//! those other triangles' normals. The flat look does not come from those normals: a flat-shaded
+//! character (`SourceMesh::flat_shaded`, flag bit 0 of `PoolVertex`) is shaded with each triangle's
+//! own geometric normal at every level on both backends (DESIGN.md "Conventions"), so what the
+//! builder must keep is the geometry: the soup is simplified as the one closed surface the seam table
+//! makes of it, and no hole opens (tested on a soup sphere: every welded edge keeps two faces at every
+//! level). UVs stay per triangle-corner: a moved corner takes the target copy with the nearest UV.
 
 pub mod assemble;
 pub mod bound;
@@ -304,11 +322,15 @@ impl LodMesh {
         let n = self.level_at_least(n);
         out.clear();
         let t = self.tri_count[n as usize] as usize;
-        out.extend(
-            self.triangles[..t]
-                .iter()
-                .map(|tri| tri.map(|i| walk(&self.collapse, i, n))),
-        );
+        let collapse = &self.collapse[..];
+        // Most triangles of a level keep all three vertices: test that once, walk only otherwise.
+        out.extend(self.triangles[..t].iter().map(|tri| {
+            if tri[0].max(tri[1]).max(tri[2]) < n {
+                *tri
+            } else {
+                tri.map(|i| walk(collapse, i, n))
+            }
+        }));
         n
     }
 }

@@ -45,9 +45,10 @@ pub struct LodOptions {
     /// remain.
     pub weight_threshold: f32,
     /// A collapse that leaves a seam (a copy of a point moves onto a copy of its target with other
-    /// UVs or normals) waits until no clean collapse remains. Off, or for a flat-shaded mesh (a
-    /// triangle soup, where every point is a seam and waiting would stop it from simplifying as one
-    /// surface): seams are ignored by the order. Either way they never crack.
+    /// UVs or normals) costs more (8 times, plus the cost of a deviation of a quarter of the mean
+    /// edge), so seams wait for the cheap clean collapses. Off, or for a flat-shaded mesh (a triangle
+    /// soup, where every point is a seam): seams are ignored by the order. Either way they never
+    /// crack.
     pub keep_seams: bool,
     /// Skinned poses, each with one position per source vertex: the stored bound is taken over the
     /// bind pose and all of them, and the `pose` cost sums quadrics over them.
@@ -116,7 +117,7 @@ pub struct LodReport {
     pub steps: usize,
     /// Collapses made while the skin-weight limit was broken (no other collapse remained).
     pub weight_limit_broken: usize,
-    /// Collapses that left a seam (no clean collapse remained, or `keep_seams` was off).
+    /// Collapses that left a seam (UVs or normals no longer continuous across it).
     pub seam_breaks: usize,
     /// Vertices and triangles of the coarsest level.
     pub coarsest: (u32, u32),
