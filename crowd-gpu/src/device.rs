@@ -236,3 +236,30 @@ pub fn test_context_with_limits(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_missing_limit_is_named() {
+        let mut limits = wgpu::Limits::default();
+        assert!(check_limits("test", &limits).is_ok());
+        limits.max_storage_buffers_per_shader_stage = 4;
+        let e = check_limits("tiny", &limits).unwrap_err().to_string();
+        assert!(
+            e.contains("max_storage_buffers_per_shader_stage") && e.contains("tiny"),
+            "{e}"
+        );
+        assert!(e.contains('4') && e.contains('8'), "{e}");
+    }
+
+    #[test]
+    fn a_missing_capability_is_named() {
+        let mut caps = wgpu::DownlevelCapabilities::default();
+        assert!(check_downlevel("full", &caps).is_ok());
+        caps.flags.remove(wgpu::DownlevelFlags::INDIRECT_EXECUTION);
+        let e = check_downlevel("webgl", &caps).unwrap_err().to_string();
+        assert!(e.contains("INDIRECT_EXECUTION"), "{e}");
+    }
+}

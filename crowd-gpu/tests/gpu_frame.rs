@@ -170,3 +170,60 @@ fn budget_searches_match_the_cpu() {
         11,
     );
 }
+
+#[test]
+fn empty_frames_and_bad_input() {
+    let Some(ctx) = test_context("empty_frames_and_bad_input") else {
+        return;
+    };
+    let pool = common::pool();
+    let config = GpuCrowdConfig {
+        max_instances: 8,
+        ..GpuCrowdConfig::new(crowd_gpu::headless::COLOR_FORMAT)
+    };
+    let mut gpu = Headless::new(ctx, pool, &config).expect("headless");
+    let camera = common::camera(64, 48);
+    // no instances
+    let g = gpu
+        .render(&[], &camera, 1.0, Readback::ALL)
+        .expect("empty frame");
+    assert!(g.plan.instances.is_empty() && g.stats.visible == 0);
+    assert!(g.ids.iter().all(|&i| i >= crowd_core::shading::GROUND_ID));
+    // every instance behind the camera
+    let mut crowd = common::crowd(pool, 8, 4.0, 3);
+    for i in &mut crowd {
+        i.position[2] -= 60.0;
+    }
+    let g = gpu
+        .render(&crowd, &camera, 1.0, Readback::ALL)
+        .expect("culled frame");
+    assert_eq!((g.plan.instances.len(), g.plan.culled), (0, 8));
+    // more instances than the configured capacity: the buffers grow
+    let many = common::crowd(pool, 40, 24.0, 4);
+    let g = gpu
+        .render(&many, &camera, 1.0, Readback::ALL)
+        .expect("grown frame");
+    let cpu = common::cpu_frame(
+        pool,
+        &many,
+        &camera,
+        1.0,
+        PolicySpec::default(),
+        None,
+        SkinMethod::Linear,
+        false,
+    );
+    common::assert_same_plan(&g.plan, &cpu.plan, "grown");
+    // an instance naming a clip the pool lacks is refused, as on the CPU
+    let mut bad = many.clone();
+    bad[5].clip = 99;
+    let e = gpu.render(&bad, &camera, 1.0, Readback::ALL).unwrap_err();
+    assert!(e.to_string().contains("instance 5"), "{e}");
+    let mut bad = many;
+    bad[0].character = 7;
+    assert!(gpu.render(&bad, &camera, 1.0, Readback::ALL).is_err());
+    // a camera that cannot make an image
+    let mut cam = camera;
+    cam.fov_y = 0.0;
+    assert!(gpu.render(&[], &cam, 1.0, Readback::ALL).is_err());
+}
