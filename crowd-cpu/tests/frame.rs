@@ -326,6 +326,27 @@ fn bad_instances_and_cameras_are_errors_not_panics() {
 }
 
 #[test]
+fn debug_lod_colours_every_instance_by_its_level() {
+    let (scene, _) = default_scene();
+    let mut c = crowd(PolicySpec::default(), None);
+    c.update(&scene.instances[..2000], &scene.camera, 1.0)
+        .unwrap();
+    let mut target = crowd_cpu::raster::RenderTarget::new(320, 180).unwrap();
+    let options = crowd_cpu::frame::RenderOptions {
+        debug_lod: true,
+        ..Default::default()
+    };
+    let stats = c.render(&mut target, &options).unwrap();
+    assert!(stats.covered_pixels > 0);
+    assert!(c.timings().raster > 0.0);
+    let (coarse, full) = (
+        crowd_cpu::frame::lod_color(0.0),
+        crowd_cpu::frame::lod_color(1.0),
+    );
+    assert!(coarse[2] > 0.9 && coarse[0] < 0.1 && full[0] > 0.9 && full[2] < 0.1);
+}
+
+#[test]
 fn a_budget_caps_the_frame() {
     let (scene, _) = default_scene();
     for spec in [

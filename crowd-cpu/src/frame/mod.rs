@@ -312,12 +312,12 @@ impl CpuCrowd {
             &mut self.vertices,
         );
         self.tints.clear();
-        self.tints.extend(
-            self.plan
-                .instances
-                .iter()
-                .map(|e| instances[e.id as usize].tint),
-        );
+        self.slot_chars.clear();
+        for e in &self.plan.instances {
+            let i = &instances[e.id as usize];
+            self.tints.push(i.tint);
+            self.slot_chars.push(i.character);
+        }
         self.timings.skin = ms(t);
         self.timings.raster = 0.0;
         self.timings.total = ms(t_all);
