@@ -183,7 +183,7 @@ mod tests {
             &r[0].rgba8[..8]
         );
         assert!(r[1].rgba8.iter().all(|&x| x == 200));
-        assert_eq!(resize_to_common(&[a.clone()], 16384), vec![a]);
+        assert_eq!(resize_to_common(std::slice::from_ref(&a), 16384), vec![a]);
         assert_eq!(common_size(&[], 16384), (1, 1));
         assert_eq!(common_size(&[tex(9000, 3, 0)], 8192), (8192, 3));
     }

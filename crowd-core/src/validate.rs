@@ -157,7 +157,10 @@ pub fn validate(c: &Character) -> Result<()> {
                     ),
                 ));
             }
-            if ch.times.windows(2).any(|w| !(w[1] > w[0]))
+            if ch
+                .times
+                .windows(2)
+                .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
                 || ch.times.iter().any(|t| !t.is_finite() || *t < 0.0)
             {
                 return Err(CoreError::invalid(

@@ -20,7 +20,10 @@ const MOVES: f32 = 0.25;
 
 /// Every undirected edge of the welded mesh (seam partners merged) with its triangle count, and
 /// every directed edge with its count.
-fn welded_edges(c: &Character) -> (HashMap<(u32, u32), u32>, HashMap<(u32, u32), u32>) {
+/// Edge use counts keyed by welded vertex pair.
+type EdgeCounts = HashMap<(u32, u32), u32>;
+
+fn welded_edges(c: &Character) -> (EdgeCounts, EdgeCounts) {
     let g = &c.mesh.seams.group_of;
     let mut und = HashMap::new();
     let mut dir = HashMap::new();

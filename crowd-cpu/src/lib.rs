@@ -1,3 +1,3 @@
-pub mod skin;
-pub mod raster;
 pub mod frame;
+pub mod raster;
+pub mod skin;
