@@ -13,6 +13,9 @@
 // bytes, decoded here by texel_linear exactly as the CPU's table is made)
 @group(0) @binding(4) var textures: texture_2d_array<f32>;
 @group(0) @binding(5) var<storage, read> characters: array<CharacterRecord>;
+// sRGB decision thresholds (crowd_cpu::raster::shade's encoder): byte b is the nearest code for
+// linear values from thresholds[b] = decode((b - 0.5) / 255) (computed in f64) up to the next
+@group(0) @binding(6) var<uniform> srgb_thresholds: array<vec4<f32>, 64>;
 
 const VERTEX_FLAT: u32 = 1u;
 const VERTEX_GROUND: u32 = 2u;
@@ -164,6 +167,32 @@ fn srgb_encode(c: f32) -> f32 {
     return 1.055 * pow(c, 1.0 / 2.4) - 0.055;
 }
 
+fn threshold(b: u32) -> f32 {
+    if b > 255u {
+        return 3.40282347e38;
+    }
+    return srgb_thresholds[b / 4u][b % 4u];
+}
+
+// crowd_cpu::raster::shade::srgb_encode8: the nearest 8-bit sRGB code of a linear value, decided
+// by comparison with the thresholds, as the byte's unorm value (the target stores it exactly).
+fn srgb_encode8(c_in: f32) -> f32 {
+    var c = 0.0;
+    if c_in > 0.0 {
+        c = min(c_in, 1.0);
+    }
+    var b = u32(clamp(round(255.0 * srgb_encode(c)), 0.0, 255.0));
+    for (var k = 0u; k < 3u; k++) {
+        if b < 255u && c >= threshold(b + 1u) {
+            b++;
+        }
+        if b > 0u && c < threshold(b) {
+            b--;
+        }
+    }
+    return f32(b) / 255.0;
+}
+
 struct FragmentOut {
     @location(0) color: vec4<f32>,
 }
@@ -228,11 +257,11 @@ fn fs_linear(f: VertexOut, @builtin(front_facing) front: bool) -> FragmentOut {
     return FragmentOut(shade(f, front));
 }
 
-// For unorm targets: encoded here with the CPU's formula.
+// For unorm targets: encoded here exactly as the CPU encodes.
 @fragment
 fn fs_encode(f: VertexOut, @builtin(front_facing) front: bool) -> FragmentOut {
-    let c = clamp(shade(f, front), vec4<f32>(0.0), vec4<f32>(1.0));
-    return FragmentOut(vec4<f32>(srgb_encode(c.r), srgb_encode(c.g), srgb_encode(c.b), 1.0));
+    let c = shade(f, front);
+    return FragmentOut(vec4<f32>(srgb_encode8(c.r), srgb_encode8(c.g), srgb_encode8(c.b), 1.0));
 }
 
 // With the instance-id image (headless, cross-validation).
@@ -243,6 +272,6 @@ fn fs_linear_id(f: VertexOut, @builtin(front_facing) front: bool) -> FragmentIdO
 
 @fragment
 fn fs_encode_id(f: VertexOut, @builtin(front_facing) front: bool) -> FragmentIdOut {
-    let c = clamp(shade(f, front), vec4<f32>(0.0), vec4<f32>(1.0));
-    return FragmentIdOut(vec4<f32>(srgb_encode(c.r), srgb_encode(c.g), srgb_encode(c.b), 1.0), f.id);
+    let c = shade(f, front);
+    return FragmentIdOut(vec4<f32>(srgb_encode8(c.r), srgb_encode8(c.g), srgb_encode8(c.b), 1.0), f.id);
 }

@@ -103,6 +103,26 @@ struct FrameResources {
     /// Group 1 of generate per index-buffer chunk.
     triangle_groups: Vec<wgpu::BindGroup>,
     _chunk_params: wgpu::Buffer,
+    _srgb: wgpu::Buffer,
+}
+
+/// The sRGB encoder's decision thresholds as crowd-cpu's rasterizer makes them: byte b (>= 1) is the
+/// nearest code from `decode((b - 0.5) / 255)`, computed in f64 and rounded to f32; entry 0 is 0.
+pub fn srgb_thresholds() -> [f32; 256] {
+    let decode = |c: f64| {
+        if c <= 0.04045 {
+            c / 12.92
+        } else {
+            ((c + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    std::array::from_fn(|b| {
+        if b == 0 {
+            0.0
+        } else {
+            decode((b as f64 - 0.5) / 255.0) as f32
+        }
+    })
 }
 
 fn begin<'e>(
@@ -350,6 +370,14 @@ impl FrameResources {
                 )
             })
             .collect();
+        let srgb = wgpu::util::DeviceExt::create_buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("sRGB thresholds"),
+                contents: bytemuck::cast_slice(&srgb_thresholds()),
+                usage: U::UNIFORM,
+            },
+        );
         let bg_draw = bindings::group(
             device,
             "draw",
@@ -361,6 +389,7 @@ impl FrameResources {
                 e(&instances),
                 wgpu::BindingResource::TextureView(&pool.texture_view),
                 e(&pool.characters),
+                e(&srgb),
             ],
         );
         FrameResources {
@@ -390,6 +419,7 @@ impl FrameResources {
             vertex_groups,
             triangle_groups,
             _chunk_params: chunk_params,
+            _srgb: srgb,
         }
     }
 }

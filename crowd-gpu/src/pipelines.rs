@@ -25,8 +25,8 @@ pub const CHUNK: &[Slot] = &[Uniform, ReadWrite];
 /// Bindings of skin.wgsl: frame, plan, instances, characters, clips, vertices, joints (palettes or
 /// the DQS table), state (group 1: [`CHUNK`] with the vertex buffer).
 pub const SKIN: &[Slot] = &[Uniform, Read, Read, Read, Read, Read, Read, Read];
-/// Bindings of draw.wgsl: frame, materials, plan, instances, textures, characters.
-pub const DRAW: &[Slot] = &[Uniform, Read, Read, Read, TextureArray, Read];
+/// Bindings of draw.wgsl: frame, materials, plan, instances, textures, characters, sRGB thresholds.
+pub const DRAW: &[Slot] = &[Uniform, Read, Read, Read, TextureArray, Read, Uniform];
 
 /// The colour, depth and id formats and sample count the draw pipeline renders with.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -9,3 +9,12 @@ fn adapter_is_found_and_described() {
     assert!(!ctx.info.name.is_empty());
     crowd_gpu::device::check_device(&ctx.device).unwrap();
 }
+
+#[test]
+fn print_adapter_features() {
+    let Some(ctx) = crowd_gpu::device::test_context("print_adapter_features") else {
+        return;
+    };
+    eprintln!("features: {:?}", ctx.adapter.features());
+    eprintln!("limits: {:?}", ctx.adapter.limits());
+}
