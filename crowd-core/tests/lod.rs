@@ -581,3 +581,27 @@ fn cesium_man_bound_holds_in_skinned_poses() {
         }
     }
 }
+
+#[test]
+fn a_character_is_cached_with_its_poses() {
+    let Some(path) = crowd_core::assets::fixture_for_test("Fox.glb") else {
+        return;
+    };
+    let c = crowd_core::import::load(&path).unwrap();
+    let dir = std::env::temp_dir().join(format!("crowd-lod-cache-fox-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let o = LodOptions::default();
+    let (a, _, first) = lod::cache::build_character_cached(&c, &o, Some(&dir)).unwrap();
+    assert!(
+        matches!(first, lod::cache::CacheOutcome::Built(_)),
+        "{first:?}"
+    );
+    let (b, _, second) = lod::cache::build_character_cached(&c, &o, Some(&dir)).unwrap();
+    assert!(
+        matches!(second, lod::cache::CacheOutcome::Hit(_)),
+        "{second:?}"
+    );
+    assert_eq!(a, b);
+    assert_eq!(a, lod::build_for_character(&c, &o).unwrap());
+    let _ = std::fs::remove_dir_all(&dir);
+}

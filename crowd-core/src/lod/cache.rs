@@ -151,6 +151,22 @@ pub fn build_cached(
     Ok((lod, Some(report), outcome))
 }
 
+/// As [`build_cached`] for a character: without poses in `options`, its clips' poses are sampled
+/// first ([`super::character_poses`]), as [`super::build_for_character`] does, so that the stored
+/// bound holds on the moving character too.
+pub fn build_character_cached(
+    character: &crate::character::Character,
+    options: &LodOptions,
+    dir: Option<&Path>,
+) -> Result<(LodMesh, Option<LodReport>, CacheOutcome)> {
+    if options.poses.is_empty() && !character.clips.is_empty() {
+        let mut o = options.clone();
+        o.poses = super::character_poses(character);
+        return build_cached(&character.mesh, &o, &character.name, dir);
+    }
+    build_cached(&character.mesh, options, &character.name, dir)
+}
+
 /// The file bytes of `lod` under key `k`.
 pub fn encode(lod: &LodMesh, k: [u64; 2]) -> Vec<u8> {
     let mut b = Vec::new();
