@@ -873,14 +873,18 @@ fn every_skinned_fixture_plays_inside_its_bounds() {
         let mut poser = Poser::new(&c.skeleton);
         let mut m = vec![];
         for (clip, b) in c.clips.iter().zip(&baked) {
+            // The rule at work: the first rate tried and its error, then what was kept.
+            let first = opts.initial_rate(clip);
+            let first_error = bake_at_rate(&c, clip, first).max_error;
             println!(
-                "{name} {}: {} frames at {:.1} Hz, error {:.3e} ({:.4}% of height {:.3}), bounds r {:.3}",
+                "| {name} | {} | {:.1} | {:.2}% | {} | {:.1} | {:.3e} | {:.3}% | {:.4} |",
                 clip.name,
+                first,
+                100.0 * first_error / c.height(),
                 b.frame_count,
                 b.rate_hz,
                 b.max_error,
                 100.0 * b.max_error / c.height(),
-                c.height(),
                 b.bounds.radius
             );
             assert!(b.max_error <= opts.error_bound(&c) || b.rate_hz >= opts.max_rate_hz * 0.99);

@@ -6,8 +6,9 @@
 //! exactly at `d`; the stored `rate_hz = (frame_count - 1) / d` is therefore at least `r`. A clip of
 //! zero duration (or the synthetic rest clip) has one frame.
 //!
-//! **Rate.** By default `max(key rate of the densest channel, 30 Hz)`
-//! ([`BakeOptions::min_rate_hz`]); [`BakeOptions::rate_overrides`] fixes it per clip name.
+//! **Rate.** By default the key rate of the densest channel, times the smallest whole number that
+//! reaches 30 Hz ([`BakeOptions::min_rate_hz`]; 24 Hz keys give 48 Hz) so that evenly spaced keys
+//! land on frames; [`BakeOptions::rate_overrides`] fixes it per clip name.
 //!
 //! **Error and the rule.** An instance's pose is two neighbouring frames blended linearly, matrix by
 //! matrix ([`frame_blend`] gives the frames and the weight). That error is measured, not estimated:
@@ -85,12 +86,19 @@ impl BakeOptions {
             .map(|(_, r)| *r)
     }
 
-    /// The first rate tried for `clip`: its override, else `max(key rate, min_rate_hz)`.
+    /// The first rate tried for `clip`: its override, else the key rate of its densest channel
+    /// times the smallest whole number that reaches `min_rate_hz` (24 Hz keys bake at 48 Hz, not
+    /// 30), so that evenly spaced keys fall on baked frames and a key's kink is never blended
+    /// across; `min_rate_hz` for a clip without key spacing.
     pub fn initial_rate(&self, clip: &Clip) -> f32 {
         self.override_for(clip).unwrap_or_else(|| {
             let key = clip.key_rate_hz();
-            let key = if key.is_finite() { key } else { 0.0 };
-            key.max(self.min_rate_hz).max(1.0)
+            let min = self.min_rate_hz.max(1.0);
+            if key.is_finite() && key > 0.0 {
+                key * (min / key).ceil().max(1.0)
+            } else {
+                min
+            }
         })
     }
 }
