@@ -202,22 +202,22 @@ struct FragmentIdOut {
     @location(1) id: u32,
 }
 
-fn shade(f: VertexOut, front: bool) -> vec4<f32> {
-    // the geometric normal from the screen-space derivatives of the position (taken first, in uniform
-    // control flow), turned towards the eye: the CPU's face normal (counter-clockwise), negated on
-    // back faces, always faces the eye
-    var face = normalize(cross(dpdx(f.position), dpdy(f.position)));
-    let flags = f.info.w & 0xffu;
-    let ground = (flags & VERTEX_GROUND) != 0u;
-    let double_sided = !ground && (f.info.w >> 8u) != 0u;
-    if !front && !double_sided {
-        discard;
-    }
+// The surface at a pixel: where on the texture, and the normal lit.
+struct Surface {
+    uv: vec2<f32>,
+    normal: vec3<f32>,
+}
+
+// The pixel's surface from the hardware's interpolation: the geometric normal from the
+// screen-space derivatives of the position (`face`, taken by the caller in uniform control flow)
+// turned towards the eye, as the CPU's face normal is; the smooth normal negated on back faces.
+fn surface_interpolated(f: VertexOut, front: bool, face_in: vec3<f32>) -> Surface {
+    var face = face_in;
     if dot(face, f.position) > 0.0 {
         face = -face;
     }
     var n = face;
-    if (flags & VERTEX_FLAT) == 0u {
+    if (f.info.w & VERTEX_FLAT) == 0u {
         let len = length(f.normal);
         if len > 0.0 && is_finite(1.0 / len) {
             n = f.normal / len;
@@ -226,9 +226,25 @@ fn shade(f: VertexOut, front: bool) -> vec4<f32> {
             }
         }
     }
+    return Surface(f.uv, n);
+}
+
+// Discards back faces of single-sided materials and of the ground (the CPU culls them).
+fn cull_back(f: VertexOut, front: bool) {
+    let ground = (f.info.w & VERTEX_GROUND) != 0u;
+    let double_sided = !ground && ((f.info.w >> 8u) & 1u) != 0u;
+    if !front && !double_sided {
+        discard;
+    }
+}
+
+// Base colour times light (crowd_cpu::raster::shade::ShadeContext::shade after the surface).
+fn light_surface(f: VertexOut, s: Surface) -> vec4<f32> {
+    let ground = (f.info.w & VERTEX_GROUND) != 0u;
     var base: vec3<f32>;
     if ground {
-        let parity = (floor(f.uv.x) + floor(f.uv.y)) - 2.0 * floor((floor(f.uv.x) + floor(f.uv.y)) / 2.0);
+        let cells = floor(s.uv.x) + floor(s.uv.y);
+        let parity = cells - 2.0 * floor(cells / 2.0);
         if parity < 0.5 {
             base = frame.lighting.ground_color_a.rgb;
         } else {
@@ -240,15 +256,21 @@ fn shade(f: VertexOut, front: bool) -> vec4<f32> {
         } else {
             var c = vec4<f32>(f.color.rgb, 1.0);
             if f.color.a > 0.5 {
-                c = c * sample_bilinear(f.info.x, f.info.y, f.info.z, f.uv);
+                c = c * sample_bilinear(f.info.x, f.info.y, f.info.z, s.uv);
             }
             base = (c * f.tint).rgb;
         }
     }
     let sun = frame.lighting.sun_direction.xyz;
-    let lambert = max(dot(n, sun), 0.0);
+    let lambert = max(dot(s.normal, sun), 0.0);
     let light = frame.lighting.ambient.rgb + frame.lighting.sun_color.rgb * lambert;
     return vec4<f32>(base * light, 1.0);
+}
+
+fn shade(f: VertexOut, front: bool) -> vec4<f32> {
+    let face = normalize(cross(dpdx(f.position), dpdy(f.position)));
+    cull_back(f, front);
+    return light_surface(f, surface_interpolated(f, front, face));
 }
 
 // For sRGB targets: the hardware encodes.

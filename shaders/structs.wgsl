@@ -148,7 +148,12 @@ struct FrameUniform {
     // frame vertices per vertex-buffer chunk, triangles per index-buffer chunk
     vertex_chunk: u32,
     triangle_chunk: u32,
+    // 1 when the draw computes the CPU's barycentrics itself (draw_exact.wgsl)
+    exact_raster: u32,
+    // the target's size in pixels
+    viewport: vec2<f32>,
     _pad0: u32,
+    _pad1: u32,
 }
 
 // crowd_core::policy::Candidate (20 bytes): a visible instance as the policies see it.

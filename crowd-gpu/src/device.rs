@@ -107,9 +107,10 @@ pub fn check_device(device: &wgpu::Device) -> Result<()> {
     check_limits("the app's device", &device.limits())
 }
 
-/// Optional features the pipeline uses when the adapter has them.
+/// Optional features the pipeline uses when the adapter has them: timestamps (stage times) and
+/// primitive indices (the draw recomputes the CPU's barycentrics).
 pub fn optional_features(adapter: &wgpu::Adapter) -> wgpu::Features {
-    adapter.features() & wgpu::Features::TIMESTAMP_QUERY
+    adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::PRIMITIVE_INDEX)
 }
 
 /// An instance, adapter, device and queue for headless use (tests, the CLI, benchmarks).

@@ -104,6 +104,8 @@ struct FrameResources {
     triangle_groups: Vec<wgpu::BindGroup>,
     _chunk_params: wgpu::Buffer,
     _srgb: wgpu::Buffer,
+    /// Whether the draw recomputes the CPU's barycentrics this frame.
+    exact: bool,
 }
 
 /// The sRGB encoder's decision thresholds as crowd-cpu's rasterizer makes them: byte b (>= 1) is the
@@ -370,6 +372,9 @@ impl FrameResources {
                 )
             })
             .collect();
+        // the exact-barycentrics draw reads the frame buffers whole: only when each is one binding
+        let exact = p.exact && vertex_chunks == 1 && triangle_chunks == 1;
+        let dummy = buffer(device, "no frame buffer", 16, U::STORAGE);
         let srgb = wgpu::util::DeviceExt::create_buffer_init(
             device,
             &wgpu::util::BufferInitDescriptor {
@@ -390,6 +395,8 @@ impl FrameResources {
                 wgpu::BindingResource::TextureView(&pool.texture_view),
                 e(&pool.characters),
                 e(&srgb),
+                e(if exact { &indices } else { &dummy }),
+                e(if exact { &vertices } else { &dummy }),
             ],
         );
         FrameResources {
@@ -420,6 +427,7 @@ impl FrameResources {
             triangle_groups,
             _chunk_params: chunk_params,
             _srgb: srgb,
+            exact,
         }
     }
 }
@@ -670,7 +678,10 @@ impl GpuCrowd {
             debug_lod: u32::from(self.debug_lod),
             vertex_chunk: self.caps.vertex_chunk,
             triangle_chunk: self.caps.triangle_chunk,
+            exact_raster: u32::from(self.res.exact),
+            viewport: [camera.width as f32, camera.height as f32],
             _pad0: 0,
+            _pad1: 0,
         };
         queue.write_buffer(&self.res.uniform, 0, bytemuck::bytes_of(&uniform));
         self.ground = false;
@@ -908,5 +919,5 @@ pub(crate) struct FrameBuffersRef<'a> {
 #[allow(dead_code)]
 fn _assert_sizes() {
     const _: () = assert!(std::mem::size_of::<PlannedInstance>() == 20);
-    const _: () = assert!(std::mem::size_of::<FrameUniform>() == 336);
+    const _: () = assert!(std::mem::size_of::<FrameUniform>() == 352);
 }

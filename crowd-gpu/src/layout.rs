@@ -20,7 +20,7 @@ pub struct LodEntry {
     pub _pad: u32,
 }
 
-/// Everything of a frame that is not per instance (a uniform, 336 bytes).
+/// Everything of a frame that is not per instance (a uniform, 352 bytes).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
 pub struct FrameUniform {
@@ -62,8 +62,14 @@ pub struct FrameUniform {
     pub vertex_chunk: u32,
     /// Triangles per index-buffer chunk.
     pub triangle_chunk: u32,
+    /// 1 when the draw computes the CPU's barycentrics itself (see `shaders/draw_exact.wgsl`).
+    pub exact_raster: u32,
+    /// The target's size in pixels.
+    pub viewport: [f32; 2],
     /// Padding.
     pub _pad0: u32,
+    /// Padding.
+    pub _pad1: u32,
 }
 
 /// One chunk of a frame buffer that a dispatch writes through its own binding (16 bytes).

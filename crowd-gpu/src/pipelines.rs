@@ -25,8 +25,19 @@ pub const CHUNK: &[Slot] = &[Uniform, ReadWrite];
 /// Bindings of skin.wgsl: frame, plan, instances, characters, clips, vertices, joints (palettes or
 /// the DQS table), state (group 1: [`CHUNK`] with the vertex buffer).
 pub const SKIN: &[Slot] = &[Uniform, Read, Read, Read, Read, Read, Read, Read];
-/// Bindings of draw.wgsl: frame, materials, plan, instances, textures, characters, sRGB thresholds.
-pub const DRAW: &[Slot] = &[Uniform, Read, Read, Read, TextureArray, Read, Uniform];
+/// Bindings of draw.wgsl: frame, materials, plan, instances, textures, characters, sRGB thresholds,
+/// and for draw_exact.wgsl the frame index and vertex buffers.
+pub const DRAW: &[Slot] = &[
+    Uniform,
+    Read,
+    Read,
+    Read,
+    TextureArray,
+    Read,
+    Uniform,
+    Read,
+    Read,
+];
 
 /// The colour, depth and id formats and sample count the draw pipeline renders with.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -96,12 +107,15 @@ pub struct Pipelines {
     pub skin: wgpu::ComputePipeline,
     /// The crowd's (and the ground's) draw.
     pub draw: wgpu::RenderPipeline,
+    /// Whether the draw recomputes the CPU's barycentrics (the device has `PRIMITIVE_INDEX`).
+    pub exact: bool,
 }
 
 impl Pipelines {
     /// Compiles every stage for `targets`.
     pub fn new(device: &wgpu::Device, targets: &TargetFormats) -> Pipelines {
         let c = wgpu::ShaderStages::COMPUTE;
+        let exact = device.features().contains(wgpu::Features::PRIMITIVE_INDEX);
         let args_layout = bindings::layout(device, "args", c, ARGS);
         let args_group_layout = bindings::layout(device, "args group", c, ARGS_GROUP);
         let chunk_layout = bindings::layout(device, "chunk", c, CHUNK);
@@ -145,7 +159,8 @@ impl Pipelines {
                 "generate",
             ),
             skin: compute_with_args(device, &skin_layout, &chunk_layout, &skin, "skin"),
-            draw: draw_pipeline(device, &draw_layout, targets),
+            draw: draw_pipeline(device, &draw_layout, targets, exact),
+            exact,
             args_group_layout,
             chunk_layout,
             args_layout,
@@ -197,19 +212,24 @@ fn draw_pipeline(
     device: &wgpu::Device,
     layout: &wgpu::BindGroupLayout,
     targets: &TargetFormats,
+    exact: bool,
 ) -> wgpu::RenderPipeline {
-    let module = Stage::Draw.module(device);
+    let module = crate::shaders::draw_module(device, exact);
     let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
         label: Some("draw"),
         bind_group_layouts: &[Some(layout)],
         immediate_size: 0,
     });
     let encode = !targets.color.is_srgb();
-    let entry = match (encode, targets.id.is_some()) {
-        (false, false) => "fs_linear",
-        (true, false) => "fs_encode",
-        (false, true) => "fs_linear_id",
-        (true, true) => "fs_encode_id",
+    let entry = match (encode, targets.id.is_some(), exact) {
+        (false, false, false) => "fs_linear",
+        (true, false, false) => "fs_encode",
+        (false, true, false) => "fs_linear_id",
+        (true, true, false) => "fs_encode_id",
+        (false, false, true) => "fs_linear_exact",
+        (true, false, true) => "fs_encode_exact",
+        (false, true, true) => "fs_linear_id_exact",
+        (true, true, true) => "fs_encode_id_exact",
     };
     let mut color_targets = vec![Some(wgpu::ColorTargetState {
         format: targets.color,

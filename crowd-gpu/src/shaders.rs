@@ -71,11 +71,36 @@ impl Stage {
         format!("{STRUCTS}\n// ---- {} ----\n{}", self.file(), self.body())
     }
 
-    /// The compiled module.
+    /// The compiled module (for [`Stage::Draw`] without the exact-barycentrics entry points; see
+    /// [`draw_module`]).
     pub fn module(self, device: &wgpu::Device) -> wgpu::ShaderModule {
         device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some(self.file()),
             source: wgpu::ShaderSource::Wgsl(self.source().into()),
         })
     }
+}
+
+/// The draw's extra fragment entry points that recompute the CPU's barycentrics (needs the
+/// `primitive_index` WGSL extension).
+pub const DRAW_EXACT: &str = include_str!("../../shaders/draw_exact.wgsl");
+
+/// The draw's source: with `exact`, `enable primitive_index;` first and `draw_exact.wgsl` last.
+pub fn draw_source(exact: bool) -> String {
+    if exact {
+        format!(
+            "enable primitive_index;\n{}\n// ---- draw_exact.wgsl ----\n{DRAW_EXACT}",
+            Stage::Draw.source()
+        )
+    } else {
+        Stage::Draw.source()
+    }
+}
+
+/// The draw's module (see [`draw_source`]).
+pub fn draw_module(device: &wgpu::Device, exact: bool) -> wgpu::ShaderModule {
+    device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("draw.wgsl"),
+        source: wgpu::ShaderSource::Wgsl(draw_source(exact).into()),
+    })
 }

@@ -62,7 +62,7 @@ fn textured_and_flat_shaded_fixtures_match_the_cpu() {
         })
         .collect();
     let camera = crowd_core::scene::Camera {
-        position: Vec3::new(0.0, 1.0, -1.0),
+        position: Vec3::new(0.0, 1.2, -4.0),
         target: Vec3::new(0.0, 0.7, 2.0),
         width: 320,
         height: 240,

@@ -166,7 +166,7 @@ fn wgsl_structs_match_the_rust_records() {
         fields!(FrameUniform:
         view_proj, planes, eye, lighting, time, instance_count, policy, skin_method, budget,
         param_a, param_b, projection_scale, max_vertices, max_indices, max_planned, near,
-        debug_lod, vertex_chunk, triangle_chunk, _pad0),
+        debug_lod, vertex_chunk, triangle_chunk, exact_raster, viewport, _pad0, _pad1),
     );
 }
 
@@ -202,6 +202,21 @@ fn every_stage_validates() {
         {
             errors.push(format!("{}: {}", stage.file(), e.emit_to_string(&src)));
         }
+    }
+    // the draw with the exact-barycentrics entry points
+    let src = crowd_gpu::shaders::draw_source(true);
+    match naga::front::wgsl::parse_str(&src) {
+        Ok(module) => {
+            if let Err(e) = naga::valid::Validator::new(
+                naga::valid::ValidationFlags::all(),
+                naga::valid::Capabilities::PRIMITIVE_INDEX,
+            )
+            .validate(&module)
+            {
+                errors.push(format!("draw_exact.wgsl: {}", e.emit_to_string(&src)));
+            }
+        }
+        Err(e) => errors.push(format!("draw_exact.wgsl: {}", e.emit_to_string(&src))),
     }
     assert!(errors.is_empty(), "{}", errors.join("\n"));
 }
