@@ -2,8 +2,8 @@
 //! built in parallel (one task per character: a scene has few characters and many instances).
 
 use crowd_core::anim::{bake_all, bake_clip, BakeOptions, BakedClip};
-use crowd_core::lod::cache::{build_cached, CacheOutcome};
-use crowd_core::lod::{LodMesh, LodOptions};
+use crowd_core::lod::cache::{build_character_cached, CacheOutcome};
+use crowd_core::lod::{CostKind, LodMesh, LodOptions};
 use crowd_core::pool::{CharacterPool, PoolEntry};
 use crowd_core::{Character, CoreError};
 use rayon::prelude::*;
@@ -11,9 +11,12 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 /// How characters are prepared.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct PrepareOptions {
-    /// Options of the LOD builder.
+    /// Options of the LOD builder. The default cost is [`CostKind::Pose`]: crowds are animated, and
+    /// a mesh simplified in its bind pose alone folds badly in motion, so its pose-sampled error
+    /// bound (the one the screen policy reads) is several times larger (the default adult's bound at
+    /// 800 vertices: 0.11 m with the quadric cost, 0.019 m with the pose cost).
     pub lod: LodOptions,
     /// Options of the clip bake.
     pub bake: BakeOptions,
@@ -24,6 +27,21 @@ pub struct PrepareOptions {
     pub no_cache: bool,
     /// The cache folder (default: [`crowd_core::lod::cache::cache_dir`]).
     pub cache_dir: Option<PathBuf>,
+}
+
+impl Default for PrepareOptions {
+    fn default() -> Self {
+        PrepareOptions {
+            lod: LodOptions {
+                cost: CostKind::Pose,
+                ..LodOptions::default()
+            },
+            bake: BakeOptions::default(),
+            full_only: false,
+            no_cache: false,
+            cache_dir: None,
+        }
+    }
 }
 
 /// What preparing did: milliseconds (wall clock, all characters in parallel), cache use, warnings.
@@ -56,7 +74,7 @@ pub fn prepare_pool(
                 crowd_core::lod::build_for_character(c, &options.lod)
                     .map(|l| (l, CacheOutcome::NoCache))
             } else {
-                build_cached(&c.mesh, &options.lod, &c.name, options.cache_dir.as_deref())
+                build_character_cached(c, &options.lod, options.cache_dir.as_deref())
                     .map(|(l, _, o)| (l, o))
             }
         })
