@@ -139,6 +139,15 @@ fn begin<'e>(
     })
 }
 
+/// The first `bytes` of `b` (at least 16, at most all of it) as a binding.
+fn first_chunk(b: &wgpu::Buffer, bytes: u64) -> wgpu::BindingResource<'_> {
+    wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+        buffer: b,
+        offset: 0,
+        size: wgpu::BufferSize::new(bytes.min(b.size()).max(16)),
+    })
+}
+
 fn e(b: &wgpu::Buffer) -> wgpu::BindingResource<'_> {
     b.as_entire_binding()
 }
@@ -372,9 +381,9 @@ impl FrameResources {
                 )
             })
             .collect();
-        // the exact-barycentrics draw reads the frame buffers whole: only when each is one binding
-        let exact = p.exact && vertex_chunks == 1 && triangle_chunks == 1;
-        let dummy = buffer(device, "no frame buffer", 16, U::STORAGE);
+        // the exact-barycentrics draw reads the first chunk of each frame buffer (one binding);
+        // triangles beyond it fall back to the hardware's interpolation, per fragment
+        let exact = p.exact;
         let srgb = wgpu::util::DeviceExt::create_buffer_init(
             device,
             &wgpu::util::BufferInitDescriptor {
@@ -395,8 +404,8 @@ impl FrameResources {
                 wgpu::BindingResource::TextureView(&pool.texture_view),
                 e(&pool.characters),
                 e(&srgb),
-                e(if exact { &indices } else { &dummy }),
-                e(if exact { &vertices } else { &dummy }),
+                first_chunk(&indices, caps.triangle_chunk as u64 * 12),
+                first_chunk(&vertices, caps.vertex_chunk as u64 * vb),
             ],
         );
         FrameResources {
