@@ -45,7 +45,8 @@ pub struct HeadlessFrame {
     pub height: u32,
     /// RGBA8 pixels (sRGB), rows top to bottom (empty unless images were read).
     pub rgba: Vec<u8>,
-    /// Depth per pixel (1 where nothing was drawn).
+    /// Depth per pixel (1 where nothing was drawn); empty on an adapter that cannot copy depth
+    /// textures (the GL backend: downlevel flag DEPTH_TEXTURE_AND_BUFFER_COPIES).
     pub depth: Vec<f32>,
     /// Plan slot per pixel, `GROUND_ID` for the ground, `EMPTY_ID` where nothing was drawn.
     pub ids: Vec<u32>,
@@ -256,16 +257,26 @@ impl Headless {
         } else {
             (Vec::new(), Vec::new())
         };
+        let depth_copies = self
+            .ctx
+            .adapter
+            .get_downlevel_capabilities()
+            .flags
+            .contains(wgpu::DownlevelFlags::DEPTH_TEXTURE_AND_BUFFER_COPIES);
         let (rgba, depth, ids) = if what.images {
             (
                 read_texture(device, queue, &t.color, 4, wgpu::TextureAspect::All)?,
-                bytemuck::pod_collect_to_vec(&read_texture(
-                    device,
-                    queue,
-                    &t.depth,
-                    4,
-                    wgpu::TextureAspect::DepthOnly,
-                )?),
+                if depth_copies {
+                    bytemuck::pod_collect_to_vec(&read_texture(
+                        device,
+                        queue,
+                        &t.depth,
+                        4,
+                        wgpu::TextureAspect::DepthOnly,
+                    )?)
+                } else {
+                    Vec::new()
+                },
                 bytemuck::pod_collect_to_vec(&read_texture(
                     device,
                     queue,
