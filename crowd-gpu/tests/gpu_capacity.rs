@@ -20,7 +20,6 @@ fn config(instances: usize) -> GpuCrowdConfig {
 }
 
 #[test]
-#[ignore = "regressed by 04f6302 (exact-barycentric draw): the frame fails to build on the lowered-limits device; tracked in issue 7"]
 fn frame_buffers_split_into_bindings_match_the_cpu() {
     let pool = common::pool();
     let largest = [
@@ -86,7 +85,6 @@ fn frame_buffers_split_into_bindings_match_the_cpu() {
 }
 
 #[test]
-#[ignore = "regressed by 04f6302 (exact-barycentric draw): the frame fails to build on the lowered-limits device; tracked in issue 7"]
 fn overflow_is_clamped_counted_and_reported_a_frame_late() {
     let pool = common::pool();
     let max_buffer = 1u64 << 20;
