@@ -49,12 +49,16 @@ pub struct GpuCrowdConfig {
     pub lighting: Lighting,
     /// The ground drawn before the crowd, or none.
     pub ground: Option<Ground>,
+    /// Recompute the CPU rasterizer's barycentrics and depth per fragment where the adapter has
+    /// `PRIMITIVE_INDEX` (images then agree with crowd-cpu's pixel for pixel, textures included;
+    /// writing the depth costs the early depth test). The headless renderer turns it on.
+    pub exact_raster: bool,
 }
 
 impl GpuCrowdConfig {
     /// Defaults for a colour format: Depth32Float, one sample, no id target, 1024 instances, the
     /// default policy (`screen:1`) without a budget, linear blend skinning, the default light and
-    /// ground.
+    /// ground, hardware interpolation.
     pub fn new(color_format: wgpu::TextureFormat) -> Self {
         GpuCrowdConfig {
             color_format,
@@ -67,6 +71,7 @@ impl GpuCrowdConfig {
             skin: SkinMethod::Linear,
             lighting: Lighting::default(),
             ground: Some(Ground::default()),
+            exact_raster: false,
         }
     }
 }
@@ -495,6 +500,7 @@ impl GpuCrowd {
                 depth: config.depth_format,
                 id: config.id_format,
                 sample_count: config.sample_count,
+                exact: config.exact_raster,
             },
         );
         let caps = Capacities::new(

@@ -121,13 +121,14 @@ fn srgb_encode(c: f32) -> f32 {
 impl Headless {
     /// A headless renderer of `pool` on `ctx`'s device. `config`'s target formats are replaced by
     /// the headless ones (RGBA8 unorm with sRGB encoding in the shader, Depth32Float, an R32Uint
-    /// id image, one sample).
+    /// id image, one sample), and the exact raster is on.
     pub fn new(ctx: GpuContext, pool: &CharacterPool, config: &GpuCrowdConfig) -> Result<Headless> {
         let config = GpuCrowdConfig {
             color_format: COLOR_FORMAT,
             depth_format: DEPTH_FORMAT,
             id_format: Some(ID_FORMAT),
             sample_count: 1,
+            exact_raster: true,
             ..config.clone()
         };
         let crowd = GpuCrowd::new(&ctx.device, &ctx.queue, pool, &config)?;

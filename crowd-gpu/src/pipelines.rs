@@ -51,6 +51,9 @@ pub struct TargetFormats {
     pub id: Option<wgpu::TextureFormat>,
     /// MSAA samples (1 to match the CPU image).
     pub sample_count: u32,
+    /// Use the exact-barycentrics fragment entry points (draw_exact.wgsl) where the device has
+    /// `PRIMITIVE_INDEX`.
+    pub exact: bool,
 }
 
 /// The layouts and pipelines.
@@ -115,7 +118,7 @@ impl Pipelines {
     /// Compiles every stage for `targets`.
     pub fn new(device: &wgpu::Device, targets: &TargetFormats) -> Pipelines {
         let c = wgpu::ShaderStages::COMPUTE;
-        let exact = device.features().contains(wgpu::Features::PRIMITIVE_INDEX);
+        let exact = targets.exact && device.features().contains(wgpu::Features::PRIMITIVE_INDEX);
         let args_layout = bindings::layout(device, "args", c, ARGS);
         let args_group_layout = bindings::layout(device, "args group", c, ARGS_GROUP);
         let chunk_layout = bindings::layout(device, "chunk", c, CHUNK);

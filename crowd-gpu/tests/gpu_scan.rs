@@ -52,6 +52,7 @@ fn three_level_scan_and_u64_total_match_the_cpu() {
             depth: wgpu::TextureFormat::Depth32Float,
             id: None,
             sample_count: 1,
+            exact: false,
         },
     );
     let args_group = crowd_gpu::bindings::group(
