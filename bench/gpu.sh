@@ -19,7 +19,10 @@
 #
 # Each GPU figure is the GPU time between the timestamps around its stage's pass, for the second
 # frame rendered (the first compiles the pipelines); "-" where the adapter has no timestamps. The
-# CPU figures are wall-clock milliseconds of crowd-cpu's stages on this machine's cores.
+# CPU figures are wall-clock milliseconds of crowd-cpu's stages on this machine's cores. The GPU
+# raster figure is crowd render's headless draw with the exact raster (each fragment recomputes the
+# CPU's barycentrics and writes its depth, which costs the early depth test): an upper bound of an
+# app's draw with GpuCrowdConfig::exact_raster off.
 set -u
 BIN="${1:-}"
 if [ -z "$BIN" ]; then
