@@ -385,7 +385,6 @@ fn fixture_counts() -> impl Strategy<Value = usize> {
 }
 
 #[test]
-#[ignore = "depth check gives false alarms on pixels next to the near plane (1e-5 depth is stricter there than the position tolerance); see issue 8 note"]
 fn cpu_matches_reference_on_random_crowds() {
     let s = case(small_counts(), true);
     run_property(
@@ -454,4 +453,157 @@ fn gpu_matches_cpu_on_the_real_characters() {
     let Some(pool) = fixtures() else { return };
     let s = case(fixture_counts(), true);
     run_property("gpu/cpu fixtures", Pair::GpuCpu, CASES_FIXTURES, pool, s);
+}
+
+/// The CPU frame of a hand-made scene: characters 0 and 1 of the procedural pool standing at the
+/// origin and beside it, seen by `camera`.
+fn cpu_frame_of(camera: Camera) -> (Vec<InstanceRecord>, crowd::validate::FrameOutput) {
+    let pool = procedural();
+    let mut base = InstanceRecord {
+        position: [0.0; 3],
+        heading: 0.3,
+        scale: 1.0,
+        character: 0,
+        clip: 0,
+        time_offset: 0.0,
+        speed: 1.0,
+        walk_speed: 0.0,
+        _pad: [0.0; 2],
+        tint: [1.0; 4],
+    };
+    let mut instances = vec![base];
+    base.character = 1;
+    base.position = [0.7, 0.0, 0.6];
+    instances.push(base);
+    let request = FrameRequest {
+        instances: &instances,
+        camera,
+        time: 0.5,
+        policy: PolicySpec::Full,
+        budget: None,
+        method: SkinMethod::Linear,
+        image: true,
+    };
+    let out = Cpu::new(pool.clone())
+        .expect("cpu")
+        .frame(&request)
+        .expect("cpu frame");
+    (instances, out)
+}
+
+/// `out` with every camera-relative vertex moved along its eye ray by `shift(position, allowed)`
+/// (in metres; `allowed` is the position tolerance of that vertex), and re-rasterized. Moving
+/// along the rays keeps every projection, so only the depth changes.
+fn moved_along_rays(
+    instances: &[InstanceRecord],
+    camera: &Camera,
+    out: &crowd::validate::FrameOutput,
+    shift: impl Fn(Vec3, f32) -> f32,
+) -> crowd::validate::FrameOutput {
+    let pool = procedural();
+    let tol = Tolerances::default();
+    let mut b = out.clone();
+    for (slot, e) in out.plan.instances.iter().enumerate() {
+        let inst = &instances[e.id as usize];
+        let h = pool.characters[inst.character as usize].height * inst.scale;
+        let range = e.vertex_offset as usize..(e.vertex_offset + e.n) as usize;
+        for v in &mut b.vertices[range] {
+            assert_eq!(v.slot as usize, slot);
+            let p = Vec3::from(v.position);
+            let size = p.abs().max_element();
+            let allowed = tol.position * h + tol.position_ulps * f32::EPSILON * size;
+            let s = shift(p, allowed);
+            v.position = (p + p.normalize() * s).to_array();
+        }
+    }
+    b.image = Some(
+        crowd::validate::cpu::rasterize(pool, instances, &b.plan, &b.vertices, &b.indices, camera)
+            .expect("raster"),
+    );
+    b
+}
+
+fn depth_and_colour(
+    instances: &[InstanceRecord],
+    camera: Camera,
+    a: &crowd::validate::FrameOutput,
+    b: &crowd::validate::FrameOutput,
+    tol: &Tolerances,
+) -> (crowd::validate::Quantity, crowd::validate::Quantity, Report) {
+    let request = FrameRequest {
+        instances,
+        camera,
+        time: 0.5,
+        policy: PolicySpec::Full,
+        budget: None,
+        method: SkinMethod::Linear,
+        image: true,
+    };
+    let r = crowd::validate::compare(procedural(), &request, a, b, tol);
+    let q = |n| r.quantity(n).expect("quantity").clone();
+    (
+        q(crowd::validate::compare::names::DEPTH),
+        q(crowd::validate::compare::names::COLOR),
+        r,
+    )
+}
+
+/// The depth tolerance follows the position tolerance next to the near plane: vertices moved
+/// along their rays by 0.9 of the position tolerance (as two backends may differ) pass, where a
+/// flat 1e-5 (the tolerance before) raises the false alarms issue 8 saw.
+#[test]
+fn depth_tolerance_follows_the_position_tolerance_next_to_the_near_plane() {
+    let camera = Camera {
+        position: Vec3::new(0.0, 1.0, -0.3),
+        target: Vec3::new(0.0, 1.0, 1.0),
+        fov_y: 90f32.to_radians(),
+        near: 0.05,
+        far: 100.0,
+        width: 96,
+        height: 64,
+    };
+    let (instances, a) = cpu_frame_of(camera);
+    let b = moved_along_rays(&instances, &camera, &a, |_, allowed| -0.9 * allowed);
+    let (depth, _, r) = depth_and_colour(&instances, camera, &a, &b, &Tolerances::default());
+    let image = a.image.as_ref().expect("image");
+    let nearest = image.depth.iter().copied().fold(1.0f32, f32::min);
+    eprintln!("nearest depth {nearest}; {}", r);
+    assert!(
+        depth.compared > 500,
+        "the character fills the view: {depth:?}"
+    );
+    assert!(nearest < 0.8, "surfaces next to the near plane: {nearest}");
+    assert!(r.quantity("positions").is_some_and(|q| q.ok), "{r}");
+    assert!(depth.ok, "{r}");
+    // The flat 1e-5 alone fails the same frames.
+    let flat = Tolerances {
+        position: 0.0,
+        position_ulps: 0.0,
+        ..Tolerances::default()
+    };
+    let (depth, _, r) = depth_and_colour(&instances, camera, &a, &b, &flat);
+    assert!(!depth.ok, "a flat 1e-5 should flag the near pixels: {r}");
+}
+
+/// The depth check can fail: vertices 0.1% further along their rays (a wrong depth with the
+/// right projection, so the colours agree) are caught by the depth comparison.
+#[test]
+fn depth_tolerance_catches_a_planted_depth_error() {
+    let camera = Camera {
+        position: Vec3::new(0.3, 1.2, -2.5),
+        target: Vec3::new(0.3, 1.0, 0.0),
+        fov_y: 50f32.to_radians(),
+        near: 0.05,
+        far: 100.0,
+        width: 96,
+        height: 64,
+    };
+    let (instances, a) = cpu_frame_of(camera);
+    let b = moved_along_rays(&instances, &camera, &a, |p, _| 1e-3 * p.length());
+    let (depth, colour, r) = depth_and_colour(&instances, camera, &a, &b, &Tolerances::default());
+    eprintln!("{r}");
+    assert!(depth.compared > 200, "{depth:?}");
+    assert!(colour.ok, "the projection is unchanged: {r}");
+    assert!(!depth.ok, "the planted depth error must be caught: {r}");
+    assert!(depth.agree < depth.compared / 10, "{depth:?}");
 }

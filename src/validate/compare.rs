@@ -12,6 +12,7 @@
 //!   both sides (which differ only by cull near ties).
 
 use super::backend::{FrameImage, FrameOutput, FrameRequest};
+use super::depth::DepthSlack;
 use super::reference::{clip_of, levels, margin};
 use super::report::{Quantity, Report};
 use crowd_core::cull::Frustum;
@@ -44,7 +45,9 @@ pub struct Tolerances {
     pub normal: f32,
     /// Colour: largest difference per channel, in 1/255 steps.
     pub color: u8,
-    /// Depth: largest difference.
+    /// Depth: largest difference in depth-buffer units, on top of the position tolerance carried
+    /// through the projection's slope at the pixel (see [`DepthSlack`]: the flat 1e-5 alone is
+    /// stricter than the positions next to the near plane).
     pub depth: f32,
     /// Least fraction of the character pixels that must agree (colour and depth each).
     pub pixel_fraction: f64,
@@ -347,12 +350,7 @@ pub fn compare(
             None => format!("instance {id}: index range {ia0}+{len} or {ib0}+{len} out of bounds"),
         });
 
-        let height = pool
-            .characters
-            .get(inst.character as usize)
-            .map_or(1.0, |c| c.height)
-            * inst.scale.abs();
-        let height = if height > 0.0 { height } else { 1.0 };
+        let height = instance_height(pool, inst);
         let n = ea.n as usize;
         let (va0, vb0) = (ea.vertex_offset as usize, eb.vertex_offset as usize);
         let (xa, xb) = (a.vertices.get(va0..va0 + n), b.vertices.get(vb0..vb0 + n));
@@ -399,12 +397,40 @@ pub fn compare(
 
     report.quantities = vec![offsets, cull, nq, tq, iq, pq, normq, attq];
     if let (Some(ia), Some(ib)) = (&a.image, &b.image) {
-        let (c, d) = compare_images(ia, ib, &a.plan, &b.plan, tol);
+        let heights = |p: &FramePlan| -> Vec<f32> {
+            p.instances
+                .iter()
+                .map(|e| instance_height(pool, &request.instances[e.id as usize]))
+                .collect()
+        };
+        let slack = DepthSlack::new(
+            cam,
+            tol.depth,
+            tol.position,
+            ulps,
+            [heights(&a.plan), heights(&b.plan)],
+        );
+        let (c, d) = compare_images(ia, ib, &a.plan, &b.plan, tol, &slack);
         report.quantities.push(c);
         report.quantities.push(d);
     }
     report.ok = report.quantities.iter().all(|q| q.ok);
     report
+}
+
+/// The height the position tolerance is relative to: the character's height times |scale| (1 when
+/// that is not positive, or the character is missing).
+fn instance_height(pool: &CharacterPool, inst: &crowd_core::frame::InstanceRecord) -> f32 {
+    let h = pool
+        .characters
+        .get(inst.character as usize)
+        .map_or(1.0, |c| c.height)
+        * inst.scale.abs();
+    if h > 0.0 {
+        h
+    } else {
+        1.0
+    }
 }
 
 fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
@@ -419,13 +445,15 @@ fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
 
 /// Colour and depth of the pixels either image covers with a character (ids mapped from plan
 /// slots to instance ids; the ground and the background not counted). Each passes when at least
-/// `pixel_fraction` of those pixels agree.
+/// `pixel_fraction` of those pixels agree; a pixel's depth agrees within `slack` (the flat depth
+/// tolerance plus the position tolerance through the projection, [`DepthSlack`]).
 pub fn compare_images(
     a: &FrameImage,
     b: &FrameImage,
     pa: &FramePlan,
     pb: &FramePlan,
     tol: &Tolerances,
+    slack: &DepthSlack,
 ) -> (Quantity, Quantity) {
     let pct = tol.pixel_fraction * 100.0;
     let mut cq = Quantity::new(
@@ -436,7 +464,10 @@ pub fn compare_images(
     let mut dq = Quantity::new(
         names::DEPTH,
         "depth",
-        &format!("{pct}% of character pixels within {:e}", tol.depth),
+        &format!(
+            "{pct}% of character pixels within {:e} + d'(z) x position tolerance",
+            tol.depth
+        ),
     );
     if a.width != b.width || a.height != b.height {
         let what = format!(
@@ -480,11 +511,13 @@ pub fn compare_images(
         let d = (a.depth[px] - b.depth[px]).abs();
         let d = if d.is_nan() { f32::INFINITY } else { d };
         dmax = dmax.max(d);
-        if d <= tol.depth {
+        let slots = [a.ids[px], b.ids[px]].map(|s| (s < GROUND_ID).then_some(s));
+        let allowed = slack.allowed(px, a.depth[px], b.depth[px], slots);
+        if d <= allowed {
             dagree += 1;
         } else if dbad.len() < 5 {
             dbad.push(format!(
-                "pixel ({}, {}): depth {} (a) vs {} (b)",
+                "pixel ({}, {}): depth {} (a) vs {} (b), allowed {allowed:e}",
                 px % w,
                 px / w,
                 a.depth[px],

@@ -25,6 +25,7 @@
 pub mod backend;
 pub mod compare;
 pub mod cpu;
+pub mod depth;
 pub mod gpu;
 pub mod reference;
 pub mod report;
