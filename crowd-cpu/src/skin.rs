@@ -627,14 +627,21 @@ pub fn skin_range_with(
             match palette {
                 Palette::Linear(pal) if !pal.is_empty() => {
                     let last = (pal.len() - 1).min(u32::MAX as usize) as u32;
-                    avx2::lbs(pal.as_ptr(), last, src.as_ptr(), dst.as_mut_ptr(), n8, slot);
+                    avx2::lbs::<false>(
+                        pal.as_ptr(),
+                        last,
+                        src.as_ptr(),
+                        dst.as_mut_ptr(),
+                        n8,
+                        slot,
+                    );
                 }
                 Palette::DualQuat {
                     joints,
                     uniform_scale: Some(scale),
                 } if !joints.is_empty() => {
                     let last = (joints.len() - 1).min(u32::MAX as usize) as u32;
-                    avx2::dqs_uniform(
+                    avx2::dqs_uniform::<false>(
                         joints.as_ptr(),
                         last,
                         scale,

@@ -53,10 +53,10 @@ unsafe fn transpose8_skip_pad(r: &[__m256; 8]) -> [__m256; 6] {
 }
 
 /// Writes x, y, z and a fourth word for eight vertices as 16-byte chunks at byte `offset` of each
-/// frame vertex.
+/// frame vertex; with `STREAM`, by non-temporal stores (`dst` 16-byte aligned).
 #[inline]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn store_xyzw(
+unsafe fn store_xyzw<const STREAM: bool>(
     dst: *mut FrameVertex,
     offset: usize,
     x: __m256,
@@ -73,14 +73,47 @@ unsafe fn store_xyzw(
     let v26 = _mm256_shuffle_ps::<0x44>(t1, t3);
     let v37 = _mm256_shuffle_ps::<0xEE>(t1, t3);
     let at = |i: usize| (dst.add(i) as *mut u8).add(offset) as *mut f32;
-    _mm_storeu_ps(at(0), _mm256_castps256_ps128(v04));
-    _mm_storeu_ps(at(1), _mm256_castps256_ps128(v15));
-    _mm_storeu_ps(at(2), _mm256_castps256_ps128(v26));
-    _mm_storeu_ps(at(3), _mm256_castps256_ps128(v37));
-    _mm_storeu_ps(at(4), _mm256_extractf128_ps::<1>(v04));
-    _mm_storeu_ps(at(5), _mm256_extractf128_ps::<1>(v15));
-    _mm_storeu_ps(at(6), _mm256_extractf128_ps::<1>(v26));
-    _mm_storeu_ps(at(7), _mm256_extractf128_ps::<1>(v37));
+    let put = |p: *mut f32, v: __m128| {
+        if STREAM {
+            _mm_stream_ps(p, v)
+        } else {
+            _mm_storeu_ps(p, v)
+        }
+    };
+    put(at(0), _mm256_castps256_ps128(v04));
+    put(at(1), _mm256_castps256_ps128(v15));
+    put(at(2), _mm256_castps256_ps128(v26));
+    put(at(3), _mm256_castps256_ps128(v37));
+    put(at(4), _mm256_extractf128_ps::<1>(v04));
+    put(at(5), _mm256_extractf128_ps::<1>(v15));
+    put(at(6), _mm256_extractf128_ps::<1>(v26));
+    put(at(7), _mm256_extractf128_ps::<1>(v37));
+}
+
+/// The eight frame vertices from their SoA results: position and slot, normal and material, then
+/// UV and zeroed padding copied from the source; with `STREAM`, by non-temporal stores.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn store_vertices<const STREAM: bool>(
+    src: *const PoolVertex,
+    dst: *mut FrameVertex,
+    (ox, oy, oz): V3,
+    slot: __m256,
+    (mx, my, mz): V3,
+    mat: __m256,
+) {
+    store_xyzw::<STREAM>(dst, 0, ox, oy, oz, slot);
+    store_xyzw::<STREAM>(dst, 16, mx, my, mz, mat);
+    for i in 0..8 {
+        let uv = _mm_loadl_epi64((src.add(i) as *const u8).add(32) as *const __m128i);
+        let p = (dst.add(i) as *mut u8).add(32) as *mut __m128i;
+        if STREAM {
+            _mm_stream_si128(p, uv)
+        } else {
+            _mm_storeu_si128(p, uv)
+        }
+    }
 }
 
 /// `1 / |v|` scaled vector, or `fallback` where `|v|^2` is tiny or not finite.
@@ -143,16 +176,6 @@ fn offset(offs: &[[u32; 8]; 4], k: usize, i: usize) -> usize {
     unsafe { std::ptr::read_volatile(&offs[k][i]) as usize }
 }
 
-/// Copies the UVs of eight vertices and zeroes the padding, 16 bytes per vertex.
-#[inline]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn copy_uvs(src: *const PoolVertex, dst: *mut FrameVertex) {
-    for i in 0..8 {
-        let uv = _mm_loadl_epi64((src.add(i) as *const u8).add(32) as *const __m128i);
-        _mm_storeu_si128((dst.add(i) as *mut u8).add(32) as *mut __m128i, uv);
-    }
-}
-
 /// Position, material and normal of eight consecutive vertices (the first 32 bytes of each),
 /// `[px, py, pz, material, nx, ny, nz]`: eight loads and a transpose (cheaper than seven gathers,
 /// which would load every float separately).
@@ -200,41 +223,13 @@ unsafe fn cross(ax: __m256, ay: __m256, az: __m256, bx: __m256, by: __m256, bz: 
     )
 }
 
-/// `v + 2 r x (r x v + rw v)`: `v` rotated by the unit quaternion `(r, rw)`.
-#[inline]
-#[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn rotate(
-    rx: __m256,
-    ry: __m256,
-    rz: __m256,
-    rw: __m256,
-    vx: __m256,
-    vy: __m256,
-    vz: __m256,
-) -> V3 {
-    let two = _mm256_set1_ps(2.0);
-    let (cx, cy, cz) = cross(rx, ry, rz, vx, vy, vz);
-    let (ux, uy, uz) = (
-        _mm256_fmadd_ps(rw, vx, cx),
-        _mm256_fmadd_ps(rw, vy, cy),
-        _mm256_fmadd_ps(rw, vz, cz),
-    );
-    let (ex, ey, ez) = cross(rx, ry, rz, ux, uy, uz);
-    (
-        _mm256_fmadd_ps(two, ex, vx),
-        _mm256_fmadd_ps(two, ey, vy),
-        _mm256_fmadd_ps(two, ez, vz),
-    )
-}
-
 /// Linear blend skinning of `n` vertices, `n` a multiple of 8.
 ///
 /// # Safety
 /// AVX2 and FMA must be available; `src` and `dst` must hold `n` vertices; `pal` must hold
-/// `last + 1` matrices.
+/// `last + 1` matrices; with `STREAM` (non-temporal stores), `dst` must be 16-byte aligned.
 #[target_feature(enable = "avx2,fma")]
-pub unsafe fn lbs(
+pub unsafe fn lbs<const STREAM: bool>(
     pal: *const Affine3A,
     last: u32,
     src: *const PoolVertex,
@@ -310,10 +305,12 @@ pub unsafe fn lbs(
             _mm256_xor_ps(mz, flip),
         );
         let (mx, my, mz) = normalize3(mx, my, mz, nx, ny, nz);
-        store_xyzw(d, 0, ox, oy, oz, slot_v);
-        store_xyzw(d, 16, mx, my, mz, mat);
-        copy_uvs(s, d);
+        store_vertices::<STREAM>(s, d, (ox, oy, oz), slot_v, (mx, my, mz), mat);
         base += 8;
+    }
+    if STREAM {
+        // Non-temporal stores are weakly ordered: fence them before anyone reads the output.
+        _mm_sfence();
     }
 }
 
@@ -323,7 +320,7 @@ pub unsafe fn lbs(
 /// # Safety
 /// As [`lbs`].
 #[target_feature(enable = "avx2,fma")]
-pub unsafe fn dqs_uniform(
+pub unsafe fn dqs_uniform<const STREAM: bool>(
     pal: *const DqJoint,
     last: u32,
     scale: f32,
@@ -342,27 +339,29 @@ pub unsafe fn dqs_uniform(
         let mut q = [_mm256_setzero_ps(); 8];
         let offs = joint_offsets(s, last, std::mem::size_of::<DqJoint>() as u32);
         let pal_bytes = pal as *const u8;
+        let sign_mask = _mm_castsi128_ps(_mm_setr_epi32(0, i32::MIN, i32::MIN, i32::MIN));
         for (i, qi) in q.iter_mut().enumerate() {
-            let v = &*s.add(i);
+            let v = s.add(i);
             let [p0, p1, p2, p3] =
                 [0, 1, 2, 3].map(|k| pal_bytes.add(offset(&offs, k, i)) as *const f32);
-            // Antipodality against the first influence's rotation (scalar dots: no shuffles).
-            let r0 = *(p0 as *const [f32; 4]);
-            let dot = |p: *const f32| {
-                let r = *(p as *const [f32; 4]);
-                r0[0] * r[0] + r0[1] * r[1] + r0[2] * r[2] + r0[3] * r[3]
-            };
-            let w = v.weights;
-            // Branch-free (the signs are data, a branch would mispredict): the dot's sign bit
-            // flips the weight's.
-            let sw = |w: f32, p: *const f32| {
-                f32::from_bits(w.to_bits() ^ (dot(p).to_bits() & 0x8000_0000))
-            };
-            let (w1, w2, w3) = (sw(w[1], p1), sw(w[2], p2), sw(w[3], p3));
-            let mut a = _mm256_mul_ps(_mm256_set1_ps(w[0]), _mm256_loadu_ps(p0));
-            a = _mm256_fmadd_ps(_mm256_set1_ps(w1), _mm256_loadu_ps(p1), a);
-            a = _mm256_fmadd_ps(_mm256_set1_ps(w2), _mm256_loadu_ps(p2), a);
-            a = _mm256_fmadd_ps(_mm256_set1_ps(w3), _mm256_loadu_ps(p3), a);
+            // Antipodality against the first influence's rotation, branch-free (the signs are
+            // data, a branch would mispredict): the three dots by three horizontal adds,
+            // `[d1, d1, d2, d3]`, whose sign bits (lane 0 masked off) flip the weights.
+            let r0 = _mm_loadu_ps(p0);
+            let m1 = _mm_mul_ps(r0, _mm_loadu_ps(p1));
+            let m2 = _mm_mul_ps(r0, _mm_loadu_ps(p2));
+            let m3 = _mm_mul_ps(r0, _mm_loadu_ps(p3));
+            let dots = _mm_hadd_ps(_mm_hadd_ps(m1, m1), _mm_hadd_ps(m2, m3));
+            let w = _mm_loadu_ps((v as *const u8).add(48) as *const f32);
+            let w = _mm_xor_ps(w, _mm_and_ps(dots, sign_mask));
+            // Broadcast each weight from memory (load-port uops, no shuffles).
+            let mut ws = [0f32; 4];
+            _mm_storeu_ps(ws.as_mut_ptr(), w);
+            let wk = |k: usize| _mm256_broadcast_ss(&ws[k]);
+            let mut a = _mm256_mul_ps(wk(0), _mm256_loadu_ps(p0));
+            a = _mm256_fmadd_ps(wk(1), _mm256_loadu_ps(p1), a);
+            a = _mm256_fmadd_ps(wk(2), _mm256_loadu_ps(p2), a);
+            a = _mm256_fmadd_ps(wk(3), _mm256_loadu_ps(p3), a);
             *qi = a;
         }
         let [rx, ry, rz, dx, dy, dz] = transpose8_skip_pad(&q);
@@ -379,47 +378,63 @@ pub unsafe fn dqs_uniform(
                 _mm256_permute2f128_ps::<0x31>(s3, s7),
             )
         };
-        // Normalize by |real| (Kavan's formula below tolerates a dual part not orthogonal to it).
-        let l2 = _mm256_fmadd_ps(
+        // Kavan's formulas with the blend left unnormalized: for `(r, rw) + eps (d, dw)` with
+        // `|(r, rw)|^2 = n2`, the unit dual quaternion's rotation of `v` is
+        // `v + k r x (r x v + rw v)` and its translation `k (rw d - dw r + r x d)`, `k = 2 / n2`:
+        // one division, no square root, no scaling of the eight components. (Making the dual part
+        // orthogonal to the real one, as the reference's normalization does, leaves the
+        // translation unchanged.) Where the blend vanished (`n2` tiny or not finite): the scaled
+        // vertex, as the reference's identity.
+        let n2 = _mm256_fmadd_ps(
             rx,
             rx,
             _mm256_fmadd_ps(ry, ry, _mm256_fmadd_ps(rz, rz, _mm256_mul_ps(rw, rw))),
         );
-        let ok = _mm256_cmp_ps::<_CMP_GT_OQ>(l2, _mm256_set1_ps(1e-30));
-        let inv = _mm256_and_ps(ok, _mm256_div_ps(_mm256_set1_ps(1.0), _mm256_sqrt_ps(l2)));
-        // Where the blend vanished, the identity rotation and no translation.
-        let (rx, ry, rz) = (
-            _mm256_mul_ps(rx, inv),
-            _mm256_mul_ps(ry, inv),
-            _mm256_mul_ps(rz, inv),
+        let ok = _mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_GT_OQ>(n2, _mm256_set1_ps(1e-30)),
+            _mm256_cmp_ps::<_CMP_LT_OQ>(n2, _mm256_set1_ps(f32::INFINITY)),
         );
-        let rw = _mm256_blendv_ps(_mm256_set1_ps(1.0), _mm256_mul_ps(rw, inv), ok);
-        let (dx, dy, dz, dw) = (
-            _mm256_mul_ps(dx, inv),
-            _mm256_mul_ps(dy, inv),
-            _mm256_mul_ps(dz, inv),
-            _mm256_mul_ps(dw, inv),
-        );
+        let k = _mm256_and_ps(ok, _mm256_div_ps(two, n2));
         let [px, py, pz, mat, nx, ny, nz] = load_front(s);
         let (px, py, pz) = (
             _mm256_mul_ps(px, scale_v),
             _mm256_mul_ps(py, scale_v),
             _mm256_mul_ps(pz, scale_v),
         );
-        let (ax, ay, az) = rotate(rx, ry, rz, rw, px, py, pz);
-        // + 2 (rw d - dw r + r x d)
+        // r x (r x p + rw p) + (rw d - dw r + r x d)
+        let (ux, uy, uz) = cross(rx, ry, rz, px, py, pz);
+        let (ux, uy, uz) = (
+            _mm256_fmadd_ps(rw, px, ux),
+            _mm256_fmadd_ps(rw, py, uy),
+            _mm256_fmadd_ps(rw, pz, uz),
+        );
+        let (ex, ey, ez) = cross(rx, ry, rz, ux, uy, uz);
         let (gx, gy, gz) = cross(rx, ry, rz, dx, dy, dz);
-        let tx = _mm256_fmadd_ps(rw, dx, _mm256_fnmadd_ps(dw, rx, gx));
-        let ty = _mm256_fmadd_ps(rw, dy, _mm256_fnmadd_ps(dw, ry, gy));
-        let tz = _mm256_fmadd_ps(rw, dz, _mm256_fnmadd_ps(dw, rz, gz));
-        let ox = _mm256_fmadd_ps(two, tx, ax);
-        let oy = _mm256_fmadd_ps(two, ty, ay);
-        let oz = _mm256_fmadd_ps(two, tz, az);
-        let (mx, my, mz) = rotate(rx, ry, rz, rw, nx, ny, nz);
+        let bx = _mm256_add_ps(ex, _mm256_fmadd_ps(rw, dx, _mm256_fnmadd_ps(dw, rx, gx)));
+        let by = _mm256_add_ps(ey, _mm256_fmadd_ps(rw, dy, _mm256_fnmadd_ps(dw, ry, gy)));
+        let bz = _mm256_add_ps(ez, _mm256_fmadd_ps(rw, dz, _mm256_fnmadd_ps(dw, rz, gz)));
+        let ox = _mm256_blendv_ps(px, _mm256_fmadd_ps(k, bx, px), ok);
+        let oy = _mm256_blendv_ps(py, _mm256_fmadd_ps(k, by, py), ok);
+        let oz = _mm256_blendv_ps(pz, _mm256_fmadd_ps(k, bz, pz), ok);
+        // The normal: rotated only; `normalize3` falls back to the input where this is not finite.
+        let (ux, uy, uz) = cross(rx, ry, rz, nx, ny, nz);
+        let (ux, uy, uz) = (
+            _mm256_fmadd_ps(rw, nx, ux),
+            _mm256_fmadd_ps(rw, ny, uy),
+            _mm256_fmadd_ps(rw, nz, uz),
+        );
+        let (ex, ey, ez) = cross(rx, ry, rz, ux, uy, uz);
+        let (mx, my, mz) = (
+            _mm256_fmadd_ps(k, ex, nx),
+            _mm256_fmadd_ps(k, ey, ny),
+            _mm256_fmadd_ps(k, ez, nz),
+        );
         let (mx, my, mz) = normalize3(mx, my, mz, nx, ny, nz);
-        store_xyzw(d, 0, ox, oy, oz, slot_v);
-        store_xyzw(d, 16, mx, my, mz, mat);
-        copy_uvs(s, d);
+        store_vertices::<STREAM>(s, d, (ox, oy, oz), slot_v, (mx, my, mz), mat);
         base += 8;
+    }
+    if STREAM {
+        // Non-temporal stores are weakly ordered: fence them before anyone reads the output.
+        _mm_sfence();
     }
 }
