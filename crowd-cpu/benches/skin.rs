@@ -2,7 +2,10 @@
 //! - `skin_100k_1core`: 100k vertices, on the calling thread only, with a copy peer on one core;
 //! - `skin_2m_2cores`: 2M vertices (far beyond L2) on a two-thread rayon pool, against a plain
 //!   parallel copy of the same bytes (read each 64-byte pool vertex, write each 48-byte frame vertex)
-//!   measured in the same run: the bound the machine's memory bandwidth sets for this traffic.
+//!   measured in the same run: the bound the machine's memory bandwidth sets for this traffic; and
+//!   the same copy with non-temporal stores (`copy_streaming`), the bound for streaming stores,
+//!   which `skin_frame` uses for a frame this large (`Stores::Streaming`), so that the skinning
+//!   is also compared with a copy that, like it, does not read the lines it writes.
 //!
 //! Before criterion's groups, a best-of-N table is printed (the fastest of N runs of each workload,
 //! interleaved): on a shared machine whose other tenants take most of the CPU, the best run is the
@@ -15,7 +18,8 @@ use criterion::{criterion_group, Criterion, Throughput};
 use crowd_core::frame::FrameVertex;
 use crowd_core::pool::PoolVertex;
 use crowd_cpu::skin::{
-    blend_dq_palette, skin_frame, skin_range_with, DqJoint, Kernel, Palette, Placement, SkinJob,
+    blend_dq_palette, skin_frame, skin_frame_stores, skin_range_with, DqJoint, Kernel, Palette,
+    Placement, SkinJob, Stores,
 };
 use glam::{Affine3A, Quat, Vec3};
 use rayon::prelude::*;
@@ -100,6 +104,35 @@ fn copy(src: &[PoolVertex], dst: &mut [FrameVertex]) {
     black_box(dst);
 }
 
+/// The copy peer with non-temporal stores (what [`Stores::Streaming`] does): the bound for the
+/// bytes read and written when the written lines are not read first. x86-64 only (SSE2); elsewhere
+/// the plain copy.
+fn copy_streaming(src: &[PoolVertex], dst: &mut [FrameVertex]) {
+    #[cfg(target_arch = "x86_64")]
+    if (dst.as_ptr() as usize) % 16 == 0 {
+        use std::arch::x86_64::*;
+        for (v, o) in src.iter().zip(dst.iter_mut()) {
+            let s = v as *const PoolVertex as *const __m128i;
+            let d = o as *mut FrameVertex as *mut __m128i;
+            // SAFETY: SSE2 is x86-64's baseline; `o` is 16-byte aligned (48-byte vertices from a
+            // 16-byte aligned start), and both pointers cover whole vertices.
+            unsafe {
+                let (a, b) = (_mm_loadu_si128(s), _mm_loadu_si128(s.add(1)));
+                // uv and the joint words stand in for uv and padding: the same bytes moved.
+                let c = _mm_loadu_si128(s.add(2));
+                _mm_stream_si128(d, a);
+                _mm_stream_si128(d.add(1), b);
+                _mm_stream_si128(d.add(2), c);
+            }
+        }
+        // SAFETY: as above.
+        unsafe { _mm_sfence() };
+        black_box(dst);
+        return;
+    }
+    copy(src, dst)
+}
+
 fn jobs<'a>(src: &'a [PoolVertex], palette: Palette<'a>) -> Vec<SkinJob<'a>> {
     (0..src.len() / PER_JOB)
         .map(|k| SkinJob {
@@ -139,13 +172,18 @@ fn table() {
         uniform_scale: u,
     };
     println!("best-of table (kernel {:?})", Kernel::best());
-    println!("| case | workload | best run | M vertices/s | GB/s moved | vs copy |");
-    println!("| --- | --- | ---: | ---: | ---: | ---: |");
+    println!(
+        "| case | workload | best run | M vertices/s | GB/s moved | vs copy | vs streaming copy |"
+    );
+    println!("| --- | --- | ---: | ---: | ---: | ---: | ---: |");
     let bytes = (std::mem::size_of::<PoolVertex>() + std::mem::size_of::<FrameVertex>()) as f64;
-    let print = |case: &str, names: &[&str], n: usize, best: &[f64]| {
+    // `best[0]` is the plain copy; `stream`, where measured, the index of the streaming copy.
+    let print = |case: &str, names: &[&str], n: usize, best: &[f64], stream: Option<usize>| {
         for (name, t) in names.iter().zip(best) {
+            let vs_stream =
+                stream.map_or("-".to_string(), |k| format!("{:.0}%", 100.0 * best[k] / t));
             println!(
-                "| {case} | {name} | {:.3} ms | {:.1} | {:.2} | {:.0}% |",
+                "| {case} | {name} | {:.3} ms | {:.1} | {:.2} | {:.0}% | {vs_stream} |",
                 t * 1e3,
                 n as f64 / t / 1e6,
                 n as f64 * bytes / t / 1e9,
@@ -168,7 +206,7 @@ fn table() {
         w.push(("lbs portable", &mut lp));
         let names: Vec<&str> = w.iter().map(|x| x.0).collect();
         let best = best_of(200, &mut w);
-        print("100k, 1 core", &names, SMALL, &best);
+        print("100k, 1 core", &names, SMALL, &best, None);
     }
     {
         let base = vertices(PER_JOB);
@@ -196,11 +234,33 @@ fn table() {
             let o: &mut [FrameVertex] = &mut o;
             pool.install(|| skin_frame(&dj, o).unwrap())
         };
-        let mut w: Vec<(&str, &mut dyn FnMut())> =
-            vec![("copy", &mut c), ("lbs", &mut l), ("dqs", &mut d)];
+        let mut cs = || {
+            let mut o = out.borrow_mut();
+            let o: &mut [FrameVertex] = &mut o;
+            pool.install(|| {
+                src.par_chunks(crowd_cpu::skin::CHUNK)
+                    .zip(o.par_chunks_mut(crowd_cpu::skin::CHUNK))
+                    .for_each(|(s, d)| copy_streaming(s, d))
+            })
+        };
+        let cached = |jobs: &[SkinJob<'_>]| {
+            let mut o = out.borrow_mut();
+            let o: &mut [FrameVertex] = &mut o;
+            pool.install(|| skin_frame_stores(jobs, o, Stores::Cached).unwrap())
+        };
+        let mut lc = || cached(&lj);
+        let mut dc = || cached(&dj);
+        let mut w: Vec<(&str, &mut dyn FnMut())> = vec![
+            ("copy", &mut c),
+            ("copy, streaming stores", &mut cs),
+            ("lbs (skin_frame: streaming stores)", &mut l),
+            ("dqs (skin_frame: streaming stores)", &mut d),
+            ("lbs, cached stores", &mut lc),
+            ("dqs, cached stores", &mut dc),
+        ];
         let names: Vec<&str> = w.iter().map(|x| x.0).collect();
         let best = best_of(30, &mut w);
-        print("2M, 2 cores", &names, LARGE, &best);
+        print("2M, 2 cores", &names, LARGE, &best, Some(1));
     }
 }
 
@@ -262,6 +322,15 @@ fn two_cores(c: &mut Criterion) {
                 src.par_chunks(crowd_cpu::skin::CHUNK)
                     .zip(out.par_chunks_mut(crowd_cpu::skin::CHUNK))
                     .for_each(|(s, d)| copy(s, d))
+            })
+        })
+    });
+    g.bench_function("copy_streaming", |b| {
+        b.iter(|| {
+            pool.install(|| {
+                src.par_chunks(crowd_cpu::skin::CHUNK)
+                    .zip(out.par_chunks_mut(crowd_cpu::skin::CHUNK))
+                    .for_each(|(s, d)| copy_streaming(s, d))
             })
         })
     });

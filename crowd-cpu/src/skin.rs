@@ -615,41 +615,67 @@ pub fn skin_range_with(
     palette: Palette<'_>,
     slot: u32,
 ) {
+    skin_range_stores(kernel, Stores::Cached, src, dst, palette, slot)
+}
+
+/// How the kernels write the frame vertices.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Stores {
+    /// Ordinary stores: the output stays in cache for the next stage. Right while the frame's
+    /// vertices fit in the caches.
+    #[default]
+    Cached,
+    /// Non-temporal (streaming) stores, where the kernel has them (AVX2) and the output is 16-byte
+    /// aligned, else ordinary ones: the output goes to memory without being read first (an
+    /// ordinary store reads each line before writing it), a third less memory traffic for a frame
+    /// far larger than the caches, whose vertices would be evicted before use anyway.
+    Streaming,
+}
+
+/// Output size from which [`skin_frame`] uses [`Stores::Streaming`]: 16 MiB of frame vertices
+/// (about 350k), well past the per-core L2 and a fair share of a shared L3.
+pub const STREAM_MIN_BYTES: usize = 16 << 20;
+
+/// As [`skin_range_with`], with a choice of [`Stores`]. The results are the same bits either way.
+pub fn skin_range_stores(
+    kernel: Kernel,
+    stores: Stores,
+    src: &[PoolVertex],
+    dst: &mut [FrameVertex],
+    palette: Palette<'_>,
+    slot: u32,
+) {
     let n = src.len().min(dst.len());
     let (src, dst) = (&src[..n], &mut dst[..n]);
     #[cfg(target_arch = "x86_64")]
     if kernel == Kernel::Avx2 && avx2::available() {
         let n8 = n & !7;
+        let stream = stores == Stores::Streaming && (dst.as_ptr() as usize) % 16 == 0;
         // SAFETY: the CPU has AVX2 and FMA (checked above); `src` and `dst` hold `n >= n8` vertices;
         // the palettes are non-empty and `last` is their last index, and the kernels clamp every
-        // joint index to it.
+        // joint index to it; streaming stores only where `dst` is 16-byte aligned (just checked).
         unsafe {
+            let (s, d) = (src.as_ptr(), dst.as_mut_ptr());
             match palette {
                 Palette::Linear(pal) if !pal.is_empty() => {
                     let last = (pal.len() - 1).min(u32::MAX as usize) as u32;
-                    avx2::lbs::<false>(
-                        pal.as_ptr(),
-                        last,
-                        src.as_ptr(),
-                        dst.as_mut_ptr(),
-                        n8,
-                        slot,
-                    );
+                    if stream {
+                        avx2::lbs::<true>(pal.as_ptr(), last, s, d, n8, slot);
+                    } else {
+                        avx2::lbs::<false>(pal.as_ptr(), last, s, d, n8, slot);
+                    }
                 }
                 Palette::DualQuat {
                     joints,
                     uniform_scale: Some(scale),
                 } if !joints.is_empty() => {
                     let last = (joints.len() - 1).min(u32::MAX as usize) as u32;
-                    avx2::dqs_uniform::<false>(
-                        joints.as_ptr(),
-                        last,
-                        scale,
-                        src.as_ptr(),
-                        dst.as_mut_ptr(),
-                        n8,
-                        slot,
-                    );
+                    let j = joints.as_ptr();
+                    if stream {
+                        avx2::dqs_uniform::<true>(j, last, scale, s, d, n8, slot);
+                    } else {
+                        avx2::dqs_uniform::<false>(j, last, scale, s, d, n8, slot);
+                    }
                 }
                 _ => {
                     wide::frame(src, dst, palette, slot);
@@ -660,7 +686,7 @@ pub fn skin_range_with(
         }
         return;
     }
-    let _ = kernel;
+    let _ = (kernel, stores);
     skin_chunk_frame(src, dst, palette, slot)
 }
 
@@ -718,17 +744,34 @@ fn split_outputs<'o, T>(
 
 /// Skins every job into the frame vertex buffer `out`, in parallel (rayon, chunks of [`CHUNK`]
 /// vertices). Jobs must be in increasing, non-overlapping output order (instance order, as the
-/// frame plan lays them out); vertices of `out` that no job covers are left as they are.
+/// frame plan lays them out); vertices of `out` that no job covers are left as they are. Frames of
+/// [`STREAM_MIN_BYTES`] or more are written with [`Stores::Streaming`].
 pub fn skin_frame(jobs: &[SkinJob<'_>], out: &mut [FrameVertex]) -> Result<(), SkinError> {
+    let total: usize = jobs.iter().map(|j| j.vertices.len()).sum();
+    let stores = if total.saturating_mul(std::mem::size_of::<FrameVertex>()) >= STREAM_MIN_BYTES {
+        Stores::Streaming
+    } else {
+        Stores::Cached
+    };
+    skin_frame_stores(jobs, out, stores)
+}
+
+/// As [`skin_frame`], with a choice of [`Stores`].
+pub fn skin_frame_stores(
+    jobs: &[SkinJob<'_>],
+    out: &mut [FrameVertex],
+    stores: Stores,
+) -> Result<(), SkinError> {
     let parts = split_outputs(jobs, out)?;
+    let kernel = Kernel::best();
     jobs.par_iter().zip(parts).for_each(|(job, dst)| {
         if job.vertices.len() <= CHUNK {
-            skin_range(job.vertices, dst, job.palette, job.slot);
+            skin_range_stores(kernel, stores, job.vertices, dst, job.palette, job.slot);
         } else {
             job.vertices
                 .par_chunks(CHUNK)
                 .zip(dst.par_chunks_mut(CHUNK))
-                .for_each(|(s, d)| skin_range(s, d, job.palette, job.slot));
+                .for_each(|(s, d)| skin_range_stores(kernel, stores, s, d, job.palette, job.slot));
         }
     });
     Ok(())

@@ -6,9 +6,9 @@ use crowd_core::frame::FrameVertex;
 use crowd_core::lod::LodMesh;
 use crowd_core::pool::{CharacterPool, PoolEntry, PoolVertex};
 use crowd_cpu::skin::{
-    blend_dq_palette, blend_linear_palette, pose_palette, skin_frame, skin_frame_soa, skin_range,
-    skin_range_with, skin_reference, DqJoint, DqsTable, Kernel, Palette, PaletteScratch, Placement,
-    SkinError, SkinJob,
+    blend_dq_palette, blend_linear_palette, pose_palette, skin_frame, skin_frame_soa,
+    skin_frame_stores, skin_range, skin_range_stores, skin_range_with, skin_reference, DqJoint,
+    DqsTable, Kernel, Palette, PaletteScratch, Placement, SkinError, SkinJob, Stores,
 };
 use glam::{Affine3A, DVec3, Mat3, Mat4, Quat, Vec3};
 use proptest::prelude::*;
@@ -169,6 +169,35 @@ proptest! {
         }
     }
 
+    /// Streaming (non-temporal) stores write the same bits as ordinary ones, for every kernel and
+    /// palette kind, at several offsets into the output.
+    #[test]
+    fn streaming_stores_write_the_same_bits(
+        verts in proptest::collection::vec(vertex_strategy(12), 1..100),
+        m in palette_strategy(12, false),
+        stretched in palette_strategy(12, true),
+        skip in 0usize..3,
+    ) {
+        let lin: Vec<Affine3A> = m.iter().map(|m| Affine3A::from_mat4(*m)).collect();
+        let place = Placement { rotation: Quat::from_rotation_y(0.2), scale: 1.1, translation: Vec3::ONE };
+        let (dq, u) = dq_palette_of(&m, &place);
+        let (dqs, us) = dq_palette_of(&stretched, &place);
+        let palettes = [
+            Palette::Linear(&lin),
+            Palette::DualQuat { joints: &dq, uniform_scale: u },
+            Palette::DualQuat { joints: &dqs, uniform_scale: us },
+        ];
+        for palette in palettes {
+            for k in Kernel::ALL.into_iter().filter(|k| k.available()) {
+                let mut a = vec![FrameVertex::default(); verts.len() + skip];
+                let mut b = vec![FrameVertex { slot: 5, ..FrameVertex::default() }; verts.len() + skip];
+                skin_range_stores(k, Stores::Cached, &verts, &mut a[skip..], palette, 2);
+                skin_range_stores(k, Stores::Streaming, &verts, &mut b[skip..], palette, 2);
+                prop_assert_eq!(&a[skip..], &b[skip..], "{:?}", k);
+            }
+        }
+    }
+
     /// With rigid joints and equal weights on one joint, DQS and LBS agree (both exact).
     #[test]
     fn dqs_and_lbs_agree_on_one_bone(m in palette_strategy(4, false), p in prop::array::uniform3(-2.0f32..2.0)) {
@@ -237,6 +266,10 @@ fn frame_jobs_write_their_ranges_and_reject_bad_layouts() {
     skin_frame_soa(&jobs, &mut p, &mut n).unwrap();
     assert_eq!(p[4519], out[4519].position);
     assert_eq!(n[4529], out[4529].normal);
+
+    let mut streamed = vec![sentinel; 4530];
+    skin_frame_stores(&jobs, &mut streamed, Stores::Streaming).unwrap();
+    assert_eq!(streamed, out, "streaming stores, same frame");
 
     let overlap = [jobs[1], jobs[0]];
     assert_eq!(
