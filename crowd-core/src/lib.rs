@@ -14,6 +14,7 @@ pub mod lod;
 pub mod material;
 pub mod math;
 pub mod mesh;
+pub mod occlusion;
 pub mod plan;
 pub mod policy;
 pub mod pool;

@@ -13,17 +13,19 @@
 //! # Ok(()) }
 //! ```
 
+pub mod occlusion;
 pub mod prepare;
 pub mod split;
 pub mod stages;
 
 use crate::raster::{
     FrameInput, Ground, GroundMesh, Lighting, RasterError, RasterStats, Rasterizer, RenderTarget,
-    TintMode,
+    TintMode, TriangleCullStats, TriangleCuller,
 };
 use crate::skin::{DqsTable, SkinMethod};
 use crowd_core::cull::Frustum;
 use crowd_core::frame::{FramePlan, FrameVertex, InstanceRecord};
+use crowd_core::occlusion::OcclusionSettings;
 use crowd_core::policy::{Candidate, Exec, LodPolicy, PolicySpec, SelectInput, View};
 use crowd_core::pool::CharacterPool;
 use crowd_core::scene::Camera;
@@ -101,6 +103,13 @@ pub struct CpuConfig {
     pub max_vertices: u64,
     /// Linear blend or dual-quaternion skinning.
     pub skin: SkinMethod,
+    /// Occlusion culling of instances hidden behind the nearest ones (`crowd_core::occlusion`);
+    /// `None` turns it off. It never changes the image, only what is drawn to make it.
+    pub occlusion: Option<OcclusionSettings>,
+    /// Leave out of the draw the triangles that cannot change the image (back faces, no pixel
+    /// covered, behind the occluders when occlusion is on; see `crate::raster::TriangleCuller`).
+    /// The frame buffers and the plan keep every triangle; only the draw list shrinks.
+    pub triangle_culling: bool,
 }
 
 impl Default for CpuConfig {
@@ -110,6 +119,8 @@ impl Default for CpuConfig {
             budget: None,
             max_vertices: 1 << 26,
             skin: SkinMethod::Linear,
+            occlusion: None,
+            triangle_culling: false,
         }
     }
 }
@@ -121,12 +132,16 @@ pub struct StageTimings {
     pub cull: f64,
     /// LOD selection.
     pub select: f64,
+    /// Occlusion culling: the occluders' depth and the tests against it (0 when off).
+    pub occlusion: f64,
     /// Prefix sums into the frame plan.
     pub allocate: f64,
     /// Index generation (collapse-map walk).
     pub generate: f64,
     /// Vertex skinning.
     pub skin: f64,
+    /// Triangle culling into the draw list (0 when off).
+    pub triangles: f64,
     /// Rasterization.
     pub raster: f64,
     /// Everything above.
@@ -180,6 +195,10 @@ pub struct CpuCrowd {
     slot_chars: Vec<u32>,
     rasterizer: Rasterizer,
     ground: GroundMesh,
+    occlusion: occlusion::OcclusionPass,
+    culler: TriangleCuller,
+    draw_indices: Vec<u32>,
+    triangle_stats: TriangleCullStats,
     timings: StageTimings,
 }
 
@@ -208,6 +227,10 @@ impl CpuCrowd {
             slot_chars: Vec::new(),
             rasterizer: Rasterizer::new(),
             ground: GroundMesh::default(),
+            occlusion: occlusion::OcclusionPass::new(),
+            culler: TriangleCuller::new(),
+            draw_indices: Vec::new(),
+            triangle_stats: TriangleCullStats::default(),
             timings: StageTimings::default(),
         })
     }
@@ -280,6 +303,25 @@ impl CpuCrowd {
         self.timings.select = ms(t);
 
         let t = Instant::now();
+        if let Some(settings) = &self.config.occlusion {
+            let occ = occlusion::OcclusionInput {
+                pool: &self.pool,
+                dqs: self.dqs.as_ref(),
+                skin: self.config.skin,
+                instances,
+                select: &input,
+                camera,
+                time,
+                max_vertices: self.config.max_vertices,
+            };
+            if let Err(e) = self.occlusion.run(&occ, settings, &mut self.levels) {
+                self.plan = FramePlan::default();
+                return Err(e);
+            }
+        }
+        self.timings.occlusion = ms(t);
+
+        let t = Instant::now();
         let alloc = crowd_core::plan::allocate(
             &input,
             &self.levels,
@@ -319,6 +361,39 @@ impl CpuCrowd {
             self.slot_chars.push(i.character);
         }
         self.timings.skin = ms(t);
+
+        let t = Instant::now();
+        self.triangle_stats = TriangleCullStats::default();
+        if self.config.triangle_culling {
+            let input = FrameInput::new(
+                &self.vertices,
+                &self.indices,
+                &self.pool.materials,
+                &self.pool.textures,
+                &self.tints,
+                camera.view_proj_relative(),
+            );
+            let occluders = if self.config.occlusion.is_some() {
+                self.occlusion.pyramid()
+            } else {
+                None
+            };
+            let culled = self.culler.run(
+                camera.width,
+                camera.height,
+                &input,
+                occluders,
+                &mut self.draw_indices,
+            );
+            match culled {
+                Ok(s) => self.triangle_stats = s,
+                Err(e) => {
+                    self.plan = FramePlan::default();
+                    return Err(e.into());
+                }
+            }
+        }
+        self.timings.triangles = ms(t);
         self.timings.raster = 0.0;
         self.timings.total = ms(t_all);
         Ok(&self.plan)
@@ -351,9 +426,14 @@ impl CpuCrowd {
         } else {
             &self.tints
         };
+        let indices = if self.config.triangle_culling {
+            &self.draw_indices
+        } else {
+            &self.indices
+        };
         let mut input = FrameInput::new(
             &self.vertices,
-            &self.indices,
+            indices,
             &self.pool.materials,
             &self.pool.textures,
             tints,
@@ -419,6 +499,37 @@ impl CpuCrowd {
     /// The camera and scene time of the last frame.
     pub fn view(&self) -> (&Camera, f32) {
         (&self.camera, self.time)
+    }
+
+    /// What occlusion culling did in the last frame (all zero when it is off).
+    pub fn occlusion_stats(&self) -> occlusion::OcclusionStats {
+        match self.config.occlusion {
+            Some(_) => *self.occlusion.stats(),
+            None => occlusion::OcclusionStats::default(),
+        }
+    }
+
+    /// Each instance's occlusion margin in the last frame (`> 0`: hidden and removed), NaN where
+    /// it was not tested; empty when occlusion is off. Cross-validation uses it to find near ties.
+    pub fn occlusion_margins(&self) -> &[f32] {
+        match self.config.occlusion {
+            Some(_) => self.occlusion.margins(),
+            None => &[],
+        }
+    }
+
+    /// What triangle culling did in the last frame (all zero when it is off).
+    pub fn triangle_stats(&self) -> &TriangleCullStats {
+        &self.triangle_stats
+    }
+
+    /// The triangles the last frame draws: the draw list's with triangle culling, else the plan's.
+    pub fn drawn_triangles(&self) -> u64 {
+        if self.config.triangle_culling {
+            (self.draw_indices.len() / 3) as u64
+        } else {
+            self.plan.triangles
+        }
     }
 
     /// The stage timings of the last frame.

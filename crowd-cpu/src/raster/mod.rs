@@ -45,6 +45,7 @@ mod setup;
 mod shade;
 mod target;
 mod tiles;
+mod triangle_cull;
 
 pub use crowd_core::shading::{
     Ground, GroundMesh, Lighting, EMPTY_ID, GROUND_ID, VERTEX_FLAT, VERTEX_GROUND,
@@ -54,6 +55,7 @@ pub use setup::SUBPIXEL_BITS;
 pub use shade::{encode_pixel, sample_bilinear, srgb_decode, srgb_encode};
 pub use target::{RenderTarget, MAX_TARGET_SIZE};
 pub use tiles::TILE_ROWS;
+pub use triangle_cull::{TriangleCullStats, TriangleCuller};
 
 use clip::{clip_triangle, outcode, ClipVertex};
 use crowd_core::frame::FrameVertex;
@@ -98,6 +100,8 @@ pub struct FrameInput<'a> {
     pub view_proj: Mat4,
     /// The light.
     pub lighting: Lighting,
+    /// Write depth only: no colour, no ids, no shading (the occlusion pass's occluder depth).
+    pub depth_only: bool,
 }
 
 impl<'a> FrameInput<'a> {
@@ -120,6 +124,7 @@ impl<'a> FrameInput<'a> {
             ground: None,
             view_proj,
             lighting: Lighting::default(),
+            depth_only: false,
         }
     }
 }
@@ -370,30 +375,7 @@ impl Rasterizer {
             tiles: height.div_ceil(TILE_ROWS) as usize,
             view_proj: input.view_proj,
         };
-        let vp = input.view_proj;
-        let project = |v: &FrameVertex| {
-            let clip = vp * Vec3::from(v.position).extend(1.0);
-            let code = outcode(clip, ctx.guard_x, ctx.guard_y);
-            if code != 0 {
-                return Projected {
-                    code,
-                    ..Projected::default()
-                };
-            }
-            match ctx.viewport.project(clip, 0) {
-                Some(s) => Projected {
-                    code: 0,
-                    x: s.x,
-                    y: s.y,
-                    z: s.z,
-                    inv_w: s.inv_w,
-                },
-                None => Projected {
-                    code: NO_SCREEN,
-                    ..Projected::default()
-                },
-            }
-        };
+        let project = |v: &FrameVertex| project_vertex(v, &ctx);
         input
             .vertices
             .par_iter()
@@ -464,6 +446,7 @@ impl Rasterizer {
             .resize(width as usize * height as usize, tiles::NO_TRIANGLE);
         let (color, depth, ids) = target.buffers_mut();
         let chunks = &self.chunks;
+        let depth_only = input.depth_only;
         let (fragments, crowd, ground) = color
             .par_chunks_mut(band)
             .zip(depth.par_chunks_mut(band))
@@ -481,6 +464,9 @@ impl Rasterizer {
                         fragments +=
                             tiles::raster_triangle(tri, base | t as u32, y0, width, depth, vis);
                     }
+                }
+                if depth_only {
+                    return (fragments, 0, 0);
                 }
                 let (crowd, ground) = shade.shade_band(y0, width, vis, color, ids);
                 (fragments, crowd, ground)
@@ -568,6 +554,72 @@ fn setup_chunk(
     }
 }
 
+/// The per-triangle state the provoking vertex gives (DESIGN.md: material, slot, flags), checked:
+/// whether the triangle is double-sided and its flat attributes.
+#[inline]
+fn triangle_material(
+    src: &Source<'_>,
+    triangle: usize,
+    idx: [u32; 3],
+    ctx: &SetupContext<'_>,
+) -> Result<(bool, setup::Flat), RasterError> {
+    let pv = &src.vertices[idx[0] as usize];
+    let flags = pv.flags() & 0xff;
+    let ground = src.ground || flags & VERTEX_GROUND != 0;
+    let double_sided = if ground {
+        false
+    } else {
+        let m = ctx
+            .materials
+            .get(pv.material as usize)
+            .ok_or(RasterError::Material {
+                triangle,
+                material: pv.material,
+                materials: ctx.materials.len(),
+            })?;
+        if pv.slot as usize >= ctx.tints {
+            return Err(RasterError::Slot {
+                triangle,
+                slot: pv.slot,
+                tints: ctx.tints,
+            });
+        }
+        m.double_sided != 0
+    };
+    let flat = setup::Flat {
+        material: pv.material,
+        slot: if ground { GROUND_ID } else { pv.slot },
+        flags: if ground { flags | VERTEX_GROUND } else { flags },
+    };
+    Ok((double_sided, flat))
+}
+
+/// Transforms one vertex for setup: its outcode and, inside every plane, its snapped screen position.
+#[inline]
+fn project_vertex(v: &FrameVertex, ctx: &SetupContext<'_>) -> Projected {
+    let clip = ctx.view_proj * Vec3::from(v.position).extend(1.0);
+    let code = outcode(clip, ctx.guard_x, ctx.guard_y);
+    if code != 0 {
+        return Projected {
+            code,
+            ..Projected::default()
+        };
+    }
+    match ctx.viewport.project(clip, 0) {
+        Some(s) => Projected {
+            code: 0,
+            x: s.x,
+            y: s.y,
+            z: s.z,
+            inv_w: s.inv_w,
+        },
+        None => Projected {
+            code: NO_SCREEN,
+            ..Projected::default()
+        },
+    }
+}
+
 /// What a set-up attempt of one piece gave.
 #[inline]
 fn count(out: &mut Chunk, r: Result<SetupTri, SetupOutcome>) {
@@ -601,34 +653,8 @@ fn setup_triangle(
             });
         }
     }
+    let (double_sided, flat) = triangle_material(src, triangle, idx, ctx)?;
     let pv = &src.vertices[idx[0] as usize];
-    let flags = pv.flags() & 0xff;
-    let ground = src.ground || flags & VERTEX_GROUND != 0;
-    let double_sided = if ground {
-        false
-    } else {
-        let m = ctx
-            .materials
-            .get(pv.material as usize)
-            .ok_or(RasterError::Material {
-                triangle,
-                material: pv.material,
-                materials: ctx.materials.len(),
-            })?;
-        if pv.slot as usize >= ctx.tints {
-            return Err(RasterError::Slot {
-                triangle,
-                slot: pv.slot,
-                tints: ctx.tints,
-            });
-        }
-        m.double_sided != 0
-    };
-    let flat = setup::Flat {
-        material: pv.material,
-        slot: if ground { GROUND_ID } else { pv.slot },
-        flags: if ground { flags | VERTEX_GROUND } else { flags },
-    };
     let p = idx.map(|i| &src.projected[i as usize]);
     let codes = [p[0].code, p[1].code, p[2].code];
     let any = codes[0] | codes[1] | codes[2];

@@ -1,0 +1,404 @@
+//! Occlusion culling of whole instances against a depth pyramid (hierarchical Z), the maths both
+//! backends share.
+//!
+//! In a crowd seen from eye height most instances in the frustum are hidden behind the nearest few
+//! rows (in the default scene, 14,800 of 15,400 have no visible pixel). The frame therefore draws the
+//! depth of its *occluders* first (instances whose bounding sphere projects to at least
+//! [`OcclusionSettings::occluder_min_radius_px`] pixels, at the levels the policy chose for them),
+//! reduces that depth into a max pyramid ([`DepthPyramid`]) and drops every other instance whose
+//! bounding sphere lies behind the pyramid over the sphere's whole screen footprint
+//! ([`sphere_footprint`], [`occlusion_margin`]).
+//!
+//! The test is exact for the image, not a heuristic: the sphere holds the skinned mesh in every
+//! baked frame (`anim::bake`'s animated bounds, padded by the bake error), the footprint holds every
+//! pixel centre the sphere can cover (its exact tangent-line bounds, padded by a pixel), and its depth
+//! is that of the sphere's nearest point, pulled slightly nearer. An instance dropped here would have
+//! failed the `Less` depth test at every pixel it covers against the occluders alone, and the final
+//! frame draws the same occluders at the same levels, so the image, the depth and the covered pixels
+//! are the same with and without occlusion culling (crowd-cpu's tests check exactly that).
+//!
+//! Levels are chosen before occlusion, over every instance in the frustum, so that a budgeted
+//! policy's levels do not depend on the occluders; occlusion only removes instances.
+
+use glam::{Mat4, Vec3};
+
+/// How occlusion culling chooses its occluders.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OcclusionSettings {
+    /// Instances whose bounding sphere's projected radius is at least this many pixels draw their
+    /// depth first and occlude the others (which are tested). Smaller: more occluders drawn twice,
+    /// more instances removed.
+    pub occluder_min_radius_px: f32,
+}
+
+impl Default for OcclusionSettings {
+    fn default() -> Self {
+        OcclusionSettings {
+            occluder_min_radius_px: 24.0,
+        }
+    }
+}
+
+impl OcclusionSettings {
+    /// Whether an instance whose sphere of `radius` has its centre `distance` from the eye is an
+    /// occluder; `projection_scale` is `Camera::projection_scale`, `near` the near plane.
+    #[inline]
+    pub fn is_occluder(
+        &self,
+        radius: f32,
+        distance: f32,
+        projection_scale: f32,
+        near: f32,
+    ) -> bool {
+        radius * projection_scale >= self.occluder_min_radius_px * distance.max(near)
+    }
+}
+
+/// An inclusive rectangle of pixels, `x0 <= x1`, `y0 <= y1`, rows counted from the top.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PixelRect {
+    /// First column.
+    pub x0: u32,
+    /// First row.
+    pub y0: u32,
+    /// Last column.
+    pub x1: u32,
+    /// Last row.
+    pub y1: u32,
+}
+
+/// Where a bounding sphere can appear on screen and how near it can come.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SphereFootprint {
+    /// Every pixel whose centre the sphere's projection may cover (clamped to the image).
+    pub rect: PixelRect,
+    /// Depth-buffer value (wgpu's 0 at near to 1 at far) of the sphere's nearest point, made
+    /// slightly nearer so that no rasterized fragment of what it holds is nearer.
+    pub depth: f32,
+}
+
+/// The camera's quantities that a footprint needs, computed once per frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FootprintView {
+    /// Camera-relative position to view space (rotation only): `Camera::view_relative`.
+    pub view: Mat4,
+    /// `1 / tan(fov_y / 2) / aspect`: view-space `x / depth` to NDC x.
+    pub x_scale: f32,
+    /// `1 / tan(fov_y / 2)`: view-space `y / depth` to NDC y.
+    pub y_scale: f32,
+    /// Near plane distance.
+    pub near: f32,
+    /// Far plane distance.
+    pub far: f32,
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+}
+
+impl FootprintView {
+    /// The view of `camera`.
+    pub fn new(camera: &crate::scene::Camera) -> Self {
+        let f = 1.0 / (camera.fov_y * 0.5).tan();
+        FootprintView {
+            view: camera.view_relative(),
+            x_scale: f / camera.aspect(),
+            y_scale: f,
+            near: camera.near,
+            far: camera.far,
+            width: camera.width,
+            height: camera.height,
+        }
+    }
+}
+
+/// Relative growth of the sphere before projecting it: covers f32 rounding of the centre's
+/// transform and of the tangent formula (the placement itself is exact to ~1e-7 relative).
+const RADIUS_PAD_REL: f32 = 1e-4;
+/// Absolute growth of the sphere, metres: the same for spheres near the eye.
+const RADIUS_PAD_ABS: f32 = 1e-4;
+/// Pixels added on each side of the tangent bounds: sub-pixel vertex snapping (1/256 pixel) and
+/// rounding of the bounds.
+const RECT_PAD_PX: f32 = 1.0;
+/// Depth-buffer units the footprint's depth is pulled nearer: 16 f32 steps at 1.0, more than the
+/// rounding of a rasterized fragment's depth or of this formula.
+const DEPTH_PAD: f32 = 1e-6;
+
+/// The footprint of the camera-relative sphere (`center`, `radius`), or `None` when it cannot be
+/// tested: it reaches the near plane (or behind the eye), lies wholly off the image, or is not
+/// finite. Such an instance is kept.
+///
+/// Bounds: in view space (depth `z` along the view axis, `c` the centre's x or y), the two tangent
+/// lines from the eye touch the sphere at slopes `(c z -+ r sqrt(c^2 + z^2 - r^2)) / (z^2 - r^2)`,
+/// valid because `z - r > near > 0`.
+pub fn sphere_footprint(v: &FootprintView, center: Vec3, radius: f32) -> Option<SphereFootprint> {
+    let c = v.view.transform_vector3(center);
+    let z = -c.z;
+    let r = radius * (1.0 + RADIUS_PAD_REL) + RADIUS_PAD_ABS;
+    let nearest = z - r;
+    // NaN fails every comparison: `is_finite` first, then the near plane.
+    if !c.is_finite() || !r.is_finite() || nearest <= v.near {
+        return None;
+    }
+    let denom = z * z - r * r;
+    let slopes = |c: f32| {
+        let t = (c * c + denom).max(0.0).sqrt();
+        ((c * z - r * t) / denom, (c * z + r * t) / denom)
+    };
+    let (w, h) = (v.width as f32, v.height as f32);
+    let (u0, u1) = slopes(c.x);
+    let (s0, s1) = slopes(c.y);
+    // NDC x right, NDC y up; pixel rows grow downwards.
+    let x_lo = (0.5 + 0.5 * v.x_scale * u0) * w - RECT_PAD_PX;
+    let x_hi = (0.5 + 0.5 * v.x_scale * u1) * w + RECT_PAD_PX;
+    let y_lo = (0.5 - 0.5 * v.y_scale * s1) * h - RECT_PAD_PX;
+    let y_hi = (0.5 - 0.5 * v.y_scale * s0) * h + RECT_PAD_PX;
+    if x_hi < 0.0 || y_hi < 0.0 || x_lo >= w || y_lo >= h || x_lo.is_nan() || y_lo.is_nan() {
+        return None;
+    }
+    let rect = PixelRect {
+        x0: x_lo.max(0.0) as u32,
+        y0: y_lo.max(0.0) as u32,
+        x1: (x_hi.min(w - 1.0)) as u32,
+        y1: (y_hi.min(h - 1.0)) as u32,
+    };
+    // wgpu depth of view distance d: far (d - near) / ((far - near) d), increasing in d.
+    let depth = v.far * (nearest - v.near) / ((v.far - v.near) * nearest);
+    Some(SphereFootprint {
+        rect,
+        depth: (depth - DEPTH_PAD).max(0.0),
+    })
+}
+
+/// How far behind the occluders a footprint lies: its depth minus the farthest occluder depth over
+/// its rectangle. The instance is occluded when this is `> 0` (cross-validation uses the margin to
+/// find near ties).
+pub fn occlusion_margin(pyramid: &DepthPyramid, footprint: &SphereFootprint) -> f32 {
+    footprint.depth - pyramid.max_over(footprint.rect)
+}
+
+/// One level of a [`DepthPyramid`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PyramidLevel {
+    /// Texels per row: `ceil(width / 2^level)`.
+    pub width: u32,
+    /// Rows: `ceil(height / 2^level)`.
+    pub height: u32,
+    /// Row-major texels; texel `(x, y)` is the largest depth of pixels
+    /// `[x 2^level, (x + 1) 2^level) x [y 2^level, (y + 1) 2^level)` of the image.
+    pub texels: Vec<f32>,
+}
+
+/// A max-depth pyramid over a depth image: level 0 is the image, each next level halves the size
+/// (rounding up) and keeps the largest of the up to four texels below.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct DepthPyramid {
+    /// Level 0 first, down to 1x1.
+    pub levels: Vec<PyramidLevel>,
+}
+
+impl DepthPyramid {
+    /// An empty pyramid (build it with [`Self::rebuild`]).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Rebuilds the pyramid over the `width` x `height` depth image `depth` (row-major), reusing
+    /// its buffers. Returns `false`, leaving it empty, when the sizes disagree.
+    pub fn rebuild(&mut self, width: u32, height: u32, depth: &[f32]) -> bool {
+        if width == 0 || height == 0 || depth.len() != width as usize * height as usize {
+            self.levels.clear();
+            return false;
+        }
+        let count = 1 + width.max(height).next_power_of_two().trailing_zeros() as usize;
+        self.levels.resize_with(count, PyramidLevel::default);
+        let first = &mut self.levels[0];
+        first.width = width;
+        first.height = height;
+        first.texels.clear();
+        first.texels.extend_from_slice(depth);
+        for k in 1..count {
+            let (below, rest) = self.levels.split_at_mut(k);
+            reduce(&below[k - 1], &mut rest[0]);
+        }
+        true
+    }
+
+    /// The largest depth of the pixels in `rect` or of their neighbours: the texels of the finest
+    /// level at which `rect` spans at most 2 x 2 of them. 1.0 (the far plane) for an empty pyramid.
+    pub fn max_over(&self, rect: PixelRect) -> f32 {
+        let Some(first) = self.levels.first() else {
+            return 1.0;
+        };
+        let x1 = rect.x1.min(first.width - 1);
+        let y1 = rect.y1.min(first.height - 1);
+        let (x0, y0) = (rect.x0.min(x1), rect.y0.min(y1));
+        let mut k = 0;
+        while k + 1 < self.levels.len() && ((x1 >> k) - (x0 >> k) > 1 || (y1 >> k) - (y0 >> k) > 1)
+        {
+            k += 1;
+        }
+        let level = &self.levels[k];
+        let mut m = 0.0f32;
+        for ty in (y0 >> k)..=(y1 >> k) {
+            let row = &level.texels[(ty * level.width) as usize..][..level.width as usize];
+            for &d in &row[(x0 >> k) as usize..=(x1 >> k) as usize] {
+                m = m.max(d);
+            }
+        }
+        m
+    }
+}
+
+/// `out` = the 2 x 2 max reduction of `src`.
+fn reduce(src: &PyramidLevel, out: &mut PyramidLevel) {
+    out.width = src.width.div_ceil(2);
+    out.height = src.height.div_ceil(2);
+    out.texels.clear();
+    let (sw, sh) = (src.width as usize, src.height as usize);
+    for y in 0..out.height as usize {
+        let r0 = &src.texels[2 * y * sw..][..sw];
+        let r1 = &src.texels[(2 * y + 1).min(sh - 1) * sw..][..sw];
+        for x in 0..out.width as usize {
+            let (a, b) = (2 * x, (2 * x + 1).min(sw - 1));
+            out.texels.push(r0[a].max(r0[b]).max(r1[a]).max(r1[b]));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Camera;
+
+    fn camera() -> Camera {
+        Camera {
+            position: Vec3::new(0.0, 1.7, 0.0),
+            target: Vec3::new(0.0, 1.7, -10.0),
+            width: 320,
+            height: 180,
+            ..Camera::default()
+        }
+    }
+
+    #[test]
+    fn pyramid_levels_hold_the_max_of_their_pixels() {
+        let (w, h) = (13u32, 7u32);
+        let depth: Vec<f32> = (0..w * h)
+            .map(|i| ((i * 37) % 101) as f32 / 101.0)
+            .collect();
+        let mut p = DepthPyramid::new();
+        assert!(p.rebuild(w, h, &depth));
+        assert_eq!(p.levels.last().unwrap().texels.len(), 1);
+        for (k, level) in p.levels.iter().enumerate() {
+            for ty in 0..level.height {
+                for tx in 0..level.width {
+                    let mut m = 0.0f32;
+                    for y in (ty << k)..((ty + 1) << k).min(h) {
+                        for x in (tx << k)..((tx + 1) << k).min(w) {
+                            m = m.max(depth[(y * w + x) as usize]);
+                        }
+                    }
+                    assert_eq!(
+                        level.texels[(ty * level.width + tx) as usize],
+                        m,
+                        "{k} {tx} {ty}"
+                    );
+                }
+            }
+        }
+        // max_over never reports less than the true max of the rectangle.
+        for (x0, y0, x1, y1) in [(0, 0, 12, 6), (3, 2, 5, 2), (7, 1, 12, 5), (4, 4, 4, 4)] {
+            let mut m = 0.0f32;
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    m = m.max(depth[(y * w + x) as usize]);
+                }
+            }
+            assert!(p.max_over(PixelRect { x0, y0, x1, y1 }) >= m);
+        }
+        assert!(!p.rebuild(w, h, &depth[1..]));
+        assert_eq!(
+            p.max_over(PixelRect {
+                x0: 0,
+                y0: 0,
+                x1: 1,
+                y1: 1
+            }),
+            1.0
+        );
+    }
+
+    #[test]
+    fn footprint_holds_every_projected_point_of_the_sphere() {
+        let cam = camera();
+        let v = FootprintView::new(&cam);
+        let m = cam.view_proj_relative();
+        for (center, r) in [
+            (Vec3::new(0.0, 0.0, -10.0), 1.0),
+            (Vec3::new(3.0, -1.0, -6.0), 0.8),
+            (Vec3::new(-20.0, 4.0, -40.0), 2.0),
+            (Vec3::new(0.5, 0.2, -2.5), 1.2),
+        ] {
+            let f = sphere_footprint(&v, center, r).expect("testable");
+            let mut seen = 0;
+            for i in 0..2000 {
+                // Points on the sphere (a golden-angle spiral).
+                let k = i as f32 + 0.5;
+                let zc = 1.0 - 2.0 * k / 2000.0;
+                let a = k * 2.399_963;
+                let s = (1.0 - zc * zc).sqrt();
+                let p = center + r * Vec3::new(s * a.cos(), s * a.sin(), zc);
+                let c = m * p.extend(1.0);
+                let (x, y, d) = (c.x / c.w, c.y / c.w, c.z / c.w);
+                let px = (x * 0.5 + 0.5) * cam.width as f32;
+                let py = (0.5 - 0.5 * y) * cam.height as f32;
+                assert!(d >= f.depth, "depth {d} nearer than {}", f.depth);
+                if px < 0.0 || py < 0.0 || px >= cam.width as f32 || py >= cam.height as f32 {
+                    continue;
+                }
+                seen += 1;
+                let (px, py) = (px as u32, py as u32);
+                assert!(
+                    (f.rect.x0..=f.rect.x1).contains(&px) && (f.rect.y0..=f.rect.y1).contains(&py),
+                    "{px},{py} outside {:?}",
+                    f.rect
+                );
+            }
+            assert!(seen > 0);
+        }
+    }
+
+    #[test]
+    fn spheres_at_the_near_plane_or_behind_are_not_tested() {
+        let cam = camera();
+        let v = FootprintView::new(&cam);
+        assert!(sphere_footprint(&v, Vec3::new(0.0, 0.0, -0.5), 1.0).is_none());
+        assert!(sphere_footprint(&v, Vec3::new(0.0, 0.0, 5.0), 1.0).is_none());
+        assert!(sphere_footprint(&v, Vec3::new(f32::NAN, 0.0, -5.0), 1.0).is_none());
+        // Wholly left of the image.
+        assert!(sphere_footprint(&v, Vec3::new(-50.0, 0.0, -5.0), 1.0).is_none());
+    }
+
+    #[test]
+    fn occluded_only_behind_the_occluders_everywhere() {
+        let cam = camera();
+        let v = FootprintView::new(&cam);
+        let (w, h) = (cam.width, cam.height);
+        // An occluder covering the left half at depth 0.5.
+        let depth: Vec<f32> = (0..w * h)
+            .map(|i| if i % w < w / 2 { 0.5 } else { 1.0 })
+            .collect();
+        let mut p = DepthPyramid::new();
+        p.rebuild(w, h, &depth);
+        let far_left = sphere_footprint(&v, Vec3::new(-30.0, 0.0, -60.0), 1.0).unwrap();
+        assert!(far_left.depth > 0.5);
+        assert!(occlusion_margin(&p, &far_left) > 0.0);
+        let far_right = sphere_footprint(&v, Vec3::new(30.0, 0.0, -60.0), 1.0).unwrap();
+        assert!(occlusion_margin(&p, &far_right) < 0.0);
+        let settings = OcclusionSettings::default();
+        let k = cam.projection_scale();
+        assert!(settings.is_occluder(1.0, 2.0, k, cam.near));
+        assert!(!settings.is_occluder(1.0, 200.0, k, cam.near));
+    }
+}

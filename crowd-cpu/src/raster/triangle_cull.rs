@@ -1,0 +1,204 @@
+//! Triangle culling before the draw: the frame's triangles that cannot change the image are left out
+//! of the list that is drawn, the way a GPU-driven renderer culls triangles in a compute pass before
+//! its indirect draw (Wihlidal, "Optimizing the Graphics Pipeline with Compute", GDC 2016).
+//!
+//! A triangle is left out when the rasterizer's own setup (the same projection, snapping and rules,
+//! so the same decision) finds it back-facing, of zero area, outside the guard-band planes, or
+//! covering no pixel centre; or when an occluder depth pyramid (`crowd_core::occlusion`) shows it
+//! behind the occluders over its whole pixel bounding box. The last rule is exact because the
+//! occluders are drawn in the same frame with the same vertices: each pixel's nearest occluder
+//! fragment belongs to a triangle whose nearest vertex is no farther than the pyramid there, which is
+//! therefore kept, and a left-out triangle's fragments would all have lost the `Less` depth test.
+//! Triangles that need clipping are always kept.
+
+use super::{
+    clip, project_vertex, setup, triangle_material, FrameInput, Projected, RasterError,
+    SetupContext, Source, Viewport, SETUP_CHUNK,
+};
+use crate::raster::setup::{guard_band, SetupOutcome};
+use crowd_core::occlusion::{DepthPyramid, PixelRect};
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// Depth-buffer units a triangle's nearest vertex depth is pulled nearer before the pyramid test:
+/// covers the rounding of interpolated fragment depths.
+const DEPTH_PAD: f32 = 1e-6;
+
+/// What triangle culling did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct TriangleCullStats {
+    /// Triangles of the frame.
+    pub triangles: u64,
+    /// Left out as back faces.
+    pub back_faces: u64,
+    /// Left out: zero area after snapping, outside a clip plane, or no pixel centre covered.
+    pub no_pixels: u64,
+    /// Left out: behind the occluders' depth over their whole bounding box.
+    pub occluded: u64,
+    /// Kept: the triangles drawn.
+    pub kept: u64,
+}
+
+impl TriangleCullStats {
+    fn add(&mut self, o: &TriangleCullStats) {
+        self.triangles += o.triangles;
+        self.back_faces += o.back_faces;
+        self.no_pixels += o.no_pixels;
+        self.occluded += o.occluded;
+        self.kept += o.kept;
+    }
+}
+
+/// The triangle culling pass, holding buffers reused from frame to frame.
+#[derive(Debug, Default)]
+pub struct TriangleCuller {
+    projected: Vec<Projected>,
+    chunks: Vec<(Vec<u32>, TriangleCullStats, Option<RasterError>)>,
+}
+
+impl TriangleCuller {
+    /// A culler with empty buffers.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Writes into `out` the triangles of `input`'s frame buffers (its ground is ignored) that a
+    /// `width` x `height` draw could see, in their order, and checks them as a draw would (the same
+    /// errors for a bad index, material or slot). `occluders`: the depth pyramid of occluders drawn in
+    /// the same frame, if any.
+    pub fn run(
+        &mut self,
+        width: u32,
+        height: u32,
+        input: &FrameInput<'_>,
+        occluders: Option<&DepthPyramid>,
+        out: &mut Vec<u32>,
+    ) -> Result<TriangleCullStats, RasterError> {
+        out.clear();
+        if input.indices.len() % 3 != 0 {
+            return Err(RasterError::IndexCount {
+                buffer: "frame",
+                len: input.indices.len(),
+            });
+        }
+        let ctx = SetupContext {
+            viewport: Viewport { width, height },
+            guard_x: guard_band(width),
+            guard_y: guard_band(height),
+            materials: input.materials,
+            tints: input.tints.len(),
+            tiles: 0,
+            view_proj: input.view_proj,
+        };
+        input
+            .vertices
+            .par_iter()
+            .map(|v| project_vertex(v, &ctx))
+            .collect_into_vec(&mut self.projected);
+        let src = Source {
+            buffer: "frame",
+            vertices: input.vertices,
+            projected: &self.projected,
+            reference: 0,
+            ground: false,
+        };
+        let chunks = input.indices.len().div_ceil(3 * SETUP_CHUNK);
+        self.chunks.resize_with(chunks, Default::default);
+        self.chunks
+            .par_iter_mut()
+            .zip(input.indices.par_chunks(3 * SETUP_CHUNK))
+            .enumerate()
+            .for_each(|(k, (chunk, indices))| {
+                let (kept, stats, error) = chunk;
+                kept.clear();
+                *stats = TriangleCullStats::default();
+                *error = None;
+                for (j, tri) in indices.chunks_exact(3).enumerate() {
+                    let idx = [tri[0], tri[1], tri[2]];
+                    match keep(&src, k * SETUP_CHUNK + j, idx, &ctx, occluders, stats) {
+                        Ok(true) => kept.extend_from_slice(tri),
+                        Ok(false) => {}
+                        Err(e) => {
+                            *error = Some(e);
+                            return;
+                        }
+                    }
+                }
+            });
+        let mut stats = TriangleCullStats::default();
+        for (kept, s, error) in &mut self.chunks {
+            // The first error in primitive order, whatever the thread count.
+            if let Some(e) = error.take() {
+                out.clear();
+                return Err(e);
+            }
+            out.extend_from_slice(kept);
+            stats.add(s);
+        }
+        Ok(stats)
+    }
+}
+
+/// Whether triangle `idx` (number `triangle`) may change the image; counts why not in `stats`.
+#[inline]
+fn keep(
+    src: &Source<'_>,
+    triangle: usize,
+    idx: [u32; 3],
+    ctx: &SetupContext<'_>,
+    occluders: Option<&DepthPyramid>,
+    stats: &mut TriangleCullStats,
+) -> Result<bool, RasterError> {
+    stats.triangles += 1;
+    for &i in &idx {
+        if i as usize >= src.vertices.len() {
+            return Err(RasterError::IndexOutOfRange {
+                buffer: src.buffer,
+                triangle,
+                index: i,
+                vertices: src.vertices.len(),
+            });
+        }
+    }
+    let (double_sided, flat) = triangle_material(src, triangle, idx, ctx)?;
+    let p = idx.map(|i| &src.projected[i as usize]);
+    let any = p[0].code | p[1].code | p[2].code;
+    if any != 0 {
+        let outside = p[0].code & p[1].code & p[2].code != 0 || any & clip::ALL_PLANES == 0;
+        if outside {
+            stats.no_pixels += 1;
+            return Ok(false);
+        }
+        // Clipped by the rasterizer: kept.
+        stats.kept += 1;
+        return Ok(true);
+    }
+    let sv = [0, 1, 2].map(|j| p[j].screen(idx[j]));
+    match setup::setup(&ctx.viewport, sv, !double_sided, flat) {
+        Ok(t) => {
+            if let Some(pyramid) = occluders {
+                let rect = PixelRect {
+                    x0: t.bbox[0] as u32,
+                    y0: t.bbox[1] as u32,
+                    x1: t.bbox[2] as u32,
+                    y1: t.bbox[3] as u32,
+                };
+                let nearest = t.z[0].min(t.z[1]).min(t.z[2]) - DEPTH_PAD;
+                if nearest > pyramid.max_over(rect) {
+                    stats.occluded += 1;
+                    return Ok(false);
+                }
+            }
+            stats.kept += 1;
+            Ok(true)
+        }
+        Err(SetupOutcome::Culled) => {
+            stats.back_faces += 1;
+            Ok(false)
+        }
+        Err(SetupOutcome::Degenerate | SetupOutcome::Offscreen) => {
+            stats.no_pixels += 1;
+            Ok(false)
+        }
+    }
+}

@@ -1,0 +1,253 @@
+//! Occlusion culling (crowd_core::occlusion, crowd_cpu::frame::occlusion) and triangle culling
+//! (crowd_cpu::raster::TriangleCuller) remove instances and triangles without changing the image:
+//! colour, depth and the instance seen at every pixel are the same with them on and off, on the
+//! default plaza and on random cameras in and around it, with LBS and DQS and budgeted policies;
+//! occlusion removes only instances (every kept one keeps its level and triangles), and both do
+//! remove some.
+
+use crowd_core::frame::InstanceRecord;
+use crowd_core::occlusion::OcclusionSettings;
+use crowd_core::policy::PolicySpec;
+use crowd_core::scene::{Camera, Scene};
+use crowd_core::CharacterPool;
+use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
+use crowd_cpu::frame::{CpuConfig, CpuCrowd, RenderOptions};
+use crowd_cpu::raster::{RenderTarget, EMPTY_ID, GROUND_ID};
+use crowd_cpu::skin::SkinMethod;
+use glam::Vec3;
+use proptest::prelude::*;
+use std::sync::OnceLock;
+
+/// The default plaza (20,000 instances) at 480x270 and its pool, prepared once.
+fn plaza() -> &'static (Scene, CharacterPool) {
+    static S: OnceLock<(Scene, CharacterPool)> = OnceLock::new();
+    S.get_or_init(|| {
+        let mut scene = Scene::default_scene().expect("default scene");
+        scene.camera.width = 480;
+        scene.camera.height = 270;
+        let (pool, _) = prepare_pool(&scene.characters, &PrepareOptions::default()).expect("pool");
+        (scene, pool)
+    })
+}
+
+/// A smaller plaza (3,000 instances) for the random cameras.
+fn small_plaza() -> &'static Scene {
+    static S: OnceLock<Scene> = OnceLock::new();
+    S.get_or_init(|| Scene::default_crowd(3_000).expect("default scene"))
+}
+
+/// One rendered frame: colour, depth, and the instance id (not the slot) at every pixel.
+struct Frame {
+    color: Vec<[u8; 4]>,
+    depth: Vec<f32>,
+    instance: Vec<u32>,
+    covered: u64,
+    plan: crowd_core::frame::FramePlan,
+    occluded: u32,
+    drawn: u64,
+}
+
+fn render(
+    pool: &CharacterPool,
+    instances: &[InstanceRecord],
+    camera: &Camera,
+    config: CpuConfig,
+) -> Frame {
+    let mut crowd = CpuCrowd::new(pool.clone(), config).unwrap();
+    crowd.update(instances, camera, 1.0).unwrap();
+    let mut target = RenderTarget::new(camera.width, camera.height).unwrap();
+    let stats = crowd
+        .render(&mut target, &RenderOptions::default())
+        .unwrap();
+    let plan = crowd.plan().clone();
+    let instance = target
+        .ids()
+        .iter()
+        .map(|&s| match s {
+            EMPTY_ID | GROUND_ID => s,
+            s => plan.instances[s as usize].id,
+        })
+        .collect();
+    Frame {
+        color: target.color().to_vec(),
+        depth: target.depth().to_vec(),
+        instance,
+        covered: stats.covered_pixels,
+        plan,
+        occluded: crowd.occlusion_stats().occluded,
+        drawn: crowd.drawn_triangles(),
+    }
+}
+
+/// What [`check_same_image`] saw.
+struct Removed {
+    /// Instances occluded.
+    occluded: u32,
+    /// Instances in the frustum.
+    visible: usize,
+    /// Triangles drawn with culling on, and in the plan without.
+    drawn: u64,
+    planned: u64,
+}
+
+/// Renders with `config` (occlusion and triangle culling off) and with `settings` occlusion (if
+/// any) and triangle culling (if asked); asserts the images agree and the plan only lost instances.
+fn check_same_image(
+    pool: &CharacterPool,
+    instances: &[InstanceRecord],
+    camera: &Camera,
+    config: CpuConfig,
+    settings: Option<OcclusionSettings>,
+    triangle_culling: bool,
+) -> Removed {
+    let off = render(pool, instances, camera, config.clone());
+    let on = render(
+        pool,
+        instances,
+        camera,
+        CpuConfig {
+            occlusion: settings,
+            triangle_culling,
+            ..config
+        },
+    );
+    assert_eq!(on.covered, off.covered, "covered pixels");
+    let differ = (0..off.color.len())
+        .filter(|&i| {
+            off.color[i] != on.color[i]
+                || off.depth[i].to_bits() != on.depth[i].to_bits()
+                || off.instance[i] != on.instance[i]
+        })
+        .count();
+    assert_eq!(differ, 0, "{differ} pixels differ with occlusion culling");
+    // Every kept instance keeps its level; every removed one was counted as occluded.
+    let mut all = off.plan.instances.iter().peekable();
+    for e in &on.plan.instances {
+        while all.peek().is_some_and(|a| a.id < e.id) {
+            all.next();
+        }
+        let a = all
+            .next()
+            .expect("an occlusion plan entry the full plan lacks");
+        assert_eq!((a.id, a.n, a.t), (e.id, e.n, e.t));
+    }
+    assert_eq!(
+        off.plan.instances.len() - on.plan.instances.len(),
+        on.occluded as usize
+    );
+    assert!(on.drawn <= off.drawn);
+    Removed {
+        occluded: on.occluded,
+        visible: off.plan.instances.len(),
+        drawn: on.drawn,
+        planned: off.plan.triangles,
+    }
+}
+
+#[test]
+fn occlusion_and_triangle_culling_leave_the_default_plaza_image_unchanged() {
+    let (scene, pool) = plaza();
+    let r = check_same_image(
+        pool,
+        &scene.instances,
+        &scene.camera,
+        CpuConfig::default(),
+        Some(OcclusionSettings::default()),
+        true,
+    );
+    eprintln!(
+        "occluded {} of {} instances in the frustum; {} of {} triangles drawn",
+        r.occluded, r.visible, r.drawn, r.planned
+    );
+    assert!(
+        r.occluded > 0,
+        "no instance occluded at eye height in a crowd"
+    );
+    assert!(
+        r.drawn * 4 < r.planned,
+        "{} of {} triangles drawn",
+        r.drawn,
+        r.planned
+    );
+}
+
+#[test]
+fn triangle_culling_alone_leaves_the_image_unchanged() {
+    let (scene, pool) = plaza();
+    let r = check_same_image(
+        pool,
+        &scene.instances,
+        &scene.camera,
+        CpuConfig::default(),
+        None,
+        true,
+    );
+    // Back faces alone are about half of a closed mesh's triangles.
+    assert!(r.drawn * 2 < r.planned + r.planned / 10);
+}
+
+#[test]
+fn occlusion_is_exact_with_dqs_and_a_budget() {
+    let (scene, pool) = plaza();
+    let config = CpuConfig {
+        policy: PolicySpec::Paper {
+            n: 1_500_000,
+            alpha: 0.5,
+        },
+        budget: Some(1_000_000),
+        skin: SkinMethod::DualQuat,
+        ..CpuConfig::default()
+    };
+    let settings = OcclusionSettings {
+        occluder_min_radius_px: 12.0,
+    };
+    let r = check_same_image(
+        pool,
+        &scene.instances,
+        &scene.camera,
+        config.clone(),
+        Some(settings),
+        false,
+    );
+    assert!(r.occluded > 0);
+    check_same_image(
+        pool,
+        &scene.instances,
+        &scene.camera,
+        config,
+        Some(settings),
+        true,
+    );
+}
+
+fn camera_strategy() -> impl Strategy<Value = Camera> {
+    (
+        prop::array::uniform2(-40.0f32..40.0),
+        0.5f32..12.0,
+        prop::array::uniform2(-40.0f32..40.0),
+        (15.0f32..110.0, 0.05f32..2.0),
+    )
+        .prop_map(|(p, y, t, (fov, near))| Camera {
+            position: Vec3::new(p[0], y, p[1]),
+            target: Vec3::new(t[0], 1.0, t[1]),
+            fov_y: fov.to_radians(),
+            near,
+            far: 400.0,
+            width: 200,
+            height: 120,
+        })
+        .prop_filter("position and target apart", |c| c.problem().is_none())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
+
+    /// Random cameras inside and around the plaza (inside instances' spheres too), any occluder
+    /// threshold: the image never changes.
+    #[test]
+    fn occlusion_never_changes_the_image(camera in camera_strategy(), px in 2.0f32..80.0) {
+        let (scene, pool) = (small_plaza(), &plaza().1);
+        let settings = OcclusionSettings { occluder_min_radius_px: px };
+        check_same_image(pool, &scene.instances, &camera, CpuConfig::default(), Some(settings), true);
+    }
+}
