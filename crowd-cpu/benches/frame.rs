@@ -9,7 +9,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use crowd_core::cull::Frustum;
 use crowd_core::frame::FramePlan;
-use crowd_core::policy::{Candidate, PolicySpec, SelectInput, View};
+use crowd_core::policy::{screen, Candidate, Exec, PolicySpec, SelectInput, View};
 use crowd_core::scene::Scene;
 use crowd_core::CharacterPool;
 use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
@@ -52,6 +52,21 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
     let mut levels = vec![0u32; cands.len()];
     let input = SelectInput::new(pool, view, &cands);
     policy.select(&input, &RayonExec, &mut levels);
+    // The prepared search must give the binary search's levels (crowd_core::policy::search).
+    let bsearch = |levels: &mut [u32]| {
+        let inp = &input;
+        RayonExec.for_chunks(levels, &|start, out| {
+            for (o, c) in out.iter_mut().zip(&inp.candidates[start..]) {
+                *o = screen::level(inp, c, 1.0);
+            }
+        })
+    };
+    let mut want = vec![0u32; cands.len()];
+    bsearch(&mut want);
+    assert_eq!(
+        want, levels,
+        "searched levels differ from the binary search"
+    );
     let mut plan = FramePlan::default();
     crowd_core::plan::allocate(&input, &levels, inst.len(), u64::MAX, &mut plan).unwrap();
     let (mut indices, mut vertices) = (Vec::new(), Vec::new());
@@ -83,6 +98,10 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
     });
     g.bench_function("select", |b| {
         b.iter(|| policy.select(&input, &RayonExec, black_box(&mut levels)))
+    });
+    // The peer: the same selection by the plain binary search of levels::level_for_error.
+    g.bench_function("select-bsearch", |b| {
+        b.iter(|| bsearch(black_box(&mut want)))
     });
     g.bench_function("cull+select", |b| {
         let mut cands = Vec::new();

@@ -16,8 +16,10 @@ pub mod fixed;
 pub mod levels;
 pub mod paper;
 pub mod screen;
+pub mod search;
 pub mod spec;
 
+pub use search::ErrorSearch;
 pub use spec::{PolicyParseError, PolicySpec};
 
 use crate::pool::CharacterPool;
@@ -100,6 +102,9 @@ pub struct SelectInput<'a> {
     pub view: View,
     /// Visible instances in instance order.
     pub candidates: &'a [Candidate],
+    /// Per character, its error table prepared for [`ErrorSearch::level`] (built by [`Self::new`]
+    /// from `chars`; see [`Self::searches`]).
+    search: Vec<ErrorSearch>,
 }
 
 impl<'a> SelectInput<'a> {
@@ -118,12 +123,30 @@ impl<'a> SelectInput<'a> {
                     min_level: levels::min_level(tri_count, level_up),
                 }
             })
+            .collect::<Vec<CharLod<'a>>>();
+        let search = chars
+            .iter()
+            .map(|c| ErrorSearch::new(c.error, c.level_up))
             .collect();
         SelectInput {
             chars,
             view,
             candidates,
+            search,
         }
+    }
+
+    /// The prepared error tables, one per character, when they were made from the current `chars`
+    /// (`None` if `chars` was changed since [`Self::new`]: callers then use
+    /// [`levels::level_for_error`]).
+    pub fn searches(&self) -> Option<&[ErrorSearch]> {
+        (self.search.len() == self.chars.len()
+            && self
+                .search
+                .iter()
+                .zip(&self.chars)
+                .all(|(s, c)| s.is_for(c.error)))
+        .then_some(&self.search[..])
     }
 
     /// The tables of candidate `c`'s character.

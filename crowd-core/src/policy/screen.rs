@@ -3,7 +3,8 @@
 //! threshold for every instance) to the smallest value at which the frame fits.
 
 use super::{
-    levels, smallest_fitting, total, Candidate, Exec, LodPolicy, PolicySpec, SelectInput, View,
+    levels, smallest_fitting, total, Candidate, ErrorSearch, Exec, LodPolicy, PolicySpec,
+    SelectInput, View,
 };
 
 /// The distance used for projecting: to the nearest point of the bounding sphere,
@@ -37,6 +38,22 @@ pub fn level(input: &SelectInput<'_>, c: &Candidate, pixels: f32) -> u32 {
     levels::level_for_error(lod.error, lod.level_up, e).max(lod.min_level)
 }
 
+/// [`level`] through the prepared tables of [`SelectInput::searches`] (the same result, found
+/// without a binary search; see [`ErrorSearch`]).
+#[inline(always)]
+pub fn level_searched(
+    input: &SelectInput<'_>,
+    search: &[ErrorSearch],
+    c: &Candidate,
+    pixels: f32,
+) -> u32 {
+    let lod = input.lod(c);
+    let e = error_threshold(pixels, c, &input.view);
+    search[c.character as usize]
+        .level(lod.error, lod.level_up, e)
+        .max(lod.min_level)
+}
+
 /// The screen-space error policy.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Screen {
@@ -50,8 +67,10 @@ impl Screen {
     fn fill(&self, input: &SelectInput<'_>, exec: &dyn Exec, out: &mut [u32], pixels: f32) {
         exec.for_chunks(out, &|start, chunk| {
             let cands = &input.candidates[start..start + chunk.len()];
-            for (o, c) in chunk.iter_mut().zip(cands) {
-                *o = level(input, c, pixels);
+            let pairs = chunk.iter_mut().zip(cands);
+            match input.searches() {
+                Some(s) => pairs.for_each(|(o, c)| *o = level_searched(input, s, c, pixels)),
+                None => pairs.for_each(|(o, c)| *o = level(input, c, pixels)),
             }
         });
     }
@@ -59,10 +78,13 @@ impl Screen {
     /// The frame's vertices at threshold `pixels`.
     pub fn total_at(&self, input: &SelectInput<'_>, exec: &dyn Exec, pixels: f32) -> u64 {
         exec.sum(input.candidates.len(), &|r| {
-            input.candidates[r]
-                .iter()
-                .map(|c| level(input, c, pixels) as u64)
-                .sum()
+            let cands = input.candidates[r].iter();
+            match input.searches() {
+                Some(s) => cands
+                    .map(|c| level_searched(input, s, c, pixels) as u64)
+                    .sum(),
+                None => cands.map(|c| level(input, c, pixels) as u64).sum(),
+            }
         })
     }
 
