@@ -62,22 +62,64 @@ fn main() {
         });
         let l = lod::build(m, &options).unwrap();
         let total = l.triangles.len();
-        for ratio in [0.1f32, 1.0] {
-            let n = l
-                .offered_levels()
-                .into_iter()
+        let offered = l.offered_levels();
+        let level_at = |ratio: f32| {
+            offered
+                .iter()
                 .rev()
+                .copied()
                 .find(|&n| l.tri_count[n as usize] as f32 <= ratio * total as f32)
-                .unwrap();
+                .unwrap_or(0)
+        };
+        let mut out = Vec::with_capacity(total);
+        let mut copy: Vec<[u32; 3]> = vec![[0; 3]; total];
+        l.extract(0, &mut out); // builds the snapshots
+        eprintln!(
+            "{name}: snapshots at {:?}, {} bytes (triangle table {} bytes)",
+            l.extract_index.get(&l).levels(),
+            l.extract_index.get(&l).bytes(),
+            total * 12
+        );
+        for ratio in [0.1f32, 1.0] {
+            let n = level_at(ratio);
             let t = l.tri_count[n as usize] as usize;
-            let mut out = Vec::with_capacity(total);
+            eprintln!(
+                "{name}: level {n} ({t} triangles): (snapshot, copied, writes) = {:?}",
+                l.extract_index.get(&l).work(&l, n)
+            );
             g.bench_function(format!("extract {}%", ratio * 100.0), |b| {
                 b.iter(|| l.extract(black_box(n), &mut out))
             });
-            let mut copy: Vec<[u32; 3]> = vec![[0; 3]; total];
+            g.bench_function(format!("extract {}% (plain walk)", ratio * 100.0), |b| {
+                b.iter(|| l.extract_walk(black_box(n), &mut out))
+            });
             g.bench_function(format!("copy {}% (same bytes)", ratio * 100.0), |b| {
                 b.iter(|| copy[..t].copy_from_slice(black_box(&l.triangles[..t])))
             });
+        }
+        // The worst case near 10%: the level just above the next snapshot below it (the longest fix
+        // list), for several snapshot spacings (memory against speed).
+        let n10 = level_at(0.1);
+        for r in [0.5f32, 0.75, 0.9, 0.95] {
+            let index = lod::extract::ExtractIndex::new(&l, r);
+            let levels = index.levels();
+            let k = levels.partition_point(|&x| x >= n10).max(1) - 1;
+            let below = levels.get(k + 1).copied().unwrap_or(0);
+            let worst = offered.iter().copied().find(|&x| x > below).unwrap_or(n10);
+            let t = l.tri_count[worst as usize] as usize;
+            eprintln!(
+                "{name}: ratio {r}: {} snapshots, {} bytes; worst level near 10%: {worst} ({t} triangles), (snapshot, copied, writes) = {:?}",
+                levels.len(),
+                index.bytes(),
+                index.work(&l, worst)
+            );
+            g.bench_function(format!("extract worst near 10%, snapshots {r}"), |b| {
+                b.iter(|| index.extract(&l, black_box(worst), &mut out))
+            });
+            g.bench_function(
+                format!("copy worst near 10%, snapshots {r} (same bytes)"),
+                |b| b.iter(|| copy[..t].copy_from_slice(black_box(&l.triangles[..t]))),
+            );
         }
         g.finish();
     }

@@ -163,6 +163,7 @@ fn check(m: &SourceMesh, lod: &LodMesh, max_levels: usize) {
             used[lod.vertex_order[i as usize] as usize] = true;
         }
     }
+    check_fast_extract(lod, &levels, step);
     for &n in levels.iter().step_by(step).chain(levels.last()) {
         lod.check_level(n).unwrap();
         // No crack: all copies of a surface point that triangles use land on one position.
@@ -182,6 +183,41 @@ fn check(m: &SourceMesh, lod: &LodMesh, max_levels: usize) {
                 let p = positions[lod::walk(&lod.collapse, new_of[a as usize], n) as usize];
                 assert_eq!(p, p0, "seam group {g} cracks at level {n}");
             }
+        }
+    }
+}
+
+/// The snapshot extraction gives the plain walk's triangles, bit for bit, at every requested n
+/// (offered or not, and past V), for the default snapshots and for other spacings.
+fn check_fast_extract(lod: &LodMesh, levels: &[u32], step: usize) {
+    let v = lod.vertex_count();
+    let ns: Vec<u32> = if v <= 400 {
+        (0..=v + 2).collect()
+    } else {
+        levels
+            .iter()
+            .step_by(step)
+            .flat_map(|&n| [n.saturating_sub(1), n, n + 1])
+            .chain([0, v, v + 1, u32::MAX])
+            .collect()
+    };
+    let (mut fast, mut slow) = (Vec::new(), Vec::new());
+    let others: Vec<lod::extract::ExtractIndex> = [0.0, 0.5, 0.99]
+        .iter()
+        .map(|&r| lod::extract::ExtractIndex::new(lod, r))
+        .collect();
+    for &n in &ns {
+        let used = lod.extract_walk(n, &mut slow);
+        assert_eq!(lod.extract(n, &mut fast), used, "level used for n = {n}");
+        assert_eq!(fast, slow, "snapshot extraction differs at n = {n}");
+        for index in &others {
+            assert_eq!(index.extract(lod, n, &mut fast), used);
+            assert_eq!(
+                fast,
+                slow,
+                "snapshots {:?} differ at n = {n}",
+                index.levels()
+            );
         }
     }
 }

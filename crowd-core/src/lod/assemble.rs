@@ -91,5 +91,6 @@ pub fn assemble(mesh: &SourceMesh, w: &Welded, order: &Order, bounds: &[f32]) ->
         tri_count,
         error,
         level_up,
+        extract_index: Default::default(),
     }
 }

@@ -257,6 +257,7 @@ pub fn decode(b: &[u8], k: [u64; 2], vertices: usize) -> Result<LodMesh, String>
         tri_count,
         error,
         level_up,
+        extract_index: Default::default(),
     };
     lod.check_tables()?;
     Ok(lod)

@@ -24,6 +24,7 @@ pub mod bound;
 pub mod builder;
 pub mod cache;
 pub mod cost;
+pub mod extract;
 pub mod geom;
 pub mod measure;
 pub mod options;
@@ -181,6 +182,10 @@ pub struct LodMesh {
     /// `level_up[n]` for `n` in `0..=V`: the smallest offered level >= n (a level that splits no seam
     /// group). `level_up[V] == V`.
     pub level_up: Vec<u32>,
+    /// CPU-side snapshots that make [`LodMesh::extract`] fast, built from the tables above on the
+    /// first extraction (not stored in the cache or the pool). Call
+    /// [`LodMesh::reset_extract_index`] after changing the tables of a mesh already extracted from.
+    pub extract_index: extract::LazyExtractIndex,
 }
 
 impl LodMesh {
@@ -197,6 +202,7 @@ impl LodMesh {
                 .map(|n| if n == v { 0.0 } else { f32::INFINITY })
                 .collect(),
             level_up: vec![v as u32; v + 1],
+            extract_index: Default::default(),
         }
     }
 
@@ -317,8 +323,21 @@ impl LodMesh {
     }
 
     /// Writes the triangles of level `level_at_least(n)` into `out` (cleared first), every index below
-    /// that level; returns the level used. This is the loop the GPU runs one triangle a thread.
+    /// that level; returns the level used. The result is that of [`LodMesh::extract_walk`] (the loop
+    /// the GPU runs one triangle a thread), bit for bit, from the snapshots of [`extract`] (built on
+    /// the first call).
     pub fn extract(&self, n: u32, out: &mut Vec<[u32; 3]>) -> u32 {
+        self.extract_index.get(self).extract(self, n, out)
+    }
+
+    /// Forgets the snapshots of [`LodMesh::extract`] (needed after the tables change).
+    pub fn reset_extract_index(&mut self) {
+        self.extract_index = Default::default();
+    }
+
+    /// [`LodMesh::extract`] by the plain loop: every corner of the level's triangles walked down the
+    /// collapse map (what the GPU's generate.wgsl does, one triangle a thread).
+    pub fn extract_walk(&self, n: u32, out: &mut Vec<[u32; 3]>) -> u32 {
         let n = self.level_at_least(n);
         out.clear();
         let t = self.tri_count[n as usize] as usize;
