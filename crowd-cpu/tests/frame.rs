@@ -365,19 +365,36 @@ fn a_budget_caps_the_frame() {
 }
 
 /// Model no more than the scene needs (issue 5): with `screen:1`, the default scene at 1280x720
-/// draws fewer triangles than it covers pixels.
+/// draws fewer triangles than it covers pixels. The LOD levels alone give about 7 triangles per
+/// covered pixel (most of the crowd is hidden behind its first rows, and half of every character
+/// faces away); occlusion and triangle culling, which leave the image unchanged
+/// (tests/occlusion.rs), bring what is drawn under one.
 #[test]
-#[ignore = "not met yet: about 5 triangles per covered pixel with the current LOD error bounds (see crowd-cpu/FRAME.md)"]
 fn screen_one_draws_fewer_triangles_than_covered_pixels() {
     let (scene, _) = default_scene();
-    let mut c = crowd(PolicySpec::Screen { pixels: 1.0 }, None);
+    let config = CpuConfig {
+        policy: PolicySpec::Screen { pixels: 1.0 },
+        occlusion: Some(crowd_core::occlusion::OcclusionSettings::default()),
+        triangle_culling: true,
+        ..CpuConfig::default()
+    };
+    let mut c = CpuCrowd::new(default_scene().1.clone(), config).unwrap();
     c.update(&scene.instances, &scene.camera, 1.0).unwrap();
     let mut target = crowd_cpu::raster::RenderTarget::new(1280, 720).unwrap();
     let stats = c.render(&mut target, &Default::default()).unwrap();
-    let tris = c.plan().triangles;
+    let drawn = c.drawn_triangles();
+    eprintln!(
+        "{drawn} triangles drawn ({} in the plan) for {} covered pixels",
+        c.plan().triangles,
+        stats.covered_pixels
+    );
     assert!(
-        tris < stats.covered_pixels,
-        "{tris} triangles for {} covered pixels",
+        c.plan().triangles > stats.covered_pixels,
+        "the culling is what makes the difference"
+    );
+    assert!(
+        drawn < stats.covered_pixels,
+        "{drawn} triangles for {} covered pixels",
         stats.covered_pixels
     );
 }

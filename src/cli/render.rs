@@ -2,6 +2,7 @@
 //! prints the frame's figures as JSON and writes its frame plan.
 
 use anyhow::{bail, Context};
+use crowd_core::occlusion::OcclusionSettings;
 use crowd_core::policy::PolicySpec;
 use crowd_core::scene::Scene;
 use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
@@ -73,6 +74,20 @@ pub struct Args {
     /// Also write the instance-id image (slot colours) as PNG.
     #[arg(long)]
     pub ids_out: Option<PathBuf>,
+    /// Occlusion culling of hidden instances and culling of triangles that cannot change the image
+    /// (back faces, no pixel covered, behind the nearest instances): the image is the same either
+    /// way, only the work differs. CPU backend only for now.
+    #[arg(long, value_enum, default_value = "on")]
+    pub occlusion: Switch,
+}
+
+/// On or off.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Switch {
+    /// On.
+    On,
+    /// Off.
+    Off,
 }
 
 /// Runs `crowd render`.
@@ -116,9 +131,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     for w in &prep.warnings {
         eprintln!("warning: {w}");
     }
+    let culling = args.occlusion == Switch::On;
     let config = CpuConfig {
         policy,
         budget,
+        occlusion: culling.then(OcclusionSettings::default),
+        triangle_culling: culling,
         ..CpuConfig::default()
     };
     let mut crowd = CpuCrowd::new(pool, config)?;
@@ -144,8 +162,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         std::fs::write(p, text).with_context(|| format!("writing {}", p.display()))?;
     }
     let covered = stats.covered_pixels;
+    let drawn = crowd.drawn_triangles();
     let tpp = if covered > 0 {
-        plan.triangles as f64 / covered as f64
+        drawn as f64 / covered as f64
     } else {
         0.0
     };
@@ -163,6 +182,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "culled": plan.culled,
             "vertices": plan.vertices,
             "triangles": plan.triangles,
+            "drawn_triangles": drawn,
+            "occlusion": crowd.occlusion_stats(),
+            "triangle_culling": crowd.triangle_stats(),
             "covered_pixels": covered,
             "triangles_per_pixel": tpp,
             "ms": crowd.timings(),
@@ -178,12 +200,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     } else {
         let t = crowd.timings();
         eprintln!(
-            "{}: {} of {} instances visible, {} vertices, {} triangles, {} covered pixels ({:.2} triangles per pixel); frame {:.1} ms (raster {:.1} ms)",
+            "{}: {} of {} instances visible, {} vertices, {} triangles ({} drawn), {} covered pixels ({:.2} drawn triangles per pixel); frame {:.1} ms (raster {:.1} ms)",
             args.out.display(),
             plan.instances.len(),
             scene.instances.len(),
             plan.vertices,
             plan.triangles,
+            drawn,
             covered,
             tpp,
             t.total,
