@@ -12,7 +12,7 @@
 //!   both sides (which differ only by cull near ties).
 
 use super::backend::{FrameImage, FrameOutput, FrameRequest};
-use super::depth::DepthSlack;
+use super::depth::{vertex_reach, DepthSlack};
 use super::reference::{clip_of, levels, margin};
 use super::report::{Quantity, Report};
 use crowd_core::cull::Frustum;
@@ -51,6 +51,25 @@ pub struct Tolerances {
     pub depth: f32,
     /// Least fraction of the character pixels that must agree (colour and depth each).
     pub pixel_fraction: f64,
+    /// Disagreeing pixels always allowed, however few pixels are covered (the fraction alone
+    /// allows none below 200 pixels): see [`Tolerances::pixel_allowance`].
+    pub min_pixels: u64,
+    /// A disagreeing pixel where the position tolerance moves the surface this many pixels on
+    /// screen or more ([`DepthSlack::reach_px`]) is exempt, counted (positions within tolerance do
+    /// not decide which surface covers its centre).
+    pub unresolved_px: f32,
+    /// A pixel whose two depths agree but whose colours or owners do not is exempt, counted, where
+    /// the depth buffer cannot separate surfaces this fraction of the owner's height apart
+    /// ([`DepthSlack::resolution`]): which surface wins the depth test there is rounding.
+    pub unresolved_depth: f32,
+}
+
+impl Tolerances {
+    /// Disagreeing pixels allowed among `covered`: `(1 - pixel_fraction) * covered`, at least
+    /// [`Tolerances::min_pixels`].
+    pub fn pixel_allowance(&self, covered: u64) -> u64 {
+        (((1.0 - self.pixel_fraction) * covered as f64).floor() as u64).max(self.min_pixels)
+    }
 }
 
 impl Default for Tolerances {
@@ -65,6 +84,9 @@ impl Default for Tolerances {
             color: 1,
             depth: 1e-5,
             pixel_fraction: 0.995,
+            min_pixels: 2,
+            unresolved_px: 0.5,
+            unresolved_depth: 0.01,
         }
     }
 }
@@ -403,12 +425,25 @@ pub fn compare(
                 .map(|e| instance_height(pool, &request.instances[e.id as usize]))
                 .collect()
         };
+        let reach = |x: &FrameOutput| -> Vec<f32> {
+            x.plan
+                .instances
+                .iter()
+                .map(|e| {
+                    let h = instance_height(pool, &request.instances[e.id as usize]);
+                    let r = e.vertex_offset as usize..(e.vertex_offset + e.n) as usize;
+                    let v = x.vertices.get(r).unwrap_or(&[]);
+                    vertex_reach(cam, tol.position, ulps, h, v)
+                })
+                .collect()
+        };
         let slack = DepthSlack::new(
             cam,
             tol.depth,
             tol.position,
             ulps,
             [heights(&a.plan), heights(&b.plan)],
+            [reach(a), reach(b)],
         );
         let (c, d) = compare_images(ia, ib, &a.plan, &b.plan, tol, &slack);
         report.quantities.push(c);
@@ -431,6 +466,37 @@ fn instance_height(pool: &CharacterPool, inst: &crowd_core::frame::InstanceRecor
     } else {
         1.0
     }
+}
+
+/// The largest depth change from pixel `px` to a 4-neighbour owned by the same slot, in `image`
+/// (0 where no neighbour shares its owner): the surface's depth gradient per pixel, from above.
+fn depth_gradient(image: &FrameImage, px: usize) -> f32 {
+    let (w, h) = (image.width as usize, image.height as usize);
+    let (x, y) = (px % w, px / w);
+    let own = image.ids[px];
+    let d = image.depth[px];
+    let mut g = 0f32;
+    let mut look = |q: usize| {
+        if image.ids[q] == own {
+            let e = (image.depth[q] - d).abs();
+            if e.is_finite() {
+                g = g.max(e);
+            }
+        }
+    };
+    if x > 0 {
+        look(px - 1);
+    }
+    if x + 1 < w {
+        look(px + 1);
+    }
+    if y > 0 {
+        look(px - w);
+    }
+    if y + 1 < h {
+        look(px + w);
+    }
+    g
 }
 
 fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
@@ -459,14 +525,17 @@ pub fn compare_images(
     let mut cq = Quantity::new(
         names::COLOR,
         "1/255",
-        &format!("{pct}% of character pixels within {}/255", tol.color),
+        &format!(
+            "{pct}% of character pixels (all but {} at least) within {}/255",
+            tol.min_pixels, tol.color
+        ),
     );
     let mut dq = Quantity::new(
         names::DEPTH,
         "depth",
         &format!(
-            "{pct}% of character pixels within {:e} + d'(z) x position tolerance",
-            tol.depth
+            "{pct}% of character pixels (all but {} at least) within {:e} + d'(z) x position tolerance",
+            tol.min_pixels, tol.depth
         ),
     );
     if a.width != b.width || a.height != b.height {
@@ -488,7 +557,7 @@ pub fn compare_images(
     let w = a.width as usize;
     let mut cbad = Vec::new();
     let mut dbad = Vec::new();
-    let (mut covered, mut cagree, mut dagree) = (0u64, 0u64, 0u64);
+    let (mut covered, mut cagree, mut dagree, mut cexempt, mut dexempt) = (0u64, 0, 0, 0, 0);
     let (mut cmax, mut dmax) = (0u8, 0f32);
     for px in 0..a.ids.len().min(b.ids.len()) {
         let (ia, ib) = (id_of(pa, a.ids[px]), id_of(pb, b.ids[px]));
@@ -499,40 +568,59 @@ pub fn compare_images(
         let (ca, cb) = (a.color[px], b.color[px]);
         let c = (0..4).map(|k| ca[k].abs_diff(cb[k])).max().unwrap_or(0);
         cmax = cmax.max(c);
-        if c <= tol.color {
-            cagree += 1;
-        } else if cbad.len() < 5 {
-            cbad.push(format!(
-                "pixel ({}, {}): {ca:?} (a, instance {ia:?}) vs {cb:?} (b, instance {ib:?})",
-                px % w,
-                px / w
-            ));
-        }
         let d = (a.depth[px] - b.depth[px]).abs();
         let d = if d.is_nan() { f32::INFINITY } else { d };
         dmax = dmax.max(d);
         let slots = [a.ids[px], b.ids[px]].map(|s| (s < GROUND_ID).then_some(s));
-        let allowed = slack.allowed(px, a.depth[px], b.depth[px], slots);
-        if d <= allowed {
-            dagree += 1;
-        } else if dbad.len() < 5 {
-            dbad.push(format!(
-                "pixel ({}, {}): depth {} (a) vs {} (b), allowed {allowed:e}",
+        let gradient = depth_gradient(a, px).max(depth_gradient(b, px));
+        let allowed = slack.allowed(px, a.depth[px], b.depth[px], slots, gradient);
+        let (c_ok, d_ok) = (c <= tol.color, d <= allowed);
+        // Where the position tolerance alone moves the surface half a pixel, which surface covers
+        // the pixel centre is not decided: such a pixel is exempt, counted.
+        let reach = slack
+            .reach_px(px, a.depth[px], b.depth[px], slots)
+            .max(slack.slot_reach(slots));
+        let resolution = slack.resolution(a.depth[px], b.depth[px], slots);
+        let unresolved = !(c_ok && d_ok)
+            && (reach >= tol.unresolved_px || (d_ok && resolution >= tol.unresolved_depth));
+        let at = || {
+            format!(
+                "pixel ({}, {}), instance {ia:?} (a) / {ib:?} (b), reach {reach:.2e} px, \
+                 gradient {gradient:.2e}, depth resolution {resolution:.2e} h",
                 px % w,
                 px / w,
+            )
+        };
+        if c_ok {
+            cagree += 1;
+        } else if unresolved {
+            cexempt += 1;
+        } else if cbad.len() < 5 {
+            cbad.push(format!("{}: {ca:?} (a) vs {cb:?} (b)", at()));
+        }
+        if d_ok {
+            dagree += 1;
+        } else if unresolved {
+            dexempt += 1;
+        } else if dbad.len() < 5 {
+            dbad.push(format!(
+                "{}: depth {} (a) vs {} (b), allowed {allowed:e}",
+                at(),
                 a.depth[px],
                 b.depth[px]
             ));
         }
     }
-    for (q, agree, max, bad) in [
-        (&mut cq, cagree, cmax as f64, cbad),
-        (&mut dq, dagree, dmax as f64, dbad),
+    let allowance = tol.pixel_allowance(covered);
+    for (q, agree, exempt, max, bad) in [
+        (&mut cq, cagree, cexempt, cmax as f64, cbad),
+        (&mut dq, dagree, dexempt, dmax as f64, dbad),
     ] {
         q.compared = covered;
         q.agree = agree;
+        q.exempt = exempt;
         q.largest = max;
-        q.ok = covered == 0 || agree as f64 >= tol.pixel_fraction * covered as f64;
+        q.ok = covered - agree - exempt <= allowance;
         if !q.ok {
             q.examples = bad;
         }
