@@ -641,3 +641,48 @@ fn a_character_is_cached_with_its_poses() {
     assert_eq!(a, lod::build_for_character(&c, &o).unwrap());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Prints a digest of each fixture's collapse order (qem), so that a speed change can show that the
+/// order is unchanged: `cargo test -p crowd-core --test lod order_digests -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn order_digests() {
+    use crowd_core::lod::{builder, cost, topology::Welded};
+    for name in ["stanford-bunny.obj", "CesiumMan.glb", "Fox.glb", "spot.obj"] {
+        let Some(path) = crowd_core::assets::fixture_for_test(name) else {
+            continue;
+        };
+        let ch = crowd_core::import::load(&path).unwrap();
+        let t0 = std::time::Instant::now();
+        let w = Welded::new(&ch.mesh, name).unwrap();
+        let order = builder::order(
+            &ch.mesh,
+            &w,
+            Box::new(cost::QuadricCost::new(&w)),
+            &LodOptions::default(),
+        );
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |x: u32| {
+            for b in x.to_le_bytes() {
+                h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+            }
+        };
+        for s in &order.steps {
+            eat(s.group);
+            eat(s.onto);
+            for &(a, b) in &s.members {
+                eat(a);
+                eat(b);
+            }
+        }
+        for &d in &order.face_death {
+            eat(d);
+        }
+        println!(
+            "{name}: {} steps, digest {h:016x}, stop {:?} ({:.0} ms in this profile)",
+            order.steps.len(),
+            order.stop,
+            t0.elapsed().as_secs_f64() * 1e3
+        );
+    }
+}

@@ -106,8 +106,15 @@ struct Builder<'a> {
     dirty: Vec<bool>,
     heap: BinaryHeap<Entry>,
     scratch_u: Vec<u32>,
-    scratch_v: Vec<u32>,
     scratch_c: Vec<(u8, f64, u32, bool, bool)>,
+    /// Per-group stamps for neighbour sets without sorting: `mark_u[g] == stamp_u` while g is a
+    /// neighbour of the point being evaluated; `mark_v` likewise for one candidate's neighbours.
+    mark_u: Vec<u32>,
+    mark_v: Vec<u32>,
+    /// [`weight_difference`] of each point's first member with itself.
+    self_difference: Vec<f32>,
+    stamp_u: u32,
+    stamp_v: u32,
     /// Cost added to a collapse that leaves a seam (see [`SEAM_FLOOR`]).
     seam_floor: f64,
 }
@@ -149,8 +156,18 @@ pub fn order(
         dirty: vec![false; groups],
         heap: BinaryHeap::with_capacity(groups),
         scratch_u: Vec::new(),
-        scratch_v: Vec::new(),
         scratch_c: Vec::new(),
+        mark_u: vec![0; groups],
+        mark_v: vec![0; groups],
+        self_difference: (0..groups as u32)
+            .map(|g| {
+                let a = w.members.row(g)[0] as usize;
+                let (j, wt) = (&mesh.joints[a], &mesh.weights[a]);
+                weight_difference(j, wt, j, wt)
+            })
+            .collect(),
+        stamp_u: 0,
+        stamp_v: 0,
         seam_floor: {
             let total: f64 = w
                 .faces
@@ -285,7 +302,7 @@ impl Builder<'_> {
         }
         let mut nu = std::mem::take(&mut self.scratch_u);
         let mut cands = std::mem::take(&mut self.scratch_c);
-        self.live.neighbours(u, &mut nu);
+        self.stamp_neighbours(u, &mut nu);
         cands.clear();
         let mut reject = Reject::None;
         let mu = self.w.members.row(u)[0] as usize;
@@ -296,9 +313,14 @@ impl Builder<'_> {
             }
             let mv = self.w.members.row(v)[0] as usize;
             let m = self.mesh;
-            let weight_broken =
+            // Most neighbours carry the very same weights: their difference is that of u with
+            // itself, computed once per point (not always 0: a joint listed twice counts twice).
+            let difference = if m.joints[mu] == m.joints[mv] && m.weights[mu] == m.weights[mv] {
+                self.self_difference[u as usize]
+            } else {
                 weight_difference(&m.joints[mu], &m.weights[mu], &m.joints[mv], &m.weights[mv])
-                    > self.options.weight_threshold;
+            };
+            let weight_broken = difference > self.options.weight_threshold;
             let cost = self.cost.cost(&self.live, u, v);
             let cost = if cost.is_finite() { cost } else { f64::MAX };
             cands.push((u8::from(weight_broken), cost, v, weight_broken, false));
@@ -314,10 +336,11 @@ impl Builder<'_> {
                 }
             }
         }
-        cands.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        // Ties by point index (the neighbours are not sorted).
+        cands.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
         let mut found = None;
         for &(tier, cost, v, weight_broken, seam_break) in &cands {
-            match self.legal(u, v, &nu) {
+            match self.legal(u, v) {
                 Reject::None => {}
                 r => {
                     reject = r;
@@ -353,14 +376,53 @@ impl Builder<'_> {
             .count()
     }
 
-    /// Checks everything but the order: link condition, a face left, no flip, materials.
-    fn legal(&mut self, u: u32, v: u32, nu: &[u32]) -> Reject {
+    /// The neighbours of `u` into `out` (unsorted, each once), stamped in `mark_u`.
+    fn stamp_neighbours(&mut self, u: u32, out: &mut Vec<u32>) {
+        out.clear();
+        self.stamp_u = self.stamp_u.wrapping_add(1);
+        if self.stamp_u == 0 {
+            self.mark_u.fill(0);
+            self.stamp_u = 1;
+        }
+        let live = &self.live;
+        for &f in &live.group_faces[u as usize] {
+            if !live.face_alive[f as usize] {
+                continue;
+            }
+            for &c in &live.faces[f as usize] {
+                if c != u && self.mark_u[c as usize] != self.stamp_u {
+                    self.mark_u[c as usize] = self.stamp_u;
+                    out.push(c);
+                }
+            }
+        }
+    }
+
+    /// Checks everything but the order: link condition, a face left, no flip, materials. `u`'s
+    /// neighbours must be stamped ([`Builder::stamp_neighbours`]).
+    fn legal(&mut self, u: u32, v: u32) -> Reject {
         let shared = self.edge_faces(u, v);
-        let mut nv = std::mem::take(&mut self.scratch_v);
-        self.live.neighbours(v, &mut nv);
         // Link condition: the points next to both are exactly the opposite corners of the shared faces.
-        let common = nu.iter().filter(|x| nv.binary_search(x).is_ok()).count();
-        self.scratch_v = nv;
+        self.stamp_v = self.stamp_v.wrapping_add(1);
+        if self.stamp_v == 0 {
+            self.mark_v.fill(0);
+            self.stamp_v = 1;
+        }
+        let mut common = 0;
+        for &f in &self.live.group_faces[v as usize] {
+            if !self.live.face_alive[f as usize] {
+                continue;
+            }
+            for &c in &self.live.faces[f as usize] {
+                if c != v
+                    && self.mark_u[c as usize] == self.stamp_u
+                    && self.mark_v[c as usize] != self.stamp_v
+                {
+                    self.mark_v[c as usize] = self.stamp_v;
+                    common += 1;
+                }
+            }
+        }
         if common != shared {
             return Reject::Topology;
         }
@@ -385,10 +447,28 @@ impl Builder<'_> {
                 return Reject::Flip;
             }
         }
-        if self.member_targets(u, v).is_none() {
+        if !self.has_targets(u, v) {
             return Reject::Material;
         }
         Reject::None
+    }
+
+    /// Whether [`Builder::member_targets`] finds a target for every copy of `u` (without building the
+    /// list): a copy of `v` with the copy's material, or one that shares a live triangle with it.
+    fn has_targets(&self, u: u32, v: u32) -> bool {
+        let m = self.mesh;
+        let w = self.w;
+        let vs = w.members.row(v);
+        w.members.row(u).iter().all(|&a| {
+            let mat = m.vertex_materials[a as usize];
+            vs.iter().any(|&b| m.vertex_materials[b as usize] == mat)
+                || self.vertex_tris[a as usize].iter().any(|&t| {
+                    self.live.face_alive[w.triangle_face[t as usize] as usize]
+                        && self.corners[t as usize]
+                            .iter()
+                            .any(|&c| c != a && w.group_of[c as usize] == v)
+                })
+        })
     }
 
     /// For every copy of `u`, the copy of `v` it moves onto, and whether any copy leaves a seam. A copy

@@ -13,6 +13,35 @@ use crate::error::{CoreError, Result};
 use crate::mesh::SourceMesh;
 use glam::Vec3;
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// A small multiplicative hasher for the welding maps (u32 keys, looked up, never iterated, so the
+/// order of the result does not depend on it): SipHash was a tenth of the collapse-order build.
+#[derive(Clone, Copy, Default)]
+pub struct FastHasher(u64);
+
+impl Hasher for FastHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_u32(&mut self, x: u32) {
+        self.write_u64(x as u64);
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    fn write_usize(&mut self, x: usize) {
+        self.write_u64(x as u64);
+    }
+}
+
+/// A `HashMap` with [`FastHasher`].
+pub type FastMap<K, V> = HashMap<K, V, BuildHasherDefault<FastHasher>>;
 
 /// What a welded point may do, after meshoptimizer's `classifyVertices` (METHODS.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -143,7 +172,7 @@ impl Welded {
         }
 
         // Faces from triangles whose corners are three distinct surface points.
-        let mut face_of_key: HashMap<[u32; 3], u32> = HashMap::new();
+        let mut face_of_key: FastMap<[u32; 3], u32> = FastMap::default();
         let mut faces_seam: Vec<[u32; 3]> = Vec::new();
         let mut triangle_face = vec![u32::MAX; mesh.triangles.len()];
         let mut used = vec![false; v];
@@ -168,7 +197,7 @@ impl Welded {
         }
 
         // Dense group ids over used vertices only.
-        let mut dense: HashMap<u32, u32> = HashMap::new();
+        let mut dense: FastMap<u32, u32> = FastMap::default();
         let mut group_of = vec![u32::MAX; v];
         let mut positions = Vec::new();
         let mut unused = Vec::new();
@@ -238,7 +267,8 @@ pub fn edge_key(a: u32, b: u32) -> (u32, u32) {
 /// Classifies every group from its fan: the faces around it form a "link" graph on its neighbours (one
 /// link edge per face); one cycle is manifold, one path is a border, anything else is complex.
 fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<VertexKind> {
-    let mut edge_faces: HashMap<(u32, u32), u32> = HashMap::with_capacity(faces.len() * 2);
+    let mut edge_faces: FastMap<(u32, u32), u32> =
+        FastMap::with_capacity_and_hasher(faces.len() * 2, Default::default());
     for f in faces {
         for k in 0..3 {
             *edge_faces
