@@ -194,6 +194,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 "bake": prep.bake_ms,
                 "pool": prep.pool_ms,
                 "lod_cache_hits": prep.cache_hits,
+                "bake_cache_hits": prep.bake_cache_hits,
             },
         });
         println!("{}", serde_json::to_string_pretty(&report)?);

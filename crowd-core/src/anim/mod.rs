@@ -7,6 +7,7 @@
 //! - [`bake`]: the palette table per clip, its measured error, animated bounds, [`frame_blend`].
 
 pub mod bake;
+pub mod cache;
 pub mod dq;
 pub mod pose;
 pub mod sample;

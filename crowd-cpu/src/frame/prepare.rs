@@ -1,7 +1,8 @@
 //! From a scene's characters to a [`CharacterPool`]: each character's progressive mesh and clip bakes,
 //! built in parallel (one task per character: a scene has few characters and many instances).
 
-use crowd_core::anim::{bake_all, bake_clip, BakeOptions, BakedClip};
+use crowd_core::anim::cache::bake_clip_cached;
+use crowd_core::anim::{bake_all, BakeOptions, BakedClip};
 use crowd_core::lod::cache::{build_character_cached, CacheOutcome};
 use crowd_core::lod::{CostKind, LodMesh, LodOptions};
 use crowd_core::pool::{CharacterPool, PoolEntry};
@@ -23,7 +24,8 @@ pub struct PrepareOptions {
     /// Skip the LOD builder: every character offers its full mesh only (for tests of the frame
     /// machinery that do not need levels).
     pub full_only: bool,
-    /// Don't read or write the on-disk LOD cache ([`crowd_core::lod::cache`]).
+    /// Don't read or write the on-disk LOD and bake caches ([`crowd_core::lod::cache`],
+    /// [`crowd_core::anim::cache`]).
     pub no_cache: bool,
     /// The cache folder (default: [`crowd_core::lod::cache::cache_dir`]).
     pub cache_dir: Option<PathBuf>,
@@ -49,6 +51,8 @@ impl Default for PrepareOptions {
 pub struct PrepareTimings {
     /// Characters whose progressive mesh came from the cache.
     pub cache_hits: usize,
+    /// Clips whose bake came from the cache.
+    pub bake_cache_hits: usize,
     /// Problems that did not stop the preparation (an unusable cache file, say).
     pub warnings: Vec<String>,
     /// Building (or loading) the progressive meshes.
@@ -99,19 +103,30 @@ pub fn prepare_pool(
         .enumerate()
         .flat_map(|(c, ch)| (0..ch.clips.len().max(1)).map(move |k| (c, k)))
         .collect();
-    let baked: Vec<Vec<BakedClip>> = jobs
+    let baked: Vec<(Vec<BakedClip>, CacheOutcome)> = jobs
         .par_iter()
         .map(|&(c, k)| {
             let ch = &characters[c];
             if ch.clips.is_empty() {
-                bake_all(ch, &options.bake)
+                // The rest pose: nothing worth caching.
+                (bake_all(ch, &options.bake), CacheOutcome::NoCache)
+            } else if options.no_cache {
+                let b = crowd_core::anim::bake_clip(ch, k, &options.bake);
+                (vec![b], CacheOutcome::NoCache)
             } else {
-                vec![bake_clip(ch, k, &options.bake)]
+                let (b, o) = bake_clip_cached(ch, k, &options.bake, options.cache_dir.as_deref());
+                (vec![b], o)
             }
         })
         .collect();
     let mut bakes: Vec<Vec<BakedClip>> = vec![Vec::new(); characters.len()];
-    for (&(c, _), b) in jobs.iter().zip(baked) {
+    let mut bake_cache_hits = 0;
+    for (&(c, _), (b, outcome)) in jobs.iter().zip(baked) {
+        match outcome {
+            CacheOutcome::Hit(_) => bake_cache_hits += 1,
+            CacheOutcome::Warned(w) => warnings.push(w),
+            _ => {}
+        }
         bakes[c].extend(b);
     }
     let bake_ms = t.elapsed().as_secs_f64() * 1e3;
@@ -132,6 +147,7 @@ pub fn prepare_pool(
         pool,
         PrepareTimings {
             cache_hits,
+            bake_cache_hits,
             warnings,
             lod_ms,
             bake_ms,
