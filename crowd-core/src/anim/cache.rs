@@ -176,9 +176,11 @@ pub fn decode(b: &[u8], k: [u64; 2], joints: usize) -> Result<BakedClip, String>
         center: Vec3::new(f(4), f(5), f(6)),
         radius: f(7),
     };
-    if !(rate.is_finite() && bounds.center.is_finite() && bounds.radius.is_finite())
-        || !m.iter().all(|m| m.is_finite())
-    {
+    let finite = rate.is_finite()
+        && bounds.center.is_finite()
+        && bounds.radius.is_finite()
+        && m.iter().all(|m| m.is_finite());
+    if !finite {
         return Err("numbers that are not finite".into());
     }
     Ok(BakedClip {
