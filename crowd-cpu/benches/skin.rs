@@ -191,22 +191,27 @@ fn table() {
             );
         }
     };
-    {
-        let src = vertices(SMALL);
-        let mut out = vec![FrameVertex::default(); SMALL];
+    // One core: 100k vertices (the case: 11 MB, in this box's L3 but not its L2) and
+    // 4,000 (in L1/L2: the kernels' own speed).
+    for (n, runs, case) in [(SMALL, 200, "100k, 1 core"), (4000, 3000, "4k, 1 core")] {
+        let src = vertices(n);
+        let mut out = vec![FrameVertex::default(); n];
         let out = std::cell::RefCell::new(&mut out[..]);
-        let mut w: Vec<(&str, &mut dyn FnMut())> = vec![];
+        let run = |k: Kernel, p: Palette<'_>| skin_range_with(k, &src, &mut out.borrow_mut(), p, 0);
         let mut c = || copy(&src, &mut out.borrow_mut());
-        let mut l = || skin_range_with(Kernel::best(), &src, &mut out.borrow_mut(), lin_p, 0);
-        let mut d = || skin_range_with(Kernel::best(), &src, &mut out.borrow_mut(), dq_p, 0);
-        let mut lp = || skin_range_with(Kernel::Portable, &src, &mut out.borrow_mut(), lin_p, 0);
-        w.push(("copy", &mut c));
-        w.push(("lbs", &mut l));
+        let mut l = || run(Kernel::best(), lin_p);
+        let mut d = || run(Kernel::best(), dq_p);
+        let mut l2 = || run(Kernel::Avx2, lin_p);
+        let mut lp = || run(Kernel::Portable, lin_p);
+        let mut w: Vec<(&str, &mut dyn FnMut())> = vec![("copy", &mut c), ("lbs", &mut l)];
+        if Kernel::best() != Kernel::Avx2 && Kernel::Avx2.available() {
+            w.push(("lbs, AVX2 kernel", &mut l2));
+        }
         w.push(("dqs", &mut d));
-        w.push(("lbs portable", &mut lp));
+        w.push(("lbs, portable kernel", &mut lp));
         let names: Vec<&str> = w.iter().map(|x| x.0).collect();
-        let best = best_of(200, &mut w);
-        print("100k, 1 core", &names, SMALL, &best, None);
+        let best = best_of(runs, &mut w);
+        print(case, &names, n, &best, None);
     }
     {
         let base = vertices(PER_JOB);

@@ -531,6 +531,11 @@ fn skin_chunk_soa(
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 
+// Compiled only by Rust 1.89 or later (`crowd_avx512`, see `build.rs`), whatever the MSRV says.
+#[cfg(all(target_arch = "x86_64", crowd_avx512))]
+#[clippy::msrv = "1.89"]
+mod avx512;
+
 // The portable kernels compiled again for AVX2+FMA (VEX encoding, FMA contraction where LLVM finds
 // it): the tails of the 8-wide kernels and the paths they do not cover.
 #[cfg(target_arch = "x86_64")]
@@ -569,30 +574,36 @@ pub enum Kernel {
     Portable,
     /// Eight vertices at a time in AVX2+FMA registers (x86-64 CPUs since 2013), chosen at run time.
     Avx2,
+    /// LBS sixteen vertices at a time in AVX-512F registers (DQS as [`Kernel::Avx2`]), chosen at
+    /// run time; compiled only by Rust 1.89 or later (elsewhere never available).
+    Avx512,
 }
 
 impl Kernel {
     /// Every kernel, portable first.
-    pub const ALL: [Kernel; 2] = [Kernel::Portable, Kernel::Avx2];
+    pub const ALL: [Kernel; 3] = [Kernel::Portable, Kernel::Avx2, Kernel::Avx512];
 
-    /// Whether this CPU can run it.
+    /// Whether this CPU (and this build) can run it.
     pub fn available(self) -> bool {
         match self {
             Kernel::Portable => true,
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2 => avx2::available(),
+            #[cfg(all(target_arch = "x86_64", crowd_avx512))]
+            Kernel::Avx512 => avx512::available(),
             #[cfg(not(target_arch = "x86_64"))]
             Kernel::Avx2 => false,
+            #[cfg(not(all(target_arch = "x86_64", crowd_avx512)))]
+            Kernel::Avx512 => false,
         }
     }
 
     /// The fastest kernel this CPU runs (what [`skin_range`] and [`skin_frame`] use).
     pub fn best() -> Kernel {
-        if Kernel::Avx2.available() {
-            Kernel::Avx2
-        } else {
-            Kernel::Portable
-        }
+        [Kernel::Avx512, Kernel::Avx2]
+            .into_iter()
+            .find(|k| k.available())
+            .unwrap_or(Kernel::Portable)
     }
 }
 
@@ -648,9 +659,33 @@ pub fn skin_range_stores(
     let n = src.len().min(dst.len());
     let (src, dst) = (&src[..n], &mut dst[..n]);
     #[cfg(target_arch = "x86_64")]
-    if kernel == Kernel::Avx2 && avx2::available() {
-        let n8 = n & !7;
+    if kernel != Kernel::Portable && kernel.available() {
         let stream = stores == Stores::Streaming && (dst.as_ptr() as usize) % 16 == 0;
+        // The AVX-512 LBS kernel takes the multiple of 16, the AVX2 ones what is left of 8.
+        #[allow(unused_mut)]
+        let (mut src, mut dst) = (src, dst);
+        #[cfg(crowd_avx512)]
+        if let (Kernel::Avx512, Palette::Linear(pal)) = (kernel, palette) {
+            if !pal.is_empty() {
+                let n16 = n & !15;
+                let last = (pal.len() - 1).min(u32::MAX as usize) as u32;
+                let (s, d) = (src.as_ptr(), dst.as_mut_ptr());
+                // SAFETY: the CPU has AVX-512F, AVX2 and FMA (`kernel.available()`); `src` and
+                // `dst` hold `n >= n16` vertices; `last` is the palette's last index and the
+                // kernel clamps every joint index to it; streaming only where `dst` is 16-byte
+                // aligned.
+                unsafe {
+                    if stream {
+                        avx512::lbs::<true>(pal.as_ptr(), last, s, d, n16, slot);
+                    } else {
+                        avx512::lbs::<false>(pal.as_ptr(), last, s, d, n16, slot);
+                    }
+                }
+                (src, dst) = (&src[n16..], &mut dst[n16..]);
+            }
+        }
+        let n = src.len();
+        let n8 = n & !7;
         // SAFETY: the CPU has AVX2 and FMA (checked above); `src` and `dst` hold `n >= n8` vertices;
         // the palettes are non-empty and `last` is their last index, and the kernels clamp every
         // joint index to it; streaming stores only where `dst` is 16-byte aligned (just checked).
