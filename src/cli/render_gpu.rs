@@ -193,6 +193,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 "pool": prep.pool_ms,
                 "gpu_setup": setup_ms,
                 "lod_cache_hits": prep.cache_hits,
+                "bake_cache_hits": prep.bake_cache_hits,
             },
         });
         println!("{}", serde_json::to_string_pretty(&report)?);
