@@ -251,3 +251,19 @@ proptest! {
         check_same_image(pool, &scene.instances, &camera, CpuConfig::default(), Some(settings), true);
     }
 }
+
+#[test]
+fn a_target_of_another_size_than_the_camera_is_refused_when_culling() {
+    let (scene, pool) = plaza();
+    let config = CpuConfig {
+        occlusion: Some(OcclusionSettings::default()),
+        triangle_culling: true,
+        ..CpuConfig::default()
+    };
+    let mut crowd = CpuCrowd::new(pool.clone(), config).unwrap();
+    let cam = scene.camera;
+    crowd.update(&scene.instances[..500], &cam, 1.0).unwrap();
+    let mut target = RenderTarget::new(cam.width + 1, cam.height).unwrap();
+    let e = crowd.render(&mut target, &RenderOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("culled for the camera"), "{e}");
+}

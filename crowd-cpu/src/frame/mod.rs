@@ -400,7 +400,9 @@ impl CpuCrowd {
     }
 
     /// Draws the last frame (see [`Self::update`]) onto `target`, cleared first, with the camera of
-    /// that frame; the raster time goes into the timings and their total.
+    /// that frame; the raster time goes into the timings and their total. With occlusion or triangle
+    /// culling on, `target` must have the camera's size (what they left out is invisible at that
+    /// size only).
     pub fn render(
         &mut self,
         target: &mut RenderTarget,
@@ -408,6 +410,17 @@ impl CpuCrowd {
     ) -> Result<RasterStats, FrameError> {
         let t = Instant::now();
         let cam = self.camera;
+        let culled = self.config.occlusion.is_some() || self.config.triangle_culling;
+        if culled && (target.width(), target.height()) != (cam.width, cam.height) {
+            // What was left out is invisible at the camera's size, not necessarily at another.
+            return Err(FrameError::BadCamera(format!(
+                "the target is {}x{} but occlusion and triangle culling culled for the camera's {}x{}",
+                target.width(),
+                target.height(),
+                cam.width,
+                cam.height
+            )));
+        }
         let tints = if options.debug_lod {
             self.debug_tints.clear();
             let pool = &self.pool;
