@@ -264,6 +264,8 @@ fn a_target_of_another_size_than_the_camera_is_refused_when_culling() {
     let cam = scene.camera;
     crowd.update(&scene.instances[..500], &cam, 1.0).unwrap();
     let mut target = RenderTarget::new(cam.width + 1, cam.height).unwrap();
-    let e = crowd.render(&mut target, &RenderOptions::default()).unwrap_err();
+    let e = crowd
+        .render(&mut target, &RenderOptions::default())
+        .unwrap_err();
     assert!(e.to_string().contains("culled for the camera"), "{e}");
 }
