@@ -213,13 +213,18 @@ unsafe fn store_vertices<const STREAM: bool>(
             _mm_stream_si128(p.add(8) as *mut __m128i, uv(i));
         }
     } else {
-        for (i, row) in rows.into_iter().enumerate() {
-            _mm256_storeu_ps(dst.add(i) as *mut f32, _mm512_castps512_ps256(row));
-            let high = _mm512_extractf64x4_pd::<1>(_mm512_castps_pd(row));
-            _mm256_storeu_pd(dst.add(i + 8) as *mut f64, high);
-        }
+        // Also vertex after vertex: the stores (and the reads for ownership they cause) then
+        // walk the output in order, as the hardware prefetchers expect.
         for i in 0..16 {
-            _mm_storeu_si128((dst.add(i) as *mut u8).add(32) as *mut __m128i, uv(i));
+            let row = rows[i % 8];
+            let p = dst.add(i) as *mut f32;
+            if i < 8 {
+                _mm256_storeu_ps(p, _mm512_castps512_ps256(row));
+            } else {
+                let high = _mm512_extractf64x4_pd::<1>(_mm512_castps_pd(row));
+                _mm256_storeu_pd(p as *mut f64, high);
+            }
+            _mm_storeu_si128(p.add(8) as *mut __m128i, uv(i));
         }
     }
 }
