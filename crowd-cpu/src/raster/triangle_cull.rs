@@ -13,9 +13,10 @@
 
 use super::{
     clip, project_vertex, setup, triangle_material, FrameInput, Projected, RasterError,
-    SetupContext, Source, Viewport, SETUP_CHUNK,
+    SetupContext, Source, Viewport, SETUP_CHUNK, VERTEX_GROUND,
 };
 use crate::raster::setup::{guard_band, SetupOutcome};
+use crowd_core::frame::FrameVertex;
 use crowd_core::occlusion::{DepthPyramid, PixelRect};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -49,10 +50,17 @@ impl TriangleCullStats {
     }
 }
 
+/// Per-vertex bits the triangle loop needs from a provoking vertex, gathered in the projection pass
+/// (which reads every vertex in order anyway): reading the 48-byte vertex again per triangle was a
+/// cache miss on a buffer of millions of vertices, a third of the pass.
+const META_DOUBLE_SIDED: u8 = 1;
+/// The vertex's material or slot is out of range: the triangle loop reports the draw's error.
+const META_BAD: u8 = 2;
+
 /// The triangle culling pass, holding buffers reused from frame to frame.
 #[derive(Debug, Default)]
 pub struct TriangleCuller {
-    projected: Vec<Projected>,
+    projected: Vec<(Projected, u8)>,
     chunks: Vec<(Vec<u32>, TriangleCullStats, Option<RasterError>)>,
 }
 
@@ -90,18 +98,29 @@ impl TriangleCuller {
             tiles: 0,
             view_proj: input.view_proj,
         };
+        let meta = |v: &FrameVertex| {
+            let ground = v.flags() & VERTEX_GROUND != 0;
+            match input.materials.get(v.material as usize) {
+                _ if ground => 0,
+                Some(_) if v.slot as usize >= ctx.tints => META_BAD,
+                Some(m) if m.double_sided != 0 => META_DOUBLE_SIDED,
+                Some(_) => 0,
+                None => META_BAD,
+            }
+        };
         input
             .vertices
             .par_iter()
-            .map(|v| project_vertex(v, &ctx))
+            .map(|v| (project_vertex(v, &ctx), meta(v)))
             .collect_into_vec(&mut self.projected);
         let src = Source {
             buffer: "frame",
             vertices: input.vertices,
-            projected: &self.projected,
+            projected: &[],
             reference: 0,
             ground: false,
         };
+        let projected = &self.projected[..];
         let chunks = input.indices.len().div_ceil(3 * SETUP_CHUNK);
         self.chunks.resize_with(chunks, Default::default);
         self.chunks
@@ -115,7 +134,8 @@ impl TriangleCuller {
                 *error = None;
                 for (j, tri) in indices.chunks_exact(3).enumerate() {
                     let idx = [tri[0], tri[1], tri[2]];
-                    match keep(&src, k * SETUP_CHUNK + j, idx, &ctx, occluders, stats) {
+                    let t = k * SETUP_CHUNK + j;
+                    match keep(&src, projected, t, idx, &ctx, occluders, stats) {
                         Ok(true) => kept.extend_from_slice(tri),
                         Ok(false) => {}
                         Err(e) => {
@@ -141,8 +161,10 @@ impl TriangleCuller {
 
 /// Whether triangle `idx` (number `triangle`) may change the image; counts why not in `stats`.
 #[inline]
+#[allow(clippy::too_many_arguments)]
 fn keep(
     src: &Source<'_>,
+    projected: &[(Projected, u8)],
     triangle: usize,
     idx: [u32; 3],
     ctx: &SetupContext<'_>,
@@ -160,8 +182,19 @@ fn keep(
             });
         }
     }
-    let (double_sided, flat) = triangle_material(src, triangle, idx, ctx)?;
-    let p = idx.map(|i| &src.projected[i as usize]);
+    let p = idx.map(|i| &projected[i as usize].0);
+    let meta = projected[idx[0] as usize].1;
+    if meta & META_BAD != 0 {
+        // The draw's own check names the problem.
+        triangle_material(src, triangle, idx, ctx)?;
+    }
+    let double_sided = meta & META_DOUBLE_SIDED != 0;
+    // Only the outcome and the bounds of the set-up triangle are read.
+    let flat = setup::Flat {
+        material: 0,
+        slot: 0,
+        flags: 0,
+    };
     let any = p[0].code | p[1].code | p[2].code;
     if any != 0 {
         let outside = p[0].code & p[1].code & p[2].code != 0 || any & clip::ALL_PLANES == 0;
@@ -200,5 +233,63 @@ fn keep(
             stats.no_pixels += 1;
             Ok(false)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crowd_core::pool::MaterialRecord;
+    use glam::Mat4;
+
+    fn vertex(x: f32, y: f32, material: u32) -> FrameVertex {
+        FrameVertex {
+            position: [x, y, -5.0],
+            material,
+            ..FrameVertex::default()
+        }
+    }
+
+    #[test]
+    fn culls_back_faces_keeps_front_faces_and_reports_bad_triangles_like_the_draw() {
+        let vs = [
+            vertex(-1.0, -1.0, 0),
+            vertex(1.0, -1.0, 0),
+            vertex(0.0, 1.0, 0),
+            vertex(0.0, 1.0, 7),
+        ];
+        let materials = [MaterialRecord::default()];
+        let tints = [[1.0; 4]];
+        let view_proj = crowd_core::scene::Camera {
+            position: glam::Vec3::ZERO,
+            target: glam::Vec3::NEG_Z,
+            width: 64,
+            height: 64,
+            ..Default::default()
+        }
+        .view_proj_relative();
+        let run = |indices: &[u32], vp: Mat4| {
+            let input = FrameInput::new(&vs, indices, &materials, &[], &tints, vp);
+            let mut out = Vec::new();
+            TriangleCuller::new()
+                .run(64, 64, &input, None, &mut out)
+                .map(|s| (s, out))
+        };
+        // Counter-clockwise seen from the camera: front; the reverse: back.
+        let (s, out) = run(&[0, 1, 2, 0, 2, 1], view_proj).unwrap();
+        assert_eq!((s.kept, s.back_faces), (1, 1));
+        assert_eq!(out, [0, 1, 2]);
+        // A back face with a bad material is still an error, as in the draw.
+        let e = run(&[3, 1, 0], view_proj).unwrap_err();
+        assert!(
+            matches!(e, RasterError::Material { material: 7, .. }),
+            "{e}"
+        );
+        let e = run(&[0, 1, 9], view_proj).unwrap_err();
+        assert!(
+            matches!(e, RasterError::IndexOutOfRange { index: 9, .. }),
+            "{e}"
+        );
+        assert!(run(&[0, 1], view_proj).is_err());
     }
 }
