@@ -231,6 +231,9 @@ unsafe fn store_vertices<const STREAM: bool>(
 
 type V3 = (__m512, __m512, __m512);
 
+/// How many vertices ahead the source is prefetched.
+const PREFETCH: usize = 32;
+
 /// `a x b`, sixteen at a time.
 #[inline]
 #[target_feature(enable = "avx512f,avx2,fma")]
@@ -293,6 +296,12 @@ pub unsafe fn lbs<const STREAM: bool>(
         let offs = next;
         if base + 32 <= n {
             next = joint_offsets(s.add(16), last);
+        }
+        // The block after next into L1: from L3 (the 100k case) a line takes longer than the
+        // out-of-order window reaches ahead. A prefetch never faults; `wrapping_add` keeps the
+        // pointer arithmetic defined past the end.
+        for i in 0..16 {
+            _mm_prefetch::<_MM_HINT_T0>(s.wrapping_add(PREFETCH + i) as *const i8);
         }
         let blend = |i: usize| {
             let w = (s.add(i) as *const f32).add(12);
