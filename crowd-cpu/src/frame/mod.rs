@@ -453,6 +453,9 @@ impl CpuCrowd {
             cam.view_proj_relative(),
         );
         input.lighting = options.lighting;
+        if self.config.triangle_culling {
+            input.projection = self.culler.projection(&input, target.width(), target.height());
+        }
         input.tint_mode = if options.debug_lod {
             TintMode::Replace
         } else {

@@ -55,7 +55,7 @@ pub use setup::SUBPIXEL_BITS;
 pub use shade::{encode_pixel, sample_bilinear, srgb_decode, srgb_encode};
 pub use target::{RenderTarget, MAX_TARGET_SIZE};
 pub use tiles::TILE_ROWS;
-pub use triangle_cull::{TriangleCullStats, TriangleCuller};
+pub use triangle_cull::{Projection, TriangleCullStats, TriangleCuller};
 
 use clip::{clip_triangle, outcode, ClipVertex};
 use crowd_core::frame::FrameVertex;
@@ -102,6 +102,10 @@ pub struct FrameInput<'a> {
     pub lighting: Lighting,
     /// Write depth only: no colour, no ids, no shading (the occlusion pass's occluder depth).
     pub depth_only: bool,
+    /// These vertices already projected for this matrix and target size by triangle culling
+    /// ([`TriangleCuller::projection`]); the draw then does not project them again. A projection
+    /// of other vertices is ignored.
+    pub projection: Option<Projection<'a>>,
 }
 
 impl<'a> FrameInput<'a> {
@@ -125,6 +129,7 @@ impl<'a> FrameInput<'a> {
             view_proj,
             lighting: Lighting::default(),
             depth_only: false,
+            projection: None,
         }
     }
 }
@@ -376,11 +381,25 @@ impl Rasterizer {
             view_proj: input.view_proj,
         };
         let project = |v: &FrameVertex| project_vertex(v, &ctx);
-        input
-            .vertices
-            .par_iter()
-            .map(project)
-            .collect_into_vec(&mut self.projected);
+        // The culler's projection, if it is of these vertices (held borrowed, so unchanged) with
+        // this matrix onto a target of this size.
+        let reuse = input.projection.filter(|p| {
+            std::ptr::eq(p.vertices, input.vertices)
+                && p.projected.len() == input.vertices.len()
+                && p.view_proj == input.view_proj
+                && p.size == (width, height)
+        });
+        if reuse.is_none() {
+            input
+                .vertices
+                .par_iter()
+                .map(project)
+                .collect_into_vec(&mut self.projected);
+        }
+        let projected: &[Projected] = match reuse {
+            Some(p) => p.projected,
+            None => &self.projected,
+        };
         self.ground_projected.clear();
         if let Some(g) = input.ground {
             self.ground_projected.extend(g.vertices.iter().map(project));
@@ -410,7 +429,7 @@ impl Rasterizer {
         let src = Source {
             buffer: "frame",
             vertices: input.vertices,
-            projected: &self.projected,
+            projected,
             reference: 0,
             ground: false,
         };

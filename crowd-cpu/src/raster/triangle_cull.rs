@@ -60,7 +60,11 @@ const META_BAD: u8 = 2;
 /// The triangle culling pass, holding buffers reused from frame to frame.
 #[derive(Debug, Default)]
 pub struct TriangleCuller {
-    projected: Vec<(Projected, u8)>,
+    projected: Vec<Projected>,
+    meta: Vec<u8>,
+    /// What the projection was made for: the vertex buffer's address and length, the matrix and
+    /// the viewport (see [`Self::projection`]).
+    made_for: Option<(usize, usize, [f32; 16], u32, u32)>,
     chunks: Vec<(Vec<u32>, TriangleCullStats, Option<RasterError>)>,
 }
 
@@ -112,7 +116,8 @@ impl TriangleCuller {
             .vertices
             .par_iter()
             .map(|v| (project_vertex(v, &ctx), meta(v)))
-            .collect_into_vec(&mut self.projected);
+            .unzip_into_vecs(&mut self.projected, &mut self.meta);
+        self.made_for = Some(fingerprint(input, width, height));
         let src = Source {
             buffer: "frame",
             vertices: input.vertices,
@@ -120,7 +125,7 @@ impl TriangleCuller {
             reference: 0,
             ground: false,
         };
-        let projected = &self.projected[..];
+        let (projected, meta) = (&self.projected[..], &self.meta[..]);
         let chunks = input.indices.len().div_ceil(3 * SETUP_CHUNK);
         self.chunks.resize_with(chunks, Default::default);
         self.chunks
@@ -135,7 +140,7 @@ impl TriangleCuller {
                 for (j, tri) in indices.chunks_exact(3).enumerate() {
                     let idx = [tri[0], tri[1], tri[2]];
                     let t = k * SETUP_CHUNK + j;
-                    match keep(&src, projected, t, idx, &ctx, occluders, stats) {
+                    match keep(&src, projected, meta, t, idx, &ctx, occluders, stats) {
                         Ok(true) => kept.extend_from_slice(tri),
                         Ok(false) => {}
                         Err(e) => {
@@ -159,12 +164,58 @@ impl TriangleCuller {
     }
 }
 
+/// The identity of a projection: vertex buffer address and length, matrix, viewport.
+fn fingerprint(
+    input: &FrameInput<'_>,
+    width: u32,
+    height: u32,
+) -> (usize, usize, [f32; 16], u32, u32) {
+    (
+        input.vertices.as_ptr() as usize,
+        input.vertices.len(),
+        input.view_proj.to_cols_array(),
+        width,
+        height,
+    )
+}
+
+impl TriangleCuller {
+    /// The vertices the last [`Self::run`] projected, for a draw of the same `input` vertices with
+    /// the same matrix onto a `width` x `height` target (put it in [`FrameInput::projection`]: the
+    /// draw then skips its own projection pass); `None` when they are not the same. The borrow of
+    /// `input`'s vertices keeps them from changing while it is held.
+    pub fn projection<'a>(
+        &'a self,
+        input: &FrameInput<'a>,
+        width: u32,
+        height: u32,
+    ) -> Option<Projection<'a>> {
+        (self.made_for == Some(fingerprint(input, width, height))).then_some(Projection {
+            vertices: input.vertices,
+            projected: &self.projected,
+            view_proj: input.view_proj,
+            size: (width, height),
+        })
+    }
+}
+
+/// Vertices projected by a [`TriangleCuller`] for a draw of the same vertices (see
+/// [`TriangleCuller::projection`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Projection<'a> {
+    pub(super) vertices: &'a [FrameVertex],
+    pub(super) projected: &'a [Projected],
+    pub(super) view_proj: glam::Mat4,
+    pub(super) size: (u32, u32),
+}
+
 /// Whether triangle `idx` (number `triangle`) may change the image; counts why not in `stats`.
 #[inline]
 #[allow(clippy::too_many_arguments)]
 fn keep(
     src: &Source<'_>,
-    projected: &[(Projected, u8)],
+    projected: &[Projected],
+    meta: &[u8],
     triangle: usize,
     idx: [u32; 3],
     ctx: &SetupContext<'_>,
@@ -182,8 +233,8 @@ fn keep(
             });
         }
     }
-    let p = idx.map(|i| &projected[i as usize].0);
-    let meta = projected[idx[0] as usize].1;
+    let p = idx.map(|i| &projected[i as usize]);
+    let meta = meta[idx[0] as usize];
     if meta & META_BAD != 0 {
         // The draw's own check names the problem.
         triangle_material(src, triangle, idx, ctx)?;
