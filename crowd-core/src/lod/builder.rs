@@ -113,6 +113,9 @@ struct Builder<'a> {
     mark_v: Vec<u32>,
     /// [`weight_difference`] of each point's first member with itself.
     self_difference: Vec<f32>,
+    /// Points whose first members have bit-identical joints and weights share a class (one small
+    /// array to read instead of the members' joints and weights, scattered in memory).
+    weight_class: Vec<u32>,
     stamp_u: u32,
     stamp_v: u32,
     /// Cost added to a collapse that leaves a seam (see [`SEAM_FLOOR`]).
@@ -166,6 +169,18 @@ pub fn order(
                 weight_difference(j, wt, j, wt)
             })
             .collect(),
+        weight_class: {
+            let mut ids: super::topology::FastMap<([u16; 4], [u32; 4]), u32> =
+                super::topology::FastMap::default();
+            (0..groups as u32)
+                .map(|g| {
+                    let a = w.members.row(g)[0] as usize;
+                    let key = (mesh.joints[a], mesh.weights[a].map(f32::to_bits));
+                    let next = ids.len() as u32;
+                    *ids.entry(key).or_insert(next)
+                })
+                .collect()
+        },
         stamp_u: 0,
         stamp_v: 0,
         seam_floor: {
@@ -311,13 +326,13 @@ impl Builder<'_> {
                 reject = Reject::Border;
                 continue;
             }
-            let mv = self.w.members.row(v)[0] as usize;
             let m = self.mesh;
             // Most neighbours carry the very same weights: their difference is that of u with
             // itself, computed once per point (not always 0: a joint listed twice counts twice).
-            let difference = if m.joints[mu] == m.joints[mv] && m.weights[mu] == m.weights[mv] {
+            let difference = if self.weight_class[u as usize] == self.weight_class[v as usize] {
                 self.self_difference[u as usize]
             } else {
+                let mv = self.w.members.row(v)[0] as usize;
                 weight_difference(&m.joints[mu], &m.weights[mu], &m.joints[mv], &m.weights[mv])
             };
             let weight_broken = difference > self.options.weight_threshold;
