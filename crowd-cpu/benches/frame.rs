@@ -7,16 +7,18 @@
 //! scene runs, once per stage, to keep the test run short.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use crowd_core::cull::Frustum;
-use crowd_core::frame::FramePlan;
+use crowd_core::cull::{cull_instance, Frustum};
+use crowd_core::frame::{FramePlan, InstanceRecord};
 use crowd_core::policy::{screen, Candidate, Exec, PolicySpec, SelectInput, View};
 use crowd_core::scene::Scene;
 use crowd_core::CharacterPool;
 use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
+use crowd_cpu::frame::split::for_each_group;
 use crowd_cpu::frame::stages;
 use crowd_cpu::frame::{CpuConfig, CpuCrowd, RayonExec, RenderOptions};
 use crowd_cpu::raster::RenderTarget;
 use crowd_cpu::skin::SkinMethod;
+use rayon::prelude::*;
 use std::hint::black_box;
 use std::path::Path;
 
@@ -24,6 +26,171 @@ const TIME: f32 = 1.0;
 
 fn benching() -> bool {
     std::env::args().any(|a| a == "--bench")
+}
+
+/// The peer of the cull stage: the stage as it was before `Frustum::cull_lanes`, one
+/// `cull_instance` per instance with a branch per kept one, into the same scratch blocks and the
+/// same packing, to show what the lanes bought in the same run.
+#[allow(clippy::too_many_arguments)]
+fn cull_per_instance(
+    pool: &CharacterPool,
+    instances: &[InstanceRecord],
+    frustum: &Frustum,
+    eye: glam::Vec3,
+    margins: &mut Vec<f32>,
+    counts: &mut Vec<u32>,
+    scratch: &mut Vec<Candidate>,
+    candidates: &mut Vec<Candidate>,
+) {
+    const CHUNK: usize = stages::CULL_CHUNK;
+    margins.resize(instances.len(), 0.0);
+    scratch.resize(instances.len(), Candidate::default());
+    let chunks = instances.len().div_ceil(CHUNK);
+    counts.resize(chunks + 1, 0);
+    margins
+        .par_chunks_mut(CHUNK)
+        .zip(instances.par_chunks(CHUNK))
+        .zip(scratch.par_chunks_mut(CHUNK))
+        .zip(counts[..chunks].par_iter_mut())
+        .enumerate()
+        .for_each(|(k, (((m, inst), out), count))| {
+            let mut kept = 0usize;
+            for (j, (m, i)) in m.iter_mut().zip(inst).enumerate() {
+                let b = stages::clip_bounds(pool, i).unwrap();
+                let (s, margin) = cull_instance(frustum, i, b, eye, TIME);
+                *m = margin;
+                if Frustum::keeps(margin) {
+                    out[kept] = Candidate {
+                        id: (k * CHUNK + j) as u32,
+                        character: i.character,
+                        distance: s.center.length(),
+                        radius: s.radius,
+                        scale: i.scale,
+                    };
+                    kept += 1;
+                }
+            }
+            *count = kept as u32;
+        });
+    counts[chunks] = 0;
+    let mut sum = 0u32;
+    for c in counts.iter_mut() {
+        let n = *c;
+        *c = sum;
+        sum += n;
+    }
+    candidates.resize(sum as usize, Candidate::default());
+    let (starts, scratch) = (&counts[..], &scratch[..]);
+    for_each_group(
+        candidates,
+        0..chunks,
+        4,
+        &|g| starts[g] as usize,
+        &|g, out| {
+            out.copy_from_slice(&scratch[g * CHUNK..g * CHUNK + out.len()]);
+        },
+    );
+}
+
+/// Runs each stage as a criterion benchmark or, with `CROWD_FRAME_CPU=SECONDS` set, for about
+/// that long and prints its CPU time per run (all threads, from `/proc/self/stat`) beside its wall
+/// time: on the loaded shared machine CPU time moves much less than wall time. With
+/// `CROWD_FRAME_ONLY=id,id` (ids as `default-20000/cull`) only those run, in either mode.
+struct Stages<'a> {
+    group: Option<criterion::BenchmarkGroup<'a, criterion::measurement::WallTime>>,
+    name: String,
+    cpu_secs: Option<f64>,
+    only: Option<Vec<String>>,
+}
+
+impl<'a> Stages<'a> {
+    fn new(c: &'a mut Criterion, name: &str) -> Self {
+        let cpu_secs = std::env::var("CROWD_FRAME_CPU")
+            .ok()
+            .and_then(|s| s.parse().ok());
+        let only = std::env::var("CROWD_FRAME_ONLY")
+            .ok()
+            .map(|s| s.split(',').map(String::from).collect());
+        let group = cpu_secs.is_none().then(|| {
+            let mut g = c.benchmark_group(format!("frame/{name}"));
+            g.sample_size(10);
+            g
+        });
+        Stages {
+            group,
+            name: name.to_string(),
+            cpu_secs,
+            only,
+        }
+    }
+
+    fn wanted(&self, id: &str) -> bool {
+        let full = format!("{}/{id}", self.name);
+        self.only.as_ref().is_none_or(|o| o.contains(&full))
+    }
+
+    fn run(&mut self, id: &str, mut f: impl FnMut()) {
+        self.run_with_setup(id, &mut (), |_| {}, |_| f());
+    }
+
+    /// `setup` runs before each run of `f`, outside the measured time.
+    fn run_with_setup<S>(
+        &mut self,
+        id: &str,
+        state: &mut S,
+        mut setup: impl FnMut(&mut S),
+        mut f: impl FnMut(&mut S),
+    ) {
+        if !self.wanted(id) {
+            return;
+        }
+        if let Some(secs) = self.cpu_secs {
+            f(state); // warm-up
+            let (mut cpu, mut wall, mut runs) = (0.0, 0.0, 0u32);
+            while wall < secs || runs < 3 {
+                setup(state);
+                let (c0, t0) = (cpu_seconds(), std::time::Instant::now());
+                f(state);
+                wall += t0.elapsed().as_secs_f64();
+                cpu += cpu_seconds() - c0;
+                runs += 1;
+            }
+            let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+            let load = load.split(' ').next().unwrap_or("?");
+            println!(
+                "cpu-time frame/{}/{id}: cpu {:.3} ms, wall {:.3} ms per run ({runs} runs, load {load})",
+                self.name,
+                cpu / runs as f64 * 1e3,
+                wall / runs as f64 * 1e3,
+            );
+        } else if let Some(g) = self.group.as_mut() {
+            g.bench_function(id, |b| {
+                b.iter_custom(|iters| {
+                    let mut total = std::time::Duration::ZERO;
+                    for _ in 0..iters {
+                        setup(state);
+                        let t = std::time::Instant::now();
+                        f(state);
+                        total += t.elapsed();
+                    }
+                    total
+                })
+            });
+        }
+    }
+}
+
+/// User plus system CPU time of this process (all threads), seconds, to the clock tick.
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // Fields after the command name (which is in parentheses): utime is the 12th, stime the 13th.
+    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = [11, 12]
+        .iter()
+        .filter_map(|&k| f.get(k).and_then(|v| v.parse::<f64>().ok()))
+        .sum();
+    ticks / 100.0
 }
 
 fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPool, raster: bool) {
@@ -37,7 +204,7 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
     let policy = PolicySpec::default().build(None);
     let inst = &scene.instances;
     let (mut margins, mut counts, mut cands) = (Vec::new(), Vec::new(), Vec::<Candidate>::new());
-    let mut scratch = Vec::new();
+    let mut scratch = stages::CullScratch::default();
     stages::cull(
         pool,
         inst,
@@ -48,6 +215,33 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
         &mut counts,
         &mut scratch,
         &mut cands,
+    );
+    // The lanes must give the per-instance test's bits (crowd_core::cull::Frustum::cull_lanes).
+    let (mut peer_margins, mut peer_counts) = (Vec::new(), Vec::new());
+    let (mut peer_scratch, mut peer_cands) = (Vec::new(), Vec::new());
+    let mut peer = |m: &mut Vec<f32>, c: &mut Vec<Candidate>| {
+        cull_per_instance(
+            pool,
+            inst,
+            &frustum,
+            eye,
+            m,
+            &mut peer_counts,
+            &mut peer_scratch,
+            c,
+        )
+    };
+    peer(&mut peer_margins, &mut peer_cands);
+    assert!(
+        margins
+            .iter()
+            .zip(&peer_margins)
+            .all(|(a, b)| a.to_bits() == b.to_bits()),
+        "cull margins differ from cull_instance"
+    );
+    assert!(
+        bytemuck::cast_slice::<_, u8>(&cands) == bytemuck::cast_slice::<_, u8>(&peer_cands),
+        "candidates differ from cull_instance"
     );
     let mut levels = vec![0u32; cands.len()];
     let input = SelectInput::new(pool, view, &cands);
@@ -78,11 +272,27 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
         plan.triangles
     );
 
-    let mut g = c.benchmark_group(format!("frame/{name}"));
-    g.sample_size(10);
-    g.bench_function("cull", |b| {
-        let mut cands = Vec::new();
-        b.iter(|| {
+    let mut cands = cands.clone();
+    let mut g = Stages::new(c, name);
+    g.run("cull", || {
+        stages::cull(
+            pool,
+            inst,
+            &frustum,
+            eye,
+            TIME,
+            &mut margins,
+            &mut counts,
+            &mut scratch,
+            &mut cands,
+        );
+    });
+    // Every heading changed since the last frame: every sin_cos computed.
+    g.run_with_setup(
+        "cull-new-headings",
+        &mut scratch,
+        |s| s.forget_headings(),
+        |s| {
             stages::cull(
                 pool,
                 inst,
@@ -91,80 +301,79 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
                 TIME,
                 &mut margins,
                 &mut counts,
-                &mut scratch,
-                &mut cands,
-            )
-        })
-    });
-    g.bench_function("select", |b| {
-        b.iter(|| policy.select(&input, &RayonExec, black_box(&mut levels)))
-    });
-    // The peer: the same selection by the plain binary search of levels::level_for_error.
-    g.bench_function("select-bsearch", |b| {
-        b.iter(|| bsearch(black_box(&mut want)))
-    });
-    g.bench_function("cull+select", |b| {
-        let mut cands = Vec::new();
-        let mut levels = Vec::new();
-        b.iter(|| {
-            stages::cull(
-                pool,
-                inst,
-                &frustum,
-                eye,
-                TIME,
-                &mut margins,
-                &mut counts,
-                &mut scratch,
+                s,
                 &mut cands,
             );
-            let input = SelectInput::new(pool, view, &cands);
-            levels.resize(cands.len(), 0);
-            policy.select(&input, &RayonExec, &mut levels);
-        })
+        },
+    );
+    // The floor of any cull pass: reading every instance record once (a sum of their headings).
+    g.run("read-instances", || {
+        black_box(
+            inst.par_chunks(stages::CULL_CHUNK)
+                .map(|c| c.iter().map(|i| i.heading).sum::<f32>())
+                .sum::<f32>(),
+        );
     });
-    g.bench_function("allocate", |b| {
-        b.iter(|| crowd_core::plan::allocate(&input, &levels, inst.len(), u64::MAX, &mut plan))
+    g.run("cull-per-instance", || {
+        peer(&mut peer_margins, &mut peer_cands)
     });
-    g.bench_function("generate", |b| {
-        let mut cache = stages::LevelCache::default();
-        b.iter(|| stages::generate(pool, inst, &plan, &mut cache, &mut indices))
+    g.run("select", || {
+        policy.select(&input, &RayonExec, black_box(&mut levels))
     });
-    g.bench_function("skin", |b| {
-        b.iter(|| {
-            stages::skin(
-                pool,
-                None,
-                SkinMethod::Linear,
-                inst,
-                &plan,
-                eye,
-                TIME,
-                &mut vertices,
-            )
-        })
+    // The peer: the same selection by the plain binary search of levels::level_for_error.
+    g.run("select-bsearch", || bsearch(black_box(&mut want)));
+    let mut levels2 = Vec::new();
+    g.run("cull+select", || {
+        stages::cull(
+            pool,
+            inst,
+            &frustum,
+            eye,
+            TIME,
+            &mut margins,
+            &mut counts,
+            &mut scratch,
+            &mut cands,
+        );
+        let input = SelectInput::new(pool, view, &cands);
+        levels2.resize(cands.len(), 0);
+        policy.select(&input, &RayonExec, &mut levels2);
+    });
+    g.run("allocate", || {
+        let _ = crowd_core::plan::allocate(&input, &levels, inst.len(), u64::MAX, &mut plan);
+    });
+    let mut cache = stages::LevelCache::default();
+    g.run("generate", || {
+        stages::generate(pool, inst, &plan, &mut cache, &mut indices)
+    });
+    g.run("skin", || {
+        stages::skin(
+            pool,
+            None,
+            SkinMethod::Linear,
+            inst,
+            &plan,
+            eye,
+            TIME,
+            &mut vertices,
+        )
     });
     let config = CpuConfig {
         max_vertices: u64::MAX,
         ..CpuConfig::default()
     };
     let mut crowd = CpuCrowd::new(pool.clone(), config).unwrap();
-    g.bench_function("update", |b| {
-        b.iter(|| {
-            crowd.update(inst, &cam, TIME).unwrap();
-        })
+    g.run("update", || {
+        crowd.update(inst, &cam, TIME).unwrap();
     });
     if raster {
         let mut target = RenderTarget::new(cam.width, cam.height).unwrap();
-        g.bench_function("raster", |b| {
-            b.iter(|| {
-                crowd
-                    .render(&mut target, &RenderOptions::default())
-                    .unwrap()
-            })
+        g.run("raster", || {
+            crowd
+                .render(&mut target, &RenderOptions::default())
+                .unwrap();
         });
     }
-    g.finish();
 }
 
 fn default_scene(c: &mut Criterion) {

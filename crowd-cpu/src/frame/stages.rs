@@ -4,7 +4,9 @@
 
 use super::split::for_each_group;
 use crate::skin::{pose_palette, skin_range, DqsTable, PaletteScratch, Placement, SkinMethod};
-use crowd_core::cull::{cull_instance, Frustum};
+#[cfg(doc)]
+use crowd_core::cull::cull_instance;
+use crowd_core::cull::{CullLanes, Frustum, LANES};
 use crowd_core::frame::{FramePlan, FrameVertex, InstanceRecord, PlannedInstance};
 use crowd_core::lod::walk;
 use crowd_core::policy::Candidate;
@@ -35,10 +37,71 @@ pub fn clip_bounds(pool: &CharacterPool, inst: &InstanceRecord) -> Option<[f32; 
         .map(|c| c.bounds)
 }
 
+/// The cull stage's buffers kept from frame to frame: the candidate blocks and the headings'
+/// `(sin, cos)`.
+#[derive(Clone, Debug, Default)]
+pub struct CullScratch {
+    /// One block of [`CULL_CHUNK`] candidates per chunk (sized to the instance count).
+    blocks: Vec<Candidate>,
+    /// Per instance, the last heading seen (its bits) and its `sin_cos`.
+    headings: Vec<Heading>,
+}
+
+/// A heading's bits and their `f32::sin_cos`: `sin_cos` is a pure function of the bits, so a
+/// matching entry gives exactly what computing it again would. Instances keep their heading from
+/// frame to frame (they walk straight on), and `sin_cos` was a third of the cull pass.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Heading {
+    bits: u32,
+    sin: f32,
+    cos: f32,
+}
+
+impl Heading {
+    #[inline(always)]
+    fn of(h: f32) -> Heading {
+        let (sin, cos) = h.sin_cos();
+        Heading {
+            bits: h.to_bits(),
+            sin,
+            cos,
+        }
+    }
+
+    /// `h.sin_cos()`, from this entry when it holds `h`'s bits (else computed and stored).
+    #[inline(always)]
+    fn sin_cos(&mut self, h: f32) -> (f32, f32) {
+        if self.bits != h.to_bits() {
+            *self = Heading::of(h);
+        }
+        (self.sin, self.cos)
+    }
+}
+
+impl CullScratch {
+    /// Instances whose heading's `(sin, cos)` is held (the instance count of the last frame).
+    pub fn headings(&self) -> usize {
+        self.headings.len()
+    }
+
+    /// Forgets the headings (as if every instance had turned), so that the next [`cull`]
+    /// computes every `sin_cos`: for measuring a frame whose instances all changed.
+    pub fn forget_headings(&mut self) {
+        self.headings.fill(Heading::of(0.0));
+    }
+}
+
 /// Culls every instance: fills `margins` (one per instance; NaN for an invalid instance) and
 /// `candidates` (the kept ones, in instance order). Each chunk of [`CULL_CHUNK`] instances writes
 /// its candidates into its own block of `scratch` (sized to the instance count), and the blocks are
 /// then packed together at their prefix-summed offsets. Returns the first invalid instance, if any.
+///
+/// Each instance's heading `sin_cos` is taken from `scratch` when the heading has not changed since
+/// the last frame (the same bits in, the same bits out), and computed otherwise.
+///
+/// The instances of a chunk go [`LANES`] at a time through [`Frustum::cull_lanes`] (the arithmetic
+/// of [`cull_instance`] bit for bit, on SIMD registers), and the kept ones are appended without a
+/// branch (every lane's candidate is written, the write position moves only for a kept one).
 #[allow(clippy::too_many_arguments)]
 pub fn cull(
     pool: &CharacterPool,
@@ -48,42 +111,25 @@ pub fn cull(
     time: f32,
     margins: &mut Vec<f32>,
     counts: &mut Vec<u32>,
-    scratch: &mut Vec<Candidate>,
+    scratch: &mut CullScratch,
     candidates: &mut Vec<Candidate>,
 ) -> Option<usize> {
     margins.resize(instances.len(), 0.0);
-    scratch.resize(instances.len(), Candidate::default());
+    let blocks = &mut scratch.blocks;
+    blocks.resize(instances.len(), Candidate::default());
+    scratch.headings.resize(instances.len(), Heading::of(0.0));
     let chunks = instances.len().div_ceil(CULL_CHUNK);
     counts.resize(chunks + 1, 0);
     margins
         .par_chunks_mut(CULL_CHUNK)
         .zip(instances.par_chunks(CULL_CHUNK))
-        .zip(scratch.par_chunks_mut(CULL_CHUNK))
+        .zip(blocks.par_chunks_mut(CULL_CHUNK))
+        .zip(scratch.headings.par_chunks_mut(CULL_CHUNK))
         .zip(counts[..chunks].par_iter_mut())
         .enumerate()
-        .for_each(|(k, (((m, inst), out), count))| {
-            let mut kept = 0usize;
-            let mut bad = false;
-            for (j, (m, i)) in m.iter_mut().zip(inst).enumerate() {
-                let Some(b) = clip_bounds(pool, i) else {
-                    bad = true;
-                    *m = f32::NAN;
-                    continue;
-                };
-                let (s, margin) = cull_instance(frustum, i, b, eye, time);
-                *m = margin;
-                if Frustum::keeps(margin) {
-                    out[kept] = Candidate {
-                        id: (k * CULL_CHUNK + j) as u32,
-                        character: i.character,
-                        distance: s.center.length(),
-                        radius: s.radius,
-                        scale: i.scale,
-                    };
-                    kept += 1;
-                }
-            }
-            *count = if bad { BAD_CHUNK } else { kept as u32 };
+        .for_each(|(k, ((((m, inst), out), hs), count))| {
+            let first = k * CULL_CHUNK;
+            *count = cull_chunk(pool, frustum, eye, time, first, inst, hs, m, out);
         });
     if let Some(c) = counts[..chunks].iter().position(|&c| c == BAD_CHUNK) {
         let first = c * CULL_CHUNK;
@@ -100,7 +146,7 @@ pub fn cull(
     }
     candidates.resize(sum as usize, Candidate::default());
     let starts = &counts[..];
-    let scratch = &scratch[..];
+    let blocks = &blocks[..];
     for_each_group(
         candidates,
         0..chunks,
@@ -108,10 +154,62 @@ pub fn cull(
         &|g| starts[g] as usize,
         &|g, out| {
             let first = g * CULL_CHUNK;
-            out.copy_from_slice(&scratch[first..first + out.len()]);
+            out.copy_from_slice(&blocks[first..first + out.len()]);
         },
     );
     None
+}
+
+/// One chunk of [`cull`]: instances `inst` (the first being instance `first`, with their heading
+/// entries `hs`) into their margins `m` and their candidates at the front of `out`; returns how
+/// many were kept, or [`BAD_CHUNK`].
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn cull_chunk(
+    pool: &CharacterPool,
+    frustum: &Frustum,
+    eye: Vec3,
+    time: f32,
+    first: usize,
+    inst: &[InstanceRecord],
+    hs: &mut [Heading],
+    m: &mut [f32],
+    out: &mut [Candidate],
+) -> u32 {
+    let mut kept = 0usize;
+    let mut bad = false;
+    let mut lanes = CullLanes::default();
+    let mut valid = [false; LANES];
+    for (b, batch) in inst.chunks(LANES).enumerate() {
+        for (j, i) in batch.iter().enumerate() {
+            let bounds = clip_bounds(pool, i);
+            valid[j] = bounds.is_some();
+            // An invalid lane computes on zeros; its result is replaced below.
+            let sc = hs[b * LANES + j].sin_cos(i.heading);
+            lanes.set(j, i, bounds.unwrap_or_default(), sc);
+        }
+        let r = frustum.cull_lanes(&lanes, eye, time);
+        let base = b * LANES;
+        for (j, i) in batch.iter().enumerate() {
+            let margin = if valid[j] { r.margin[j] } else { f32::NAN };
+            bad |= !valid[j];
+            m[base + j] = margin;
+            // `kept <= base + j < out.len()`: the slot exists whether or not this one is kept.
+            out[kept] = Candidate {
+                id: (first + base + j) as u32,
+                character: i.character,
+                distance: r.distance[j],
+                radius: r.radius[j],
+                scale: i.scale,
+            };
+            kept += Frustum::keeps(margin) as usize;
+        }
+    }
+    if bad {
+        BAD_CHUNK
+    } else {
+        kept as u32
+    }
 }
 
 /// The instance-local index lists of the (character, level) pairs a frame uses, extracted once per
@@ -304,5 +402,128 @@ pub fn skin_instance(
         for v in out.iter_mut() {
             v.set_flags(VERTEX_FLAT);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crowd_core::cull::cull_instance;
+    use crowd_core::pool::{CharacterRecord, ClipRecord};
+    use crowd_core::scene::Camera;
+
+    fn pool() -> CharacterPool {
+        let mut pool = CharacterPool::default();
+        pool.characters.push(CharacterRecord {
+            clip_count: 2,
+            ..Default::default()
+        });
+        for b in [[0.0, 0.9, 0.1, 1.0], [0.2, 0.4, -0.3, 0.6]] {
+            pool.clips.push(ClipRecord {
+                bounds: b,
+                ..Default::default()
+            });
+        }
+        pool
+    }
+
+    /// A spread of instances around the default camera, some degenerate.
+    fn instances(n: usize, turn: f32) -> Vec<InstanceRecord> {
+        let odd = [0.0, -0.0, f32::NAN, f32::INFINITY, 1e-40, 1e30];
+        (0..n)
+            .map(|k| {
+                let f = k as f32;
+                let mut i = InstanceRecord {
+                    position: [(f * 0.37).sin() * 60.0, 0.0, (f * 0.11).cos() * 90.0],
+                    heading: f * 0.7 + turn,
+                    scale: 0.5 + (k % 5) as f32 * 0.3,
+                    clip: (k % 2) as u32,
+                    walk_speed: (k % 3) as f32,
+                    ..Default::default()
+                };
+                if k % 97 == 0 {
+                    i.heading = odd[k % odd.len()];
+                    i.scale = odd[(k / 7) % odd.len()];
+                }
+                i
+            })
+            .collect()
+    }
+
+    /// `cull` against `cull_instance` one instance at a time: margins bit for bit, the kept ones
+    /// in order with their spheres.
+    fn check(pool: &CharacterPool, inst: &[InstanceRecord], scratch: &mut CullScratch) {
+        let cam = Camera::default();
+        let f = Frustum::from_view_proj(&cam.view_proj_relative());
+        let (mut margins, mut counts, mut cands) = (Vec::new(), Vec::new(), Vec::new());
+        let bad = cull(
+            pool,
+            inst,
+            &f,
+            cam.position,
+            1.5,
+            &mut margins,
+            &mut counts,
+            scratch,
+            &mut cands,
+        );
+        assert_eq!(bad, None);
+        let mut want = Vec::new();
+        for (k, i) in inst.iter().enumerate() {
+            let b = clip_bounds(pool, i).unwrap();
+            let (s, m) = cull_instance(&f, i, b, cam.position, 1.5);
+            assert_eq!(margins[k].to_bits(), m.to_bits(), "margin of instance {k}");
+            if Frustum::keeps(m) {
+                want.push((k as u32, s.center.length(), s.radius, i.scale));
+            }
+        }
+        assert_eq!(cands.len(), want.len());
+        for (c, w) in cands.iter().zip(&want) {
+            assert_eq!(c.id, w.0);
+            // NaN as NaN: Rust leaves a NaN's bits unspecified (see crowd_core::cull's tests).
+            let same = |a: f32, b: f32| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+            assert!(same(c.distance, w.1) && same(c.radius, w.2) && same(c.scale, w.3));
+        }
+    }
+
+    #[test]
+    fn cull_agrees_with_cull_instance_frame_after_frame() {
+        let pool = pool();
+        let mut scratch = CullScratch::default();
+        let a = instances(3 * CULL_CHUNK + 13, 0.0);
+        check(&pool, &a, &mut scratch);
+        // The same headings again (from the cache), then every heading turned, then fewer
+        // instances, then more.
+        check(&pool, &a, &mut scratch);
+        let b = instances(3 * CULL_CHUNK + 13, 0.25);
+        check(&pool, &b, &mut scratch);
+        check(&pool, &b[..CULL_CHUNK + 5], &mut scratch);
+        check(&pool, &instances(4 * CULL_CHUNK, 0.5), &mut scratch);
+        scratch.forget_headings();
+        check(&pool, &a, &mut scratch);
+        assert_eq!(scratch.headings(), a.len());
+    }
+
+    #[test]
+    fn an_instance_naming_a_missing_clip_is_reported() {
+        let pool = pool();
+        let mut inst = instances(CULL_CHUNK + 40, 0.0);
+        inst[CULL_CHUNK + 7].clip = 2;
+        let cam = Camera::default();
+        let f = Frustum::from_view_proj(&cam.view_proj_relative());
+        let (mut margins, mut counts, mut cands) = (Vec::new(), Vec::new(), Vec::new());
+        let bad = cull(
+            &pool,
+            &inst,
+            &f,
+            cam.position,
+            1.0,
+            &mut margins,
+            &mut counts,
+            &mut CullScratch::default(),
+            &mut cands,
+        );
+        assert_eq!(bad, Some(CULL_CHUNK + 7));
+        assert!(margins[CULL_CHUNK + 7].is_nan());
     }
 }
