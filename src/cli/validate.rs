@@ -1,6 +1,7 @@
 //! `crowd validate`: draws one frame of a scene with both backends (and the independent reference)
 //! and compares them as DESIGN.md "Agreement between the backends" says; prints a report and exits
-//! non-zero when they disagree.
+//! 1 when they disagree, 2 when they agree on what was compared but a backend clamped the frame to
+//! its capacities (so part of it was not compared), 0 when the whole frames agree.
 
 use anyhow::{bail, Context};
 use crowd::validate::{
@@ -133,6 +134,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
     }
     let ok = reports.iter().all(|(_, r)| r.ok);
+    let clamped = reports.iter().any(|(_, r)| !r.clamped.is_empty());
     if args.json {
         let v: Vec<_> = reports
             .iter()
@@ -140,7 +142,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .collect();
         println!(
             "{}",
-            serde_json::to_string_pretty(&serde_json::json!({"ok": ok, "comparisons": v}))?
+            serde_json::to_string_pretty(
+                &serde_json::json!({"ok": ok, "clamped": clamped, "comparisons": v})
+            )?
         );
     } else {
         for (what, r) in &reports {
@@ -148,16 +152,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
         println!(
             "{}",
-            if ok {
+            if ok && clamped {
+                "validate: agree on what was compared, but a frame was CLAMPED to a backend's \
+                 capacities (partial comparison; lower --budget or --instances)"
+            } else if ok {
                 "validate: all comparisons agree"
             } else {
                 "validate: DISAGREEMENT (see above)"
             }
         );
     }
-    Ok(if ok {
-        ExitCode::SUCCESS
-    } else {
+    Ok(if !ok {
         ExitCode::from(1)
+    } else if clamped {
+        ExitCode::from(2)
+    } else {
+        ExitCode::SUCCESS
     })
 }

@@ -54,6 +54,13 @@ pub struct FrameOutput {
     pub indices: Vec<u32>,
     /// The image, when asked for.
     pub image: Option<FrameImage>,
+    /// Plan entries the backend dropped because its frame buffers were full (crowd-gpu's
+    /// `FrameStats::overflow`: a frame over the capacities is clamped by design, and the entries
+    /// that fit are a prefix of the plan); 0 when the whole frame fitted.
+    pub overflow: u64,
+    /// What the backend capped to fit its device, in words (crowd-gpu's `Capacities::capped`);
+    /// empty when nothing was.
+    pub capped: Vec<String>,
 }
 
 /// A backend that draws one frame of a pool's characters.

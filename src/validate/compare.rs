@@ -21,7 +21,7 @@ use crowd_core::policy::Candidate;
 use crowd_core::pool::CharacterPool;
 use crowd_core::scene::instance::sphere_relative;
 use crowd_core::shading::GROUND_ID;
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 /// The tolerances of the comparison (defaults: DESIGN.md's).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -113,6 +113,8 @@ pub mod names {
     pub const COLOR: &str = "image colour";
     /// Image depth.
     pub const DEPTH: &str = "image depth";
+    /// A clamped frame's report of what it dropped.
+    pub const CAPACITY: &str = "capacity clamp";
 }
 
 fn candidate(
@@ -231,6 +233,23 @@ pub fn compare(
     check_offsets(&mut offsets, "a", &a.plan);
     check_offsets(&mut offsets, "b", &b.plan);
 
+    // A side that dropped plan entries for its capacities (by design: crowd-gpu clamps a frame over
+    // its buffers and reports it) has a prefix of the plan: the other side's entries past it are
+    // "clamped", checked by the capacity quantity instead of the culled set.
+    let clamped_ids = |x: &FrameOutput, other: &FrameOutput| -> HashSet<u32> {
+        if x.overflow == 0 {
+            return HashSet::new();
+        }
+        other
+            .plan
+            .instances
+            .iter()
+            .skip(x.plan.instances.len())
+            .map(|e| e.id)
+            .collect()
+    };
+    let (clamped_a, clamped_b) = (clamped_ids(a, b), clamped_ids(b, a));
+
     // Culling.
     let mut cull = Quantity::new(
         names::CULL,
@@ -240,6 +259,9 @@ pub fn compare(
     for (id, inst) in request.instances.iter().enumerate() {
         let id = id as u32;
         let (va, vb) = (sa.contains_key(&id), sb.contains_key(&id));
+        if va != vb && (clamped_a.contains(&id) || clamped_b.contains(&id)) {
+            continue;
+        }
         let m = margin(pool, &frustum, inst, eye, request.time).unwrap_or(f32::NAN);
         let band = clip_of(pool, inst).map_or(0.0, |c| {
             let s = sphere_relative(inst, c.bounds, eye, request.time);
@@ -316,6 +338,40 @@ pub fn compare(
     }
     report.decisions = request.instances.len() as u64 + both.len() as u64;
     report.near_ties = cull.exempt + nq.exempt;
+
+    // Capacities: a side that says it dropped N entries dropped exactly the other side's last N
+    // (give or take the cull near ties, which shift the plan's length).
+    let mut capq = Quantity::new(
+        names::CAPACITY,
+        "entries",
+        "entries dropped = the side's reported overflow (a clamped frame compares its prefix)",
+    );
+    for (side, x, dropped) in [("a", a, &clamped_a), ("b", b, &clamped_b)] {
+        if x.overflow == 0 && x.capped.is_empty() {
+            continue;
+        }
+        let diff = (dropped.len() as f64 - x.overflow as f64).abs();
+        capq.record(diff <= cull.exempt as f64, false, diff, || {
+            format!(
+                "{side}: reports {} entries dropped for its capacities, the other side has {} more",
+                x.overflow,
+                dropped.len()
+            )
+        });
+        if x.overflow > 0 {
+            report.clamped.push(format!(
+                "{side} ({}) dropped {} plan entries for its capacities ({}); those instances and \
+                 the images are not compared",
+                x.backend,
+                x.overflow,
+                if x.capped.is_empty() {
+                    "nothing capped".to_string()
+                } else {
+                    x.capped.join("; ")
+                }
+            ));
+        }
+    }
 
     // Indices, positions, normals, attributes, for every instance whose n_i (and t_i) agree.
     let mut iq = Quantity::new(
@@ -418,7 +474,11 @@ pub fn compare(
     }
 
     report.quantities = vec![offsets, cull, nq, tq, iq, pq, normq, attq];
-    if let (Some(ia), Some(ib)) = (&a.image, &b.image) {
+    if capq.compared > 0 {
+        report.quantities.push(capq);
+    }
+    let whole = a.overflow == 0 && b.overflow == 0;
+    if let (Some(ia), Some(ib), true) = (&a.image, &b.image, whole) {
         let heights = |p: &FramePlan| -> Vec<f32> {
             p.instances
                 .iter()

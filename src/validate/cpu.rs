@@ -121,6 +121,7 @@ impl Backend for Cpu {
             vertices: crowd.vertices().to_vec(),
             indices: crowd.indices().to_vec(),
             image,
+            ..FrameOutput::default()
         })
     }
 }

@@ -40,14 +40,23 @@ pub fn gpu_backend(
         Ok(c) => c,
         Err(e) => return Ok(Err(Unavailable(e.to_string()))),
     };
+    gpu_backend_on(ctx, pool).map(Ok)
+}
+
+/// The GPU backend over `pool` on a device already made (tests lower its limits to exercise the
+/// capacity caps with small crowds: `crowd_gpu::device::test_context_with_limits`).
+pub fn gpu_backend_on(
+    ctx: GpuContext,
+    pool: &CharacterPool,
+) -> Result<Box<dyn Backend>, ValidateError> {
     let adapter = ctx.describe();
     let config = GpuCrowdConfig::new(crowd_gpu::headless::COLOR_FORMAT);
     let headless = Headless::new(ctx, pool, &config).map_err(gpu_err)?;
-    Ok(Ok(Box::new(Gpu {
+    Ok(Box::new(Gpu {
         headless,
         pool: pool.clone(),
         adapter,
-    })))
+    }))
 }
 
 impl Backend for Gpu {
@@ -90,6 +99,8 @@ impl Backend for Gpu {
             vertices: f.vertices,
             indices: f.indices,
             image,
+            overflow: f.stats.overflow as u64,
+            capped: self.headless.crowd.capacities().capped.clone(),
         })
     }
 }

@@ -309,6 +309,7 @@ impl Backend for Reference {
             vertices,
             indices,
             image,
+            ..FrameOutput::default()
         })
     }
 }

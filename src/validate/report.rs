@@ -79,6 +79,9 @@ pub struct Report {
     pub near_ties: u64,
     /// One entry per quantity.
     pub quantities: Vec<Quantity>,
+    /// A line per side whose frame was clamped to its capacities (empty when both frames are
+    /// whole): the comparison then covers only the entries both sides have, and no images.
+    pub clamped: Vec<String>,
     /// Whether every quantity passes.
     pub ok: bool,
 }
@@ -135,6 +138,9 @@ impl fmt::Display for Report {
                 writeln!(f, "    {e}")?;
             }
         }
+        for c in &self.clamped {
+            writeln!(f, "CLAMPED: {c}")?;
+        }
         writeln!(
             f,
             "near ties exempted: {} of {} decisions ({:.4}%)",
@@ -145,7 +151,9 @@ impl fmt::Display for Report {
         write!(
             f,
             "{}",
-            if self.ok {
+            if self.ok && !self.clamped.is_empty() {
+                "the backends agree on what both drew (a frame was clamped: partial comparison)"
+            } else if self.ok {
                 "the backends agree"
             } else {
                 "the backends DISAGREE"
