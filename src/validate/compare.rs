@@ -528,6 +528,41 @@ fn instance_height(pool: &CharacterPool, inst: &crowd_core::frame::InstanceRecor
     }
 }
 
+/// Whether pixel `px`, ground on one side and a character on the other, is a contact of the two
+/// that the backends' ground depths cannot order: the character's depth is within the ground
+/// depths' own disagreement (largest over the pixels within 2 of `px` that both sides show as
+/// ground) plus `allowed` of the ground's depth. Why: the ground is a square reaching the far
+/// plane (kilometres), clipped at the near plane in `f32` by each backend, so its depth is off by
+/// up to a pixel's depth gradient on either (measured: 1.5e-4 and 2.1e-4 around the exact plane's
+/// 0.9910 with a 30 km ground); where a character's feet meet it, which wins is that rounding.
+fn ground_contact(a: &FrameImage, b: &FrameImage, px: usize, allowed: f32) -> bool {
+    let (ga, gb) = (a.ids[px] == GROUND_ID, b.ids[px] == GROUND_ID);
+    let (ca, cb) = (a.ids[px] < GROUND_ID, b.ids[px] < GROUND_ID);
+    if !((ga && cb) || (gb && ca)) {
+        return false;
+    }
+    let (w, h) = (a.width as i64, a.height as i64);
+    let (x, y) = ((px as i64) % w, (px as i64) / w);
+    let mut spread = None::<f32>;
+    for dy in -2..=2 {
+        for dx in -2..=2 {
+            let (qx, qy) = (x + dx, y + dy);
+            if qx < 0 || qy < 0 || qx >= w || qy >= h {
+                continue;
+            }
+            let q = (qy * w + qx) as usize;
+            if a.ids[q] == GROUND_ID && b.ids[q] == GROUND_ID {
+                let e = (a.depth[q] - b.depth[q]).abs();
+                spread = Some(spread.map_or(e, |s: f32| s.max(e)));
+            }
+        }
+    }
+    let Some(spread) = spread else {
+        return false;
+    };
+    (a.depth[px] - b.depth[px]).abs() <= spread + allowed
+}
+
 /// The largest depth change from pixel `px` to a 4-neighbour owned by the same slot, in `image`
 /// (0 where no neighbour shares its owner): the surface's depth gradient per pixel, from above.
 fn depth_gradient(image: &FrameImage, px: usize) -> f32 {
@@ -642,7 +677,9 @@ pub fn compare_images(
             .max(slack.slot_reach(slots));
         let resolution = slack.resolution(a.depth[px], b.depth[px], slots);
         let unresolved = !(c_ok && d_ok)
-            && (reach >= tol.unresolved_px || (d_ok && resolution >= tol.unresolved_depth));
+            && (reach >= tol.unresolved_px
+                || (d_ok && resolution >= tol.unresolved_depth)
+                || ground_contact(a, b, px, allowed));
         let at = || {
             format!(
                 "pixel ({}, {}), instance {ia:?} (a) / {ib:?} (b), reach {reach:.2e} px, \
