@@ -9,6 +9,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use crowd_core::cull::{cull_instance, Frustum};
 use crowd_core::frame::{FramePlan, InstanceRecord};
+use crowd_core::occlusion::OcclusionSettings;
 use crowd_core::policy::{screen, Candidate, Exec, PolicySpec, SelectInput, View};
 use crowd_core::scene::Scene;
 use crowd_core::CharacterPool;
@@ -362,9 +363,21 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
         max_vertices: u64::MAX,
         ..CpuConfig::default()
     };
-    let mut crowd = CpuCrowd::new(pool.clone(), config).unwrap();
+    let mut crowd = CpuCrowd::new(pool.clone(), config.clone()).unwrap();
     g.run("update", || {
         crowd.update(inst, &cam, TIME).unwrap();
+    });
+    // The whole frame with the lead's occlusion stage on (crowd_core::occlusion; off by default).
+    let mut occluded = CpuCrowd::new(
+        pool.clone(),
+        CpuConfig {
+            occlusion: Some(OcclusionSettings::default()),
+            ..config.clone()
+        },
+    )
+    .unwrap();
+    g.run("update-occlusion", || {
+        occluded.update(inst, &cam, TIME).unwrap();
     });
     if raster {
         let mut target = RenderTarget::new(cam.width, cam.height).unwrap();
