@@ -167,11 +167,24 @@ impl ExtractIndex {
             &self.tables[k - 1]
         };
         let t = (lod.tri_count[n as usize] as usize).min(src.len());
+        // Every event's threshold is a corner of the snapshot, so below its level: at the level
+        // itself none applies (no search needed).
+        let count = if n == self.levels[k] {
+            0
+        } else {
+            self.thresholds[k].partition_point(|&c| c >= n)
+        };
+        if count == 0 {
+            // A snapshot's own level (the full mesh among them): a plain copy.
+            out.extend_from_slice(&src[..t]);
+            return n;
+        }
         // The level's triangles and one spare: a write to a corner of a triangle that dies before n
-        // (past the level's triangles) goes to the spare instead, by a select, not a branch.
+        // (past the level's triangles) goes to the spare instead, by a select, not a branch. Room
+        // for the spare first, so that pushing it never moves the copy.
+        out.reserve(t + 1);
         out.extend_from_slice(&src[..t]);
         out.push([0; 3]);
-        let count = self.thresholds[k].partition_point(|&c| c >= n);
         let flat = out.as_flattened_mut();
         let spare = 3 * t;
         for &(pos, value) in &self.writes[k][..count] {
