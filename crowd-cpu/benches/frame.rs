@@ -321,6 +321,10 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
     g.run("select", || {
         policy.select(&input, &RayonExec, black_box(&mut levels))
     });
+    // Reading the pool's tables and preparing the error searches, once per frame.
+    g.run("select-input", || {
+        black_box(SelectInput::new(pool, view, &cands));
+    });
     // The peer: the same selection by the plain binary search of levels::level_for_error.
     g.run("select-bsearch", || bsearch(black_box(&mut want)));
     let mut levels2 = Vec::new();

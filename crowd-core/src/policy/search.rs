@@ -111,9 +111,10 @@ impl ErrorSearch {
         self.built_for == (error.as_ptr() as usize, error.len())
     }
 
-    /// The number of run starts greater than `e` (by scanning; for building).
+    /// The number of run starts greater than `e` (for building; `x` is strictly decreasing, so
+    /// these are a prefix).
     fn runs_above(&self, e: f32) -> u32 {
-        self.x.iter().take_while(|&&x| x > e).count() as u32
+        self.x.partition_point(|&x| x > e) as u32
     }
 
     /// [`levels::level_for_error`]`(error, level_up, e)`, for the `error` and `level_up` this was
