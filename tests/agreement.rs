@@ -3,8 +3,38 @@
 //! frame; every pair compared by `crowd::validate::compare` (DESIGN.md "Agreement between the
 //! backends"). GPU comparisons skip loudly without an adapter and fail under CROWD_REQUIRE_GPU=1.
 //!
-//! Each property runs a fixed number of cases (see `CASES_*`) and prints, at the end, the near ties
-//! it exempted against the decisions taken; the suite asserts they stay under 0.1%.
+//! Tolerances (crowd::validate::compare and ::depth say why):
+//! - depth: 1e-5 plus the position tolerance carried through the projection, `d'(z) * (1e-5 h +
+//!   ulps)` (`d'(z) = f n / ((f - n) z^2)`, large next to the near plane), plus the surface's depth
+//!   gradient per pixel times its vertices' screen motion and one 1/256-pixel snapping step;
+//! - images: at least 99.5% of the character pixels agree, and never fewer than all but 2; pixels
+//!   that the tolerated positions cannot decide are exempt and counted (the surface moves half a
+//!   pixel or more; the depth buffer cannot separate surfaces 1% of a height apart (z-fighting far
+//!   away); a character meeting the ground within the two grounds' own depth disagreement);
+//! - a GPU frame clamped to its capacities is compared on the prefix it drew, its overflow count
+//!   checked, and counted ("with a frame clamped").
+//!
+//! Cases: each property runs a fixed number of cases (`CASES_*`: 48 random crowds of 0-3,000
+//! instances with images, 4 crowds of 5,000-20,000 or 100,000 without, 16 fixture crowds with
+//! images), once CPU-vs-reference and once GPU-vs-CPU: 136 random frames, plus the tests below. It
+//! prints the near ties it exempted against the decisions taken (the suite asserts under 0.1%)
+//! and the image pixels exempted. Measured on the shared 2-core box (load ~5, lavapipe, dev
+//! profile): `cargo test --test agreement` 90 s of tests, 2m07 with the build.
+//!
+//! Bugs planted on purpose (one at a time, never committed) and what caught them:
+//! - crowd-core cull / CPU side (session 1): collapse walk off-by-one, one plane's sign, transposed
+//!   skinning matrix, skipped normal normalization: all caught by the cpu/reference properties;
+//! - shaders/cull.wgsl, right plane's sign flipped: all three gpu/cpu properties and
+//!   `a_clamped_gpu_frame_is_reported_and_its_prefix_compared` (culled set);
+//! - shaders/generate.wgsl, collapse walk `i > n` instead of `i >= n`: the three gpu/cpu
+//!   properties (indices; images on the fixtures);
+//! - shaders/skin.wgsl, LBS palette matrix transposed (palette_affine): all three gpu/cpu
+//!   properties and the clamped-frame test (positions up to 1.1 heights off, normals);
+//! - shaders/skin.wgsl, LBS normal not normalized (skin_lbs): all three gpu/cpu properties and
+//!   the clamped-frame test (normals up to 3 off).
+//!
+//! Each plant was caught by every GPU property within its 4-48 cases, so the case counts are
+//! enough for these bugs; the run under a plant takes 1.5-6.5 minutes (shrinking big crowds).
 
 use crowd::validate::gpu::gpu_backend;
 use crowd::validate::reference::{candidates, Reference};
@@ -24,7 +54,8 @@ use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use std::sync::{Mutex, OnceLock};
 
-/// Cases of the main property (small and medium crowds, images on).
+/// Cases of the main property (small and medium crowds, images on). The GPU half costs about
+/// 0.5 s a case on lavapipe; the whole file stays well under CI's 10 minutes.
 const CASES_MAIN: u32 = 48;
 /// Cases of the crowd-size property (up to 100,000 instances, no images).
 const CASES_BIG: u32 = 4;
@@ -74,8 +105,14 @@ fn fixtures() -> Option<&'static CharacterPool> {
     .as_ref()
 }
 
-/// Near ties and decisions over the whole suite.
+/// Near ties, decisions and comparisons over the whole suite.
 static TIES: Mutex<(u64, u64, u64)> = Mutex::new((0, 0, 0));
+/// Comparisons in which a backend clamped the frame to its capacities (compared on the prefix
+/// it drew, with its overflow count checked; no images).
+static CLAMPED: Mutex<u64> = Mutex::new(0);
+/// Image pixels (colour and depth checks together): exempt as undecided by the tolerated
+/// positions, disagreeing within the allowance, compared.
+static PIXELS: Mutex<(u64, u64, u64)> = Mutex::new((0, 0, 0));
 
 fn gpu_for(pool: &CharacterPool) -> Option<Box<dyn Backend>> {
     match gpu_backend(pool).expect("gpu set-up") {
@@ -117,10 +154,20 @@ struct Case {
     height: u32,
     time: f32,
     policy: PolicySpec,
-    /// Budget as a fraction of the visible instances' count (below 1: below the visible count).
-    budget: Option<f32>,
+    /// The frame's vertex budget.
+    budget: Option<Budget>,
     method: SkinMethod,
     image: bool,
+}
+
+/// A frame vertex budget.
+#[derive(Clone, Copy, Debug)]
+enum Budget {
+    /// This fraction of the visible instances' count (below 1: fewer vertices than visible
+    /// instances, so every policy is squeezed to its coarsest levels).
+    PerVisible(f32),
+    /// This many vertices (the big crowds: a budget that fits the GPU's frame buffers).
+    Vertices(u64),
 }
 
 fn policy() -> impl Strategy<Value = PolicySpec> {
@@ -136,7 +183,27 @@ fn fov() -> impl Strategy<Value = f32> {
     prop_oneof![1 => 0.01f32..1.0, 4 => 20.0f32..100.0, 1 => 150.0f32..179.0]
 }
 
-fn case(counts: impl Strategy<Value = usize>, image: bool) -> impl Strategy<Value = Case> {
+fn small_budget() -> impl Strategy<Value = Option<Budget>> {
+    prop_oneof![2 => Just(None), 1 => (0.05f32..3.0).prop_map(|f| Some(Budget::PerVisible(f)))]
+}
+
+/// Budgets of the big crowds: mostly ones a GPU's frame buffers hold (up to 2 M vertices, 96 MB),
+/// some below the visible count, and one case in six with none, which at 100,000 instances and a
+/// detailed policy is more than lavapipe's 2 GiB buffers hold: the GPU then clamps the frame by
+/// design, and the comparison checks the prefix it drew and its overflow count (counted, printed).
+fn big_budget() -> impl Strategy<Value = Option<Budget>> {
+    prop_oneof![
+        1 => Just(None),
+        1 => (0.05f32..3.0).prop_map(|f| Some(Budget::PerVisible(f))),
+        4 => (50_000u64..2_000_000).prop_map(|v| Some(Budget::Vertices(v))),
+    ]
+}
+
+fn case(
+    counts: impl Strategy<Value = usize>,
+    budgets: impl Strategy<Value = Option<Budget>>,
+    image: bool,
+) -> impl Strategy<Value = Case> {
     (
         any::<u64>(),
         counts,
@@ -152,7 +219,7 @@ fn case(counts: impl Strategy<Value = usize>, image: bool) -> impl Strategy<Valu
         (16u32..160, 16u32..120),
         0.0f32..100.0,
         policy(),
-        prop_oneof![2 => Just(None), 1 => (0.05f32..3.0).prop_map(Some)],
+        budgets,
         prop_oneof![Just(SkinMethod::Linear), Just(SkinMethod::DualQuat)],
     )
         .prop_map(
@@ -270,6 +337,19 @@ fn record(r: &Report) {
     t.0 += r.near_ties;
     t.1 += r.decisions;
     t.2 += 1;
+    if !r.clamped.is_empty() {
+        *CLAMPED.lock().unwrap() += 1;
+    }
+    let mut px = PIXELS.lock().unwrap();
+    for q in &r.quantities {
+        if q.name == crowd::validate::compare::names::COLOR
+            || q.name == crowd::validate::compare::names::DEPTH
+        {
+            px.0 += q.exempt;
+            px.1 += q.compared - q.agree - q.exempt;
+            px.2 += q.compared;
+        }
+    }
 }
 
 /// The backends of one property, made once and reused from case to case (as an app reuses its
@@ -302,7 +382,10 @@ fn check(pool: &CharacterPool, b: &mut Backends, c: &Case) -> Result<(), TestCas
         camera,
         time: c.time,
         policy: c.policy,
-        budget: c.budget.map(|f| ((visible as f32 * f) as u64).max(1)),
+        budget: c.budget.map(|b| match b {
+            Budget::PerVisible(f) => ((visible as f32 * f) as u64).max(1),
+            Budget::Vertices(v) => v,
+        }),
         method: c.method,
         image: c.image,
     };
@@ -351,8 +434,10 @@ fn run_property(
     let result = runner.run(&strategy, |c| check(pool, &mut backends.borrow_mut(), &c));
     let t = *TIES.lock().unwrap();
     eprintln!(
-        "{name}: {cases} cases; suite so far: {} comparisons, near ties exempted {} of {} decisions ({:.4}%)",
+        "{name}: {cases} cases; suite so far: {} comparisons ({} of them with a frame clamped to \
+         the GPU's capacities), near ties exempted {} of {} decisions ({:.4}%)",
         t.2,
+        *CLAMPED.lock().unwrap(),
         t.0,
         t.1,
         if t.1 > 0 {
@@ -360,6 +445,12 @@ fn run_property(
         } else {
             0.0
         }
+    );
+    let px = *PIXELS.lock().unwrap();
+    eprintln!(
+        "{name}: image pixel checks so far: {} compared, {} exempt as undecided by the tolerated \
+         positions, {} disagreeing within the allowance",
+        px.2, px.0, px.1
     );
     if let Err(e) = result {
         panic!("{name}: {e}");
@@ -386,7 +477,7 @@ fn fixture_counts() -> impl Strategy<Value = usize> {
 
 #[test]
 fn cpu_matches_reference_on_random_crowds() {
-    let s = case(small_counts(), true);
+    let s = case(small_counts(), small_budget(), true);
     run_property(
         "cpu/reference random crowds",
         Pair::CpuReference,
@@ -398,7 +489,7 @@ fn cpu_matches_reference_on_random_crowds() {
 
 #[test]
 fn cpu_matches_reference_on_big_crowds() {
-    let s = case(big_counts(), false);
+    let s = case(big_counts(), big_budget(), false);
     run_property(
         "cpu/reference big crowds",
         Pair::CpuReference,
@@ -411,7 +502,7 @@ fn cpu_matches_reference_on_big_crowds() {
 #[test]
 fn cpu_matches_reference_on_the_real_characters() {
     let Some(pool) = fixtures() else { return };
-    let s = case(fixture_counts(), true);
+    let s = case(fixture_counts(), small_budget(), true);
     run_property(
         "cpu/reference fixtures",
         Pair::CpuReference,
@@ -422,9 +513,8 @@ fn cpu_matches_reference_on_the_real_characters() {
 }
 
 #[test]
-#[ignore = "GPU disagrees with the CPU on colour (1-4.5% of pixels) and depth; open in issue 8"]
 fn gpu_matches_cpu_on_random_crowds() {
-    let s = case(small_counts(), true);
+    let s = case(small_counts(), small_budget(), true);
     run_property(
         "gpu/cpu random crowds",
         Pair::GpuCpu,
@@ -435,9 +525,8 @@ fn gpu_matches_cpu_on_random_crowds() {
 }
 
 #[test]
-#[ignore = "GPU culls instances past ~54k that the CPU keeps; open in issue 8"]
 fn gpu_matches_cpu_on_big_crowds() {
-    let s = case(big_counts(), false);
+    let s = case(big_counts(), big_budget(), false);
     run_property(
         "gpu/cpu big crowds",
         Pair::GpuCpu,
@@ -448,10 +537,9 @@ fn gpu_matches_cpu_on_big_crowds() {
 }
 
 #[test]
-#[ignore = "GPU disagrees with the CPU on colour and depth; open in issue 8"]
 fn gpu_matches_cpu_on_the_real_characters() {
     let Some(pool) = fixtures() else { return };
-    let s = case(fixture_counts(), true);
+    let s = case(fixture_counts(), small_budget(), true);
     run_property("gpu/cpu fixtures", Pair::GpuCpu, CASES_FIXTURES, pool, s);
 }
 
@@ -606,4 +694,72 @@ fn depth_tolerance_catches_a_planted_depth_error() {
     assert!(colour.ok, "the projection is unchanged: {r}");
     assert!(!depth.ok, "the planted depth error must be caught: {r}");
     assert!(depth.agree < depth.compared / 10, "{depth:?}");
+}
+
+/// A frame over the GPU's capacities (limits lowered to 1 MiB buffers) is clamped by design: the
+/// comparison says so (`Report::clamped`), checks the prefix the GPU drew and that its overflow
+/// count is the number of entries missing; a GPU that dropped entries without saying so fails.
+#[test]
+fn a_clamped_gpu_frame_is_reported_and_its_prefix_compared() {
+    let pool = procedural();
+    let max_buffer = 1u64 << 20;
+    let Some(ctx) = crowd_gpu::device::test_context_with_limits("clamped frame", |l| {
+        l.max_buffer_size = max_buffer;
+        l.max_storage_buffer_binding_size = l.max_storage_buffer_binding_size.min(max_buffer);
+    }) else {
+        return;
+    };
+    let mut gpu = crowd::validate::gpu::gpu_backend_on(ctx, pool).expect("gpu");
+    let c = Case {
+        seed: 11,
+        count: 120,
+        spread: 12.0,
+        offset: Vec3::ZERO,
+        camera: CameraMode::Overview,
+        fov_deg: 60.0,
+        width: 64,
+        height: 48,
+        time: 1.0,
+        policy: PolicySpec::Full,
+        budget: None,
+        method: SkinMethod::Linear,
+        image: true,
+    };
+    let (instances, camera) = scene(pool, &c);
+    let request = FrameRequest {
+        instances: &instances,
+        camera,
+        time: c.time,
+        policy: c.policy,
+        budget: None,
+        method: c.method,
+        image: true,
+    };
+    let mut cpu = Cpu::new(pool.clone()).expect("cpu");
+    let a = cpu.frame(&request).expect("cpu frame");
+    let b = gpu.frame(&request).expect("gpu frame");
+    assert!(b.overflow > 0, "the frame must overflow 1 MiB buffers");
+    let tol = Tolerances::default();
+    let r = crowd::validate::compare(pool, &request, &a, &b, &tol);
+    eprintln!("{r}");
+    assert!(r.ok, "{r}");
+    assert_eq!(r.clamped.len(), 1, "{r}");
+    assert!(
+        r.quantity("image colour").is_none(),
+        "no images of a clamped frame"
+    );
+    // A GPU that dropped the entries without counting them disagrees on the culled set.
+    let silent = crowd::validate::FrameOutput {
+        overflow: 0,
+        ..b.clone()
+    };
+    let r = crowd::validate::compare(pool, &request, &a, &silent, &tol);
+    assert!(!r.ok && r.failures().contains(&"culled set"), "{r}");
+    // One that miscounts them fails the capacity check.
+    let miscounted = crowd::validate::FrameOutput {
+        overflow: b.overflow + 1,
+        ..b
+    };
+    let r = crowd::validate::compare(pool, &request, &a, &miscounted, &tol);
+    assert!(!r.ok && r.failures().contains(&"capacity clamp"), "{r}");
 }
