@@ -10,6 +10,18 @@
 //!   relative `policy_eps` (uniformly up and down, and in two opposite per-instance patterns, so
 //!   both a per-instance rounding and the budget's global threshold move), on the candidate sets of
 //!   both sides (which differ only by cull near ties).
+//!
+//! Images ([`compare_images`]): a character pixel agrees when its colour is within `color` and its
+//! depth within [`DepthSlack::allowed`] (1e-5, plus the position tolerance through the depth
+//! buffer's slope, plus the depth gradient times the vertices' screen motion and one snapping
+//! step). A disagreeing pixel is exempt, counted, where the tolerated positions cannot decide it:
+//! the surface may move half a pixel ([`Tolerances::unresolved_px`]), the depth buffer cannot
+//! separate surfaces 1% of a height apart ([`Tolerances::unresolved_depth`]), or a character meets
+//! the ground within the two grounds' own depth disagreement. The rest must stay within
+//! [`Tolerances::pixel_allowance`]: 0.5% of the covered pixels, never fewer than 2.
+//!
+//! A frame a backend clamped to its capacities (`FrameOutput::overflow`) is compared on the plan
+//! prefix it drew; the report says so in [`Report::clamped`] and checks the overflow count.
 
 use super::backend::{FrameImage, FrameOutput, FrameRequest};
 use super::depth::{vertex_reach, DepthSlack};
@@ -621,7 +633,7 @@ pub fn compare_images(
         names::COLOR,
         "1/255",
         &format!(
-            "{pct}% of character pixels (all but {} at least) within {}/255",
+            "{pct}% of character pixels (at least all but {}) within {}/255",
             tol.min_pixels, tol.color
         ),
     );
@@ -629,7 +641,7 @@ pub fn compare_images(
         names::DEPTH,
         "depth",
         &format!(
-            "{pct}% of character pixels (all but {} at least) within {:e} + d'(z) x position tolerance",
+            "{pct}% of character pixels (at least all but {}) within {:e} + d'(z) x position tolerance",
             tol.min_pixels, tol.depth
         ),
     );
