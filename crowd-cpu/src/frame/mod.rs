@@ -454,7 +454,9 @@ impl CpuCrowd {
         );
         input.lighting = options.lighting;
         if self.config.triangle_culling {
-            input.projection = self.culler.projection(&input, target.width(), target.height());
+            input.projection = self
+                .culler
+                .projection(&input, target.width(), target.height());
         }
         input.tint_mode = if options.debug_lod {
             TintMode::Replace
