@@ -179,11 +179,8 @@ fn policy() -> impl Strategy<Value = PolicySpec> {
     ]
 }
 
-/// Fields of view, degrees: tiny, ordinary and huge. Capped at 150 degrees since session 2: above
-/// it the fixture property found a disagreement that is not yet explained (see
-/// `gpu_matches_cpu_where_feet_meet_the_ground_under_a_wide_camera`, ignored until it is).
 fn fov() -> impl Strategy<Value = f32> {
-    prop_oneof![1 => 0.01f32..1.0, 4 => 20.0f32..100.0, 1 => 120.0f32..150.0]
+    prop_oneof![1 => 0.01f32..1.0, 4 => 20.0f32..100.0, 1 => 150.0f32..179.0]
 }
 
 fn small_budget() -> impl Strategy<Value = Option<Budget>> {
@@ -546,14 +543,12 @@ fn gpu_matches_cpu_on_the_real_characters() {
     run_property("gpu/cpu fixtures", Pair::GpuCpu, CASES_FIXTURES, pool, s);
 }
 
-/// A case the fixture property found (session 2, full-suite run): a 161-degree camera inside a
-/// bounding sphere. 33 of 3,583 character pixels differ: the CPU shows instance 9 (depth 0.962 to
-/// 0.971) where the GPU shows the ground (0.961 to 0.968) in front of it; positions, normals, plans
-/// and indices all agree. The ground-contact exemption does not cover it: the pixels both backends
-/// show as ground nearby agree more closely than that (also within 8 pixels), so either the CPU's
-/// ground has a gap there or the GPU's ground is off under the foot. Not explained yet.
+/// A case the fixture property found (session 2): a 161-degree camera inside a bounding sphere,
+/// where 33 pixels showed a CPU foot and the GPU's ground. The CPU was wrong: its ground (then two
+/// triangles reaching past the far plane) was clipped at the far plane on rounding noise and lost a
+/// third of the image. The ground is now a graded grid inside the far plane
+/// (`GroundMesh::around_camera`), and this case must agree.
 #[test]
-#[ignore = "open (issue 8): CPU foot vs GPU ground under a 161-degree camera, not yet explained"]
 fn gpu_matches_cpu_where_feet_meet_the_ground_under_a_wide_camera() {
     let Some(pool) = fixtures() else { return };
     let c = Case {
@@ -572,6 +567,29 @@ fn gpu_matches_cpu_where_feet_meet_the_ground_under_a_wide_camera() {
         image: true,
     };
     run_property("gpu/cpu ground contact", Pair::GpuCpu, 1, pool, Just(c));
+}
+
+/// The second such case (session 2): a 128-degree camera inside a crowd 9.6 km from the origin,
+/// characters of the CPU where the GPU showed the ground, from the same clipped ground.
+#[test]
+fn gpu_matches_cpu_on_the_ground_far_from_the_origin() {
+    let Some(pool) = fixtures() else { return };
+    let c = Case {
+        seed: 3732022210733286216,
+        count: 162,
+        spread: 22.565304,
+        offset: Vec3::new(9649.399, 0.0, 189.88225),
+        camera: CameraMode::InsideCrowd,
+        fov_deg: 128.00453,
+        width: 57,
+        height: 97,
+        time: 14.5389185,
+        policy: PolicySpec::Fixed { ratio: 0.07020539 },
+        budget: Some(Budget::PerVisible(2.8766518)),
+        method: SkinMethod::DualQuat,
+        image: true,
+    };
+    run_property("gpu/cpu ground far away", Pair::GpuCpu, 1, pool, Just(c));
 }
 
 /// The CPU frame of a hand-made scene: characters 0 and 1 of the procedural pool standing at the

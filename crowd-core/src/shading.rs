@@ -96,7 +96,8 @@ impl Lighting {
 pub struct Ground {
     /// World height of the ground plane, metres.
     pub height: f32,
-    /// Half the side of the square, metres (make it reach the far plane).
+    /// How far the ground reaches from the camera, metres (give the far plane: the square's corners
+    /// stay inside it).
     pub half_extent: f32,
     /// Side of one checker cell, metres.
     pub cell: f32,
@@ -124,9 +125,22 @@ pub struct GroundMesh {
 }
 
 impl GroundMesh {
+    /// Most vertices [`GroundMesh::around_camera`] makes (the GPU backend sizes its buffers so).
+    pub const MAX_VERTICES: usize = MAX_GRID_LINES * MAX_GRID_LINES;
+    /// Most indices [`GroundMesh::around_camera`] makes.
+    pub const MAX_INDICES: usize = (MAX_GRID_LINES - 1) * (MAX_GRID_LINES - 1) * 6;
+
     /// The ground square around `camera` (the camera's world position; vertices are camera-relative like
     /// the frame's). UVs are measured from a world point on a two-cell lattice near the camera, so they
     /// stay small far from the origin and the checker does not move as the camera does.
+    ///
+    /// The square is a grid whose lines lie at whole cells `0, 1, 2, 4, 8, ...` from the camera on
+    /// each side, and its corners stay within `half_extent` of the camera. Why not two triangles:
+    /// a square kilometres wide crosses the near plane under the camera and reaches past the far
+    /// plane, and clipping it there in f32 moved its edges by many pixels (near the far plane the
+    /// clip distances are rounding noise at 3e4 m), differently on each backend; a 161-degree camera
+    /// lost a third of the CPU's ground. Graded cells keep every triangle that the near plane cuts
+    /// small, and no triangle reaches the far plane.
     pub fn around_camera(camera: Vec3, ground: &Ground) -> GroundMesh {
         let cell = if ground.cell.is_finite() && ground.cell > 0.0 {
             ground.cell
@@ -142,36 +156,58 @@ impl GroundMesh {
         let origin_x = (camera.x / (2.0 * cell)).floor() * 2.0 * cell;
         let origin_z = (camera.z / (2.0 * cell)).floor() * 2.0 * cell;
         let y = ground.height - camera.y;
-        let corner = |sx: f32, sz: f32| {
-            // Corner offsets from the camera, rounded to whole cells so the edge of the square is too.
-            let dx = (sx * half / cell).round() * cell;
-            let dz = (sz * half / cell).round() * cell;
-            let mut v = FrameVertex {
-                position: [dx, y, dz],
-                slot: GROUND_ID,
-                normal: [0.0, 1.0, 0.0],
-                material: 0,
-                uv: [
-                    (camera.x + dx - origin_x) / cell,
-                    (camera.z + dz - origin_z) / cell,
-                ],
-                _pad: [0; 2],
-            };
-            v.set_flags(VERTEX_GROUND);
-            v
-        };
-        // (-,-) (-,+) (+,+) (+,-): counter-clockwise seen from +Y.
-        GroundMesh {
-            vertices: vec![
-                corner(-1.0, -1.0),
-                corner(-1.0, 1.0),
-                corner(1.0, 1.0),
-                corner(1.0, -1.0),
-            ],
-            indices: vec![0, 1, 2, 0, 2, 3],
+        // Whole cells from the camera to the square's edge, its corners inside the disc `half`.
+        let cells = ((half * std::f32::consts::FRAC_1_SQRT_2 * 0.999) / cell)
+            .floor()
+            .max(1.0);
+        let mut lines = vec![0.0f32];
+        let mut k = 1.0f32;
+        while k < cells && lines.len() < MAX_GRID_LINES / 2 {
+            lines.push(k);
+            k *= 2.0;
         }
+        lines.push(cells);
+        let offsets: Vec<f32> = lines
+            .iter()
+            .rev()
+            .map(|&c| -c * cell)
+            .chain(lines[1..].iter().map(|&c| c * cell))
+            .collect();
+        let n = offsets.len();
+        let mut vertices = Vec::with_capacity(n * n);
+        for &dx in &offsets {
+            for &dz in &offsets {
+                let mut v = FrameVertex {
+                    position: [dx, y, dz],
+                    slot: GROUND_ID,
+                    normal: [0.0, 1.0, 0.0],
+                    material: 0,
+                    uv: [
+                        (camera.x + dx - origin_x) / cell,
+                        (camera.z + dz - origin_z) / cell,
+                    ],
+                    _pad: [0; 2],
+                };
+                v.set_flags(VERTEX_GROUND);
+                vertices.push(v);
+            }
+        }
+        // Vertex (i, j) at x offset i, z offset j; each cell (-,-) (-,+) (+,+) (+,-):
+        // counter-clockwise seen from +Y.
+        let at = |i: usize, j: usize| (i * n + j) as u32;
+        let mut indices = Vec::with_capacity((n - 1) * (n - 1) * 6);
+        for i in 0..n - 1 {
+            for j in 0..n - 1 {
+                let (a, b, c, d) = (at(i, j), at(i, j + 1), at(i + 1, j + 1), at(i + 1, j));
+                indices.extend_from_slice(&[a, b, c, a, c, d]);
+            }
+        }
+        GroundMesh { vertices, indices }
     }
 }
+
+/// Most grid lines per axis of the ground (doublings from one cell: 31 reach 2^30 cells).
+const MAX_GRID_LINES: usize = 64;
 
 #[cfg(test)]
 mod tests {
@@ -186,6 +222,40 @@ mod tests {
             assert!(n.y > 0.0 && n.x == 0.0 && n.z == 0.0);
         }
         assert!(g.vertices.iter().all(|v| v.position[1] == -1.7));
+    }
+
+    #[test]
+    fn ground_is_a_graded_grid_inside_its_reach() {
+        let g = GroundMesh::around_camera(
+            Vec3::new(3.0, 1.7, -5.0),
+            &Ground {
+                half_extent: 30_000.0,
+                ..Ground::default()
+            },
+        );
+        assert!(g.vertices.len() <= GroundMesh::MAX_VERTICES);
+        assert!(g.indices.len() <= GroundMesh::MAX_INDICES);
+        let far = g
+            .vertices
+            .iter()
+            .map(|v| (v.position[0].powi(2) + v.position[2].powi(2)).sqrt())
+            .fold(0.0f32, f32::max);
+        assert!(far <= 30_000.0 && far > 0.99 * 30_000.0, "{far}");
+        // The cells around the camera are one cell wide.
+        let near = g
+            .indices
+            .chunks(3)
+            .map(|t| {
+                let p = |i: u32| Vec3::from(g.vertices[i as usize].position);
+                let c = (p(t[0]) + p(t[1]) + p(t[2])) / 3.0;
+                let r = (0..3).map(|k| p(t[k]).distance(c)).fold(0.0, f32::max);
+                (c.x * c.x + c.z * c.z, r)
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap();
+        assert!(near.1 < 2.0 * Ground::default().cell, "{near:?}");
+        // Every index in range.
+        assert!(g.indices.iter().all(|&i| (i as usize) < g.vertices.len()));
     }
 
     #[test]

@@ -223,8 +223,18 @@ impl FrameResources {
             caps.indices as u64 * 4,
             U::STORAGE | U::INDEX | U::COPY_SRC,
         );
-        let ground_vertices = buffer(device, "ground vertices", 4 * 48, U::VERTEX | U::COPY_DST);
-        let ground_indices = buffer(device, "ground indices", 6 * 4, U::INDEX | U::COPY_DST);
+        let ground_vertices = buffer(
+            device,
+            "ground vertices",
+            (GroundMesh::MAX_VERTICES * 48) as u64,
+            U::VERTEX | U::COPY_DST,
+        );
+        let ground_indices = buffer(
+            device,
+            "ground indices",
+            (GroundMesh::MAX_INDICES * 4) as u64,
+            U::INDEX | U::COPY_DST,
+        );
         let scans = Scans::new(
             device,
             caps.instances,
@@ -461,6 +471,8 @@ pub struct GpuCrowd {
     frame: u64,
     instance_count: u32,
     ground: bool,
+    /// Indices of the ground mesh written this frame.
+    ground_indices: u32,
     ran: [bool; 6],
 }
 
@@ -529,6 +541,7 @@ impl GpuCrowd {
             frame: 0,
             instance_count: 0,
             ground: false,
+            ground_indices: 0,
             ran: [false; 6],
         })
     }
@@ -707,7 +720,9 @@ impl GpuCrowd {
                 ..*g
             };
             let mesh = GroundMesh::around_camera(camera.position, &g);
-            if mesh.vertices.len() == 4 && mesh.indices.len() == 6 {
+            if mesh.vertices.len() <= GroundMesh::MAX_VERTICES
+                && mesh.indices.len() <= GroundMesh::MAX_INDICES
+            {
                 queue.write_buffer(
                     &self.res.ground_vertices,
                     0,
@@ -719,6 +734,7 @@ impl GpuCrowd {
                     bytemuck::cast_slice(&mesh.indices),
                 );
                 self.ground = true;
+                self.ground_indices = mesh.indices.len() as u32;
             }
         }
         Ok(())
@@ -860,7 +876,7 @@ impl GpuCrowd {
         if self.ground {
             pass.set_vertex_buffer(0, r.ground_vertices.slice(..));
             pass.set_index_buffer(r.ground_indices.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..6, 0, 0..1);
+            pass.draw_indexed(0..self.ground_indices, 0, 0..1);
         }
         pass.set_vertex_buffer(0, r.vertices.slice(..));
         pass.set_index_buffer(r.indices.slice(..), wgpu::IndexFormat::Uint32);
