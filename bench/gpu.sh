@@ -55,8 +55,10 @@ field() {
     /^  "ms": \{/ { in_ms = 1; next }
     in_ms && /^  \}/ { in_ms = 0 }
     {
+      # Depth by indentation: 2 spaces at the top level, 4 inside "ms" (other objects are skipped).
+      match($0, /^ */); depth = RLENGTH
       line = $0; sub(/^ +/, "", line)
-      if (index(line, key) == 1 && ((sect == "ms") == (in_ms == 1))) {
+      if (index(line, key) == 1 && depth == (sect == "ms" ? 4 : 2) && ((sect == "ms") == (in_ms == 1))) {
         v = substr(line, length(key) + 1); sub(/^ +/, "", v); sub(/,$/, "", v); gsub(/"/, "", v)
         print (v == "null" ? "-" : v); exit
       }
@@ -65,8 +67,11 @@ field() {
 
 run() { # backend size -> json file (empty on failure)
   local backend="$1" n="$2" out="$work/$1-$2.json"
+  # The CPU's occlusion and triangle culling have no GPU counterpart yet: off, so both do the same work.
+  local extra=()
+  [ "$backend" = cpu ] && extra=(--occlusion off)
   if ! timeout "$TIMEOUT" "$BIN" render --backend "$backend" --instances "$n" --lod "$LOD" \
-      "${budget_args[@]}" --width "$WIDTH" --height "$HEIGHT" --out "$work/$1-$2.png" --json \
+      "${budget_args[@]}" "${extra[@]}" --width "$WIDTH" --height "$HEIGHT" --out "$work/$1-$2.png" --json \
       >"$out" 2>"$work/$1-$2.err"; then
     echo "  $backend run for $n instances failed or took over ${TIMEOUT}s: $(tail -n 1 "$work/$1-$2.err")" >&2
     : >"$out"
@@ -81,7 +86,7 @@ fmt() { # a number with 3 decimals, or "-"
 start=$(date +%s)
 echo "crowd frame, per-stage times: $BIN"
 echo "scene: default plaza, --lod $LOD ${budget_args[*]:-(no budget)}, ${WIDTH}x${HEIGHT}"
-echo "cpu: $(nproc 2>/dev/null || echo '?') cores, $(uname -m)"
+echo "cpu: $(nproc 2>/dev/null || echo '?') cores, $(uname -m) (crowd render --occlusion off: the same work as the GPU)"
 adapter_printed=""
 for n in $SIZES; do
   g="$(run gpu "$n")"
