@@ -7,6 +7,7 @@ pub mod assets;
 pub mod character;
 pub mod clip;
 pub mod cull;
+pub mod disk_cache;
 pub mod error;
 pub mod frame;
 pub mod import;

@@ -1,4 +1,4 @@
-//! On-disk cache of clip bakes, beside the LOD cache (`lod::cache::cache_dir`): the adaptive bake
+//! On-disk cache of clip bakes, beside the LOD cache (`disk_cache::cache_dir`): the adaptive bake
 //! measures its error against exact sampling and skins the mesh at every frame for the animated
 //! bounds, which made it most of a warm start (about 2 s of `crowd render`'s 2.2 s for the default
 //! scene).
@@ -15,7 +15,7 @@
 use super::bake::{bake_clip, BakeOptions};
 use super::BakedClip;
 use crate::character::Character;
-use crate::lod::cache::{cache_dir, CacheOutcome};
+use crate::disk_cache::{cache_dir, load_or_build, CacheOutcome, Fnv};
 use crate::math::Sphere;
 use glam::{Mat4, Vec3};
 use std::hash::{Hash, Hasher};
@@ -46,7 +46,7 @@ pub fn key(character: &Character, clip_index: usize, options: &BakeOptions) -> [
 }
 
 /// Bakes clip `clip_index` of `character` (as [`bake_clip`]) or loads it from the cache in `dir`
-/// (or `lod::cache::cache_dir` when `None`).
+/// (or `disk_cache::cache_dir` when `None`).
 pub fn bake_clip_cached(
     character: &Character,
     clip_index: usize,
@@ -61,46 +61,23 @@ pub fn bake_clip_cached(
     };
     let k = key(character, clip_index, options);
     let path = dir.join(format!("{:016x}{:016x}.bake", k[0], k[1]));
-    let mut warning = None;
-    if path.exists() {
-        match std::fs::read(&path)
-            .map_err(|e| e.to_string())
-            .and_then(|b| decode(&b, k, character.skeleton.joint_count()))
-        {
-            Ok(baked) => return (baked, CacheOutcome::Hit(path)),
-            Err(e) => {
-                warning = Some(format!(
-                    "{}: bake cache file {} is unusable ({e}); rebaked",
-                    character.name,
-                    path.display()
-                ))
-            }
-        }
+    let joints = character.skeleton.joint_count();
+    let loaded = load_or_build(
+        &path,
+        "bake",
+        &character.name,
+        |b| decode(b, k, joints),
+        || Ok((bake_clip(character, clip_index, options), ())),
+        |baked| encode(baked, k),
+    );
+    match loaded {
+        Ok((baked, _, outcome)) => (baked, outcome),
+        // `build` cannot fail; kept total rather than unwrapped.
+        Err(e) => (
+            bake_clip(character, clip_index, options),
+            CacheOutcome::Warned(e.to_string()),
+        ),
     }
-    let baked = bake_clip(character, clip_index, options);
-    let saved = std::fs::create_dir_all(&dir).and_then(|_| {
-        let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-        std::fs::write(&tmp, encode(&baked, k))?;
-        std::fs::rename(&tmp, &path)
-    });
-    let outcome = match (saved, warning) {
-        (Ok(()), None) => CacheOutcome::Built(path),
-        (Ok(()), Some(w)) => CacheOutcome::Warned(w),
-        (Err(e), w) => CacheOutcome::Warned(format!(
-            "{}{}: cannot write bake cache {}: {e}",
-            w.map(|w| w + "; ").unwrap_or_default(),
-            character.name,
-            path.display()
-        )),
-    };
-    (baked, outcome)
-}
-
-fn checksum(b: &[u8]) -> u64 {
-    // FNV-1a: stable across Rust releases, unlike the key's hasher, because it checks the bytes.
-    b.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &x| {
-        (h ^ x as u64).wrapping_mul(0x0000_0100_0000_01b3)
-    })
 }
 
 /// The file bytes of `baked` under key `k`.
@@ -125,8 +102,7 @@ pub fn encode(baked: &BakedClip, k: [u64; 2]) -> Vec<u8> {
     for x in head.into_iter().chain(floats.map(f32::to_bits)) {
         b.extend_from_slice(&x.to_le_bytes());
     }
-    let h = checksum(&b);
-    b.extend_from_slice(&h.to_le_bytes());
+    b.extend_from_slice(&Fnv::of(&b).to_le_bytes());
     b
 }
 
@@ -138,7 +114,7 @@ pub fn decode(b: &[u8], k: [u64; 2], joints: usize) -> Result<BakedClip, String>
         return Err("not a bake cache file".into());
     }
     let (body, sum) = b.split_at(b.len() - 8);
-    if checksum(body).to_le_bytes() != sum {
+    if Fnv::of(body).to_le_bytes() != sum {
         return Err("checksum mismatch".into());
     }
     let word = |i: usize| u32::from_le_bytes([body[i], body[i + 1], body[i + 2], body[i + 3]]);

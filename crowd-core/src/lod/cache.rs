@@ -10,7 +10,7 @@
 use super::{build_with_report, LodMesh, LodOptions, LodReport};
 use crate::error::Result;
 use crate::mesh::SourceMesh;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Version of the file layout.
 pub const FORMAT_VERSION: u32 = 1;
@@ -18,33 +18,8 @@ pub const FORMAT_VERSION: u32 = 1;
 pub const BUILDER_VERSION: u32 = 1;
 const MAGIC: &[u8; 8] = b"CRWDLOD\n";
 
-/// The cache folder: `$CROWD_CACHE`, else `$XDG_CACHE_HOME/crowd`, else `~/.cache/crowd`.
-pub fn cache_dir() -> Option<PathBuf> {
-    if let Some(d) = std::env::var_os("CROWD_CACHE") {
-        return Some(PathBuf::from(d));
-    }
-    if let Some(d) = std::env::var_os("XDG_CACHE_HOME") {
-        return Some(PathBuf::from(d).join("crowd"));
-    }
-    std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache").join("crowd"))
-}
-
-/// FNV-1a, 64 bits, from a chosen basis (two bases give the 128-bit key).
-struct Fnv(u64);
-
-impl Fnv {
-    fn bytes(&mut self, b: &[u8]) {
-        for &x in b {
-            self.0 ^= x as u64;
-            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
-        }
-    }
-    fn u32s(&mut self, v: impl IntoIterator<Item = u32>) {
-        for x in v {
-            self.bytes(&x.to_le_bytes());
-        }
-    }
-}
+pub use crate::disk_cache::{cache_dir, CacheOutcome};
+use crate::disk_cache::{load_or_build, Fnv};
 
 /// The content key of building `mesh` with `options`.
 pub fn key(mesh: &SourceMesh, options: &LodOptions) -> [u64; 2] {
@@ -90,20 +65,6 @@ pub fn key(mesh: &SourceMesh, options: &LodOptions) -> [u64; 2] {
     out
 }
 
-/// What the cache did.
-#[derive(Clone, Debug, PartialEq)]
-pub enum CacheOutcome {
-    /// Loaded from the cache.
-    Hit(PathBuf),
-    /// Built and stored.
-    Built(PathBuf),
-    /// Built; the cache could not be used (the warning says why: an unreadable or corrupt file, a
-    /// folder that cannot be written).
-    Warned(String),
-    /// Built; no cache folder.
-    NoCache,
-}
-
 /// Builds `mesh` or loads it from the cache in `dir` (or [`cache_dir`] when `None`). The report is
 /// `None` on a cache hit.
 pub fn build_cached(
@@ -118,37 +79,14 @@ pub fn build_cached(
     };
     let k = key(mesh, options);
     let path = dir.join(format!("{:016x}{:016x}.lod", k[0], k[1]));
-    let mut warning = None;
-    if path.exists() {
-        match std::fs::read(&path)
-            .map_err(|e| e.to_string())
-            .and_then(|b| decode(&b, k, mesh.vertex_count()))
-        {
-            Ok(lod) => return Ok((lod, None, CacheOutcome::Hit(path))),
-            Err(e) => {
-                warning = Some(format!(
-                    "{context}: LOD cache file {} is unusable ({e}); rebuilt",
-                    path.display()
-                ))
-            }
-        }
-    }
-    let (lod, report) = build_with_report(mesh, options, context)?;
-    let saved = std::fs::create_dir_all(&dir).and_then(|_| {
-        let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-        std::fs::write(&tmp, encode(&lod, k))?;
-        std::fs::rename(&tmp, &path)
-    });
-    let outcome = match (saved, warning) {
-        (Ok(()), None) => CacheOutcome::Built(path),
-        (Ok(()), Some(w)) => CacheOutcome::Warned(w),
-        (Err(e), w) => CacheOutcome::Warned(format!(
-            "{}{context}: cannot write LOD cache {}: {e}",
-            w.map(|w| w + "; ").unwrap_or_default(),
-            path.display()
-        )),
-    };
-    Ok((lod, Some(report), outcome))
+    load_or_build(
+        &path,
+        "LOD",
+        context,
+        |b| decode(b, k, mesh.vertex_count()),
+        || build_with_report(mesh, options, context),
+        |lod| encode(lod, k),
+    )
 }
 
 /// As [`build_cached`] for a character: without poses in `options`, its clips' poses are sampled
@@ -189,9 +127,7 @@ pub fn encode(lod: &LodMesh, k: [u64; 2]) -> Vec<u8> {
     put(&mut b, &mut lod.tri_count.iter().copied());
     put(&mut b, &mut lod.error.iter().map(|e| e.to_bits()));
     put(&mut b, &mut lod.level_up.iter().copied());
-    let mut h = Fnv(0xcbf2_9ce4_8422_2325);
-    h.bytes(&b);
-    b.extend_from_slice(&h.0.to_le_bytes());
+    b.extend_from_slice(&Fnv::of(&b).to_le_bytes());
     b
 }
 
@@ -201,9 +137,7 @@ pub fn decode(b: &[u8], k: [u64; 2], vertices: usize) -> Result<LodMesh, String>
         return Err("not a crowd LOD cache file".into());
     }
     let (body, sum) = b.split_at(b.len() - 8);
-    let mut h = Fnv(0xcbf2_9ce4_8422_2325);
-    h.bytes(body);
-    if h.0.to_le_bytes() != sum {
+    if Fnv::of(body).to_le_bytes() != sum {
         return Err("checksum mismatch (truncated or corrupt)".into());
     }
     let mut at = 8;
