@@ -14,7 +14,6 @@ use crowd_core::policy::{screen, Candidate, Exec, PolicySpec, SelectInput, View}
 use crowd_core::scene::Scene;
 use crowd_core::CharacterPool;
 use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
-use crowd_cpu::frame::split::for_each_group;
 use crowd_cpu::frame::stages;
 use crowd_cpu::frame::{CpuConfig, CpuCrowd, RayonExec, RenderOptions};
 use crowd_cpu::raster::RenderTarget;
@@ -73,24 +72,7 @@ fn cull_per_instance(
             }
             *count = kept as u32;
         });
-    counts[chunks] = 0;
-    let mut sum = 0u32;
-    for c in counts.iter_mut() {
-        let n = *c;
-        *c = sum;
-        sum += n;
-    }
-    candidates.resize(sum as usize, Candidate::default());
-    let (starts, scratch) = (&counts[..], &scratch[..]);
-    for_each_group(
-        candidates,
-        0..chunks,
-        4,
-        &|g| starts[g] as usize,
-        &|g, out| {
-            out.copy_from_slice(&scratch[g * CHUNK..g * CHUNK + out.len()]);
-        },
-    );
+    stages::pack_blocks(counts, scratch, candidates);
 }
 
 /// Runs each stage as a criterion benchmark or, with `CROWD_FRAME_CPU=SECONDS` set, for about
@@ -206,16 +188,18 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
     let inst = &scene.instances;
     let (mut margins, mut counts, mut cands) = (Vec::new(), Vec::new(), Vec::<Candidate>::new());
     let mut scratch = stages::CullScratch::default();
-    stages::cull(
-        pool,
-        inst,
-        &frustum,
-        eye,
-        TIME,
-        &mut margins,
-        &mut counts,
-        &mut scratch,
-        &mut cands,
+    // The cull stage with this scene's arguments (the buffers are the caller's).
+    let cull = |margins: &mut Vec<f32>,
+                counts: &mut Vec<u32>,
+                scratch: &mut stages::CullScratch,
+                cands: &mut Vec<Candidate>| {
+        stages::cull(
+            pool, inst, &frustum, eye, TIME, margins, counts, scratch, cands,
+        )
+    };
+    assert_eq!(
+        cull(&mut margins, &mut counts, &mut scratch, &mut cands),
+        None
     );
     // The lanes must give the per-instance test's bits (crowd_core::cull::Frustum::cull_lanes).
     let (mut peer_margins, mut peer_counts) = (Vec::new(), Vec::new());
@@ -276,17 +260,7 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
     let mut cands = cands.clone();
     let mut g = Stages::new(c, name);
     g.run("cull", || {
-        stages::cull(
-            pool,
-            inst,
-            &frustum,
-            eye,
-            TIME,
-            &mut margins,
-            &mut counts,
-            &mut scratch,
-            &mut cands,
-        );
+        cull(&mut margins, &mut counts, &mut scratch, &mut cands);
     });
     // Every heading changed since the last frame: every sin_cos computed.
     g.run_with_setup(
@@ -294,17 +268,7 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
         &mut scratch,
         |s| s.forget_headings(),
         |s| {
-            stages::cull(
-                pool,
-                inst,
-                &frustum,
-                eye,
-                TIME,
-                &mut margins,
-                &mut counts,
-                s,
-                &mut cands,
-            );
+            cull(&mut margins, &mut counts, s, &mut cands);
         },
     );
     // The floor of any cull pass: reading every instance record once (a sum of their headings).
@@ -329,17 +293,7 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
     g.run("select-bsearch", || bsearch(black_box(&mut want)));
     let mut levels2 = Vec::new();
     g.run("cull+select", || {
-        stages::cull(
-            pool,
-            inst,
-            &frustum,
-            eye,
-            TIME,
-            &mut margins,
-            &mut counts,
-            &mut scratch,
-            &mut cands,
-        );
+        cull(&mut margins, &mut counts, &mut scratch, &mut cands);
         let input = SelectInput::new(pool, view, &cands);
         levels2.resize(cands.len(), 0);
         policy.select(&input, &RayonExec, &mut levels2);

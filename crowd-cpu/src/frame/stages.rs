@@ -136,8 +136,20 @@ pub fn cull(
         let end = (first + CULL_CHUNK).min(instances.len());
         return (first..end).find(|&i| clip_bounds(pool, &instances[i]).is_none());
     }
-    // Exclusive prefix sums of the counts, in place (counts[chunks] becomes the total).
-    counts[chunks] = 0;
+    pack_blocks(counts, blocks, candidates);
+    None
+}
+
+/// The packing step of [`cull`] (shared with the bench's per-instance peer): block `k` of `blocks`
+/// ([`CULL_CHUNK`] candidates each) holds `counts[k]` kept candidates at its front, for every
+/// chunk `k` but the last slot of `counts`; they are copied back to back into `candidates`
+/// (resized), in chunk order. `counts` becomes its exclusive prefix sums in place (the last slot,
+/// the total).
+pub fn pack_blocks(counts: &mut [u32], blocks: &[Candidate], candidates: &mut Vec<Candidate>) {
+    let chunks = counts.len().saturating_sub(1);
+    if let Some(last) = counts.last_mut() {
+        *last = 0;
+    }
     let mut sum = 0u32;
     for c in counts.iter_mut() {
         let n = *c;
@@ -146,7 +158,6 @@ pub fn cull(
     }
     candidates.resize(sum as usize, Candidate::default());
     let starts = &counts[..];
-    let blocks = &blocks[..];
     for_each_group(
         candidates,
         0..chunks,
@@ -157,7 +168,6 @@ pub fn cull(
             out.copy_from_slice(&blocks[first..first + out.len()]);
         },
     );
-    None
 }
 
 /// One chunk of [`cull`]: instances `inst` (the first being instance `first`, with their heading
