@@ -22,7 +22,7 @@ use serde::Serialize;
 pub struct OcclusionStats {
     /// Visible instances drawn as occluders.
     pub occluders: u32,
-    /// Vertices and triangles of the occluder pass.
+    /// Vertices of the occluder pass.
     pub occluder_vertices: u64,
     /// Triangles of the occluder pass.
     pub occluder_triangles: u64,
@@ -44,6 +44,7 @@ pub struct OcclusionPass {
     target: Option<RenderTarget>,
     rasterizer: Rasterizer,
     pyramid: DepthPyramid,
+    tested: Vec<f32>,
     margins: Vec<f32>,
     stats: OcclusionStats,
 }
@@ -125,28 +126,36 @@ impl OcclusionPass {
         let eye = cam.position;
         let (pool, instances, time) = (input.pool, input.instances, input.time);
         let pyramid = &self.pyramid;
-        let tests: Vec<(u32, f32)> = candidates
+        // Per candidate, NaN where untested; the buffer is kept from frame to frame.
+        self.tested.clear();
+        self.tested.resize(candidates.len(), f32::NAN);
+        candidates
             .par_iter()
             .zip(levels.par_iter_mut())
-            .filter_map(|(c, n)| {
+            .zip(self.tested.par_iter_mut())
+            .for_each(|((c, n), m)| {
                 if *n == 0 || occluder(c) {
-                    return None;
+                    return;
                 }
                 let inst = &instances[c.id as usize];
-                let bounds = clip_bounds(pool, inst)?;
+                let Some(bounds) = clip_bounds(pool, inst) else {
+                    return;
+                };
                 let s = sphere_relative(inst, bounds, eye, time);
-                let f = sphere_footprint(&view, s.center, s.radius)?;
-                let margin = occlusion_margin(pyramid, &f);
-                if margin > 0.0 {
+                let Some(f) = sphere_footprint(&view, s.center, s.radius) else {
+                    return;
+                };
+                *m = occlusion_margin(pyramid, &f);
+                if *m > 0.0 {
                     *n = 0;
                 }
-                Some((c.id, margin))
-            })
-            .collect();
-        self.stats.tested = tests.len() as u32;
-        for (id, m) in tests {
-            self.margins[id as usize] = m;
-            self.stats.occluded += u32::from(m > 0.0);
+            });
+        for (c, &m) in candidates.iter().zip(&self.tested) {
+            if !m.is_nan() {
+                self.margins[c.id as usize] = m;
+                self.stats.tested += 1;
+                self.stats.occluded += u32::from(m > 0.0);
+            }
         }
         Ok(())
     }
