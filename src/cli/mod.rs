@@ -5,4 +5,5 @@ pub mod lod;
 pub mod pose;
 pub mod render;
 pub mod render_gpu;
+pub mod scene_args;
 pub mod validate;

@@ -7,40 +7,12 @@
 
 use super::render::{Args, Debug};
 use anyhow::{bail, Context};
-use crowd_core::scene::Scene;
 use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
 use crowd_gpu::headless::HeadlessFrame;
 use crowd_gpu::{GpuContext, GpuCrowdConfig, Headless, Readback};
 use serde_json::json;
 use std::process::ExitCode;
 use std::time::Instant;
-
-/// The scene exactly as the CPU branch builds it.
-fn load_scene(args: &Args) -> anyhow::Result<Scene> {
-    let mut scene = match (&args.scene, args.instances) {
-        (Some(_), Some(_)) => {
-            bail!("--instances scales the built-in default scene; it cannot be used with --scene")
-        }
-        (Some(path), None) => Scene::from_file(path)?,
-        (None, n) => {
-            let n = n.unwrap_or(crowd_core::scene::default::DEFAULT_INSTANCES);
-            if n == 0 {
-                bail!("--instances must be at least 1");
-            }
-            Scene::default_crowd(n)?
-        }
-    };
-    if let Some(w) = args.width {
-        scene.camera.width = w;
-    }
-    if let Some(h) = args.height {
-        scene.camera.height = h;
-    }
-    if let Some(p) = scene.camera.problem() {
-        bail!("camera: {p}");
-    }
-    Ok(scene)
-}
 
 fn depth_rgba8(depth: &[f32]) -> Vec<u8> {
     // crowd_cpu::raster::RenderTarget::depth_rgba8's mapping
@@ -87,7 +59,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         bail!("--time {} is not a finite number of seconds", args.time);
     }
     let t_scene = Instant::now();
-    let scene = load_scene(&args)?;
+    let scene = super::scene_args::load_scene(
+        args.scene.as_deref(),
+        args.instances,
+        args.width,
+        args.height,
+    )?;
     let scene_ms = t_scene.elapsed().as_secs_f64() * 1e3;
     let policy = args.lod.unwrap_or(scene.lod.policy);
     let budget = args.budget.or(scene.lod.budget);

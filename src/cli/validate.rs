@@ -10,7 +10,6 @@ use crowd::validate::{
 };
 use crowd_core::anim::SkinMethod;
 use crowd_core::policy::PolicySpec;
-use crowd_core::scene::Scene;
 use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -69,28 +68,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if !args.time.is_finite() {
         bail!("--time {} is not a finite number of seconds", args.time);
     }
-    let mut scene = match (&args.scene, args.instances) {
-        (Some(_), Some(_)) => {
-            bail!("--instances scales the built-in default scene; it cannot be used with --scene")
-        }
-        (Some(path), None) => Scene::from_file(path)?,
-        (None, n) => {
-            let n = n.unwrap_or(crowd_core::scene::default::DEFAULT_INSTANCES);
-            if n == 0 {
-                bail!("--instances must be at least 1");
-            }
-            Scene::default_crowd(n)?
-        }
-    };
-    if let Some(w) = args.width {
-        scene.camera.width = w;
-    }
-    if let Some(h) = args.height {
-        scene.camera.height = h;
-    }
-    if let Some(p) = scene.camera.problem() {
-        bail!("camera: {p}");
-    }
+    let scene = super::scene_args::load_scene(
+        args.scene.as_deref(),
+        args.instances,
+        args.width,
+        args.height,
+    )?;
     let (pool, _) = prepare_pool(&scene.characters, &PrepareOptions::default())
         .context("preparing the characters")?;
     let methods: &[SkinMethod] = match args.skin {

@@ -1,0 +1,42 @@
+//! The scene the `render` and `validate` subcommands work on: `--scene FILE` or the built-in default
+//! crowd (`--instances N`), with `--width`/`--height` applied and the camera checked. One function
+//! so that both backends and `crowd validate` are sure to draw the same scene from the same flags.
+
+use anyhow::bail;
+use crowd_core::scene::Scene;
+use std::path::Path;
+
+/// Loads `scene` (or the default crowd of `instances`, default
+/// `crowd_core::scene::default::DEFAULT_INSTANCES`), overrides the camera's size with `width` and
+/// `height` where given, and rejects a camera that cannot be drawn. `--instances` with `--scene`
+/// and `--instances 0` are errors.
+pub fn load_scene(
+    scene: Option<&Path>,
+    instances: Option<u32>,
+    width: Option<u32>,
+    height: Option<u32>,
+) -> anyhow::Result<Scene> {
+    let mut scene = match (scene, instances) {
+        (Some(_), Some(_)) => {
+            bail!("--instances scales the built-in default scene; it cannot be used with --scene")
+        }
+        (Some(path), None) => Scene::from_file(path)?,
+        (None, n) => {
+            let n = n.unwrap_or(crowd_core::scene::default::DEFAULT_INSTANCES);
+            if n == 0 {
+                bail!("--instances must be at least 1");
+            }
+            Scene::default_crowd(n)?
+        }
+    };
+    if let Some(w) = width {
+        scene.camera.width = w;
+    }
+    if let Some(h) = height {
+        scene.camera.height = h;
+    }
+    if let Some(p) = scene.camera.problem() {
+        bail!("camera: {p}");
+    }
+    Ok(scene)
+}
