@@ -99,15 +99,25 @@ unsafe fn transpose_matrices(r: &[__m512; 16]) -> [__m512; 12] {
     out
 }
 
-/// Lane-block indices for `_mm512_permutex2var_ps` that pair 256-bit halves: `LO` takes blocks
-/// (a0, b0, a2, b2), `HI` (a1, b1, a3, b3).
+/// Pairs 128-bit blocks of `r[c]` and `r[c + 4]` (`c` in 0..4) by two-source permutes: output `c`
+/// takes blocks (a0, b0, a2, b2) of `a = r[c]`, `b = r[c + 4]`, output `c + 4` blocks
+/// (a1, b1, a3, b3). [`load_front`] and [`store_vertices`] both use it; an output dropped by the
+/// caller is dead code once inlined.
 #[inline]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn pair_indices() -> (__m512i, __m512i) {
-    (
-        _mm512_setr_epi32(0, 1, 2, 3, 16, 17, 18, 19, 8, 9, 10, 11, 24, 25, 26, 27),
-        _mm512_setr_epi32(4, 5, 6, 7, 20, 21, 22, 23, 12, 13, 14, 15, 28, 29, 30, 31),
-    )
+unsafe fn pair_blocks(r: &[__m512; 8]) -> [__m512; 8] {
+    let lo = _mm512_setr_epi32(0, 1, 2, 3, 16, 17, 18, 19, 8, 9, 10, 11, 24, 25, 26, 27);
+    let hi = _mm512_setr_epi32(4, 5, 6, 7, 20, 21, 22, 23, 12, 13, 14, 15, 28, 29, 30, 31);
+    [
+        _mm512_permutex2var_ps(r[0], lo, r[4]),
+        _mm512_permutex2var_ps(r[1], lo, r[5]),
+        _mm512_permutex2var_ps(r[2], lo, r[6]),
+        _mm512_permutex2var_ps(r[3], lo, r[7]),
+        _mm512_permutex2var_ps(r[0], hi, r[4]),
+        _mm512_permutex2var_ps(r[1], hi, r[5]),
+        _mm512_permutex2var_ps(r[2], hi, r[6]),
+        _mm512_permutex2var_ps(r[3], hi, r[7]),
+    ]
 }
 
 /// Position, material and normal of sixteen consecutive vertices (the first 32 bytes of each),
@@ -144,16 +154,8 @@ unsafe fn load_front(src: *const PoolVertex) -> [__m512; 7] {
         _mm512_shuffle_ps::<0x44>(t5, t7),
         _mm512_shuffle_ps::<0xEE>(t5, t7),
     ];
-    let (lo, hi) = pair_indices();
-    [
-        _mm512_permutex2var_ps(s[0], lo, s[4]),
-        _mm512_permutex2var_ps(s[1], lo, s[5]),
-        _mm512_permutex2var_ps(s[2], lo, s[6]),
-        _mm512_permutex2var_ps(s[3], lo, s[7]),
-        _mm512_permutex2var_ps(s[0], hi, s[4]),
-        _mm512_permutex2var_ps(s[1], hi, s[5]),
-        _mm512_permutex2var_ps(s[2], hi, s[6]),
-    ]
+    let [px, py, pz, mat, nx, ny, nz, _] = pair_blocks(&s);
+    [px, py, pz, mat, nx, ny, nz]
 }
 
 /// Writes sixteen frame vertices from 16-wide columns `[px, py, pz, slot, nx, ny, nz, material]`
@@ -166,17 +168,7 @@ unsafe fn store_vertices<const STREAM: bool>(
     dst: *mut FrameVertex,
     c: [__m512; 8],
 ) {
-    let (lo, hi) = pair_indices();
-    let s = [
-        _mm512_permutex2var_ps(c[0], lo, c[4]),
-        _mm512_permutex2var_ps(c[1], lo, c[5]),
-        _mm512_permutex2var_ps(c[2], lo, c[6]),
-        _mm512_permutex2var_ps(c[3], lo, c[7]),
-        _mm512_permutex2var_ps(c[0], hi, c[4]),
-        _mm512_permutex2var_ps(c[1], hi, c[5]),
-        _mm512_permutex2var_ps(c[2], hi, c[6]),
-        _mm512_permutex2var_ps(c[3], hi, c[7]),
-    ];
+    let s = pair_blocks(&c);
     // Row i: vertex i's first 32 bytes, then vertex i + 8's.
     let mut rows = [_mm512_setzero_ps(); 8];
     for g in 0..2 {
