@@ -19,6 +19,24 @@ fn config(instances: usize) -> GpuCrowdConfig {
     }
 }
 
+/// The CPU's frame of the same scene, as `config` draws it on the GPU (full detail, LBS, no budget).
+fn cpu_frame(
+    pool: &crowd_core::CharacterPool,
+    instances: &[crowd_core::frame::InstanceRecord],
+    camera: &crowd_core::scene::Camera,
+) -> common::CpuFrame {
+    common::cpu_frame(
+        pool,
+        instances,
+        camera,
+        1.0,
+        PolicySpec::Full,
+        None,
+        SkinMethod::Linear,
+        false,
+    )
+}
+
 #[test]
 fn frame_buffers_split_into_bindings_match_the_cpu() {
     let pool = common::pool();
@@ -50,16 +68,7 @@ fn frame_buffers_split_into_bindings_match_the_cpu() {
             },
         )
         .expect("gpu frame");
-    let cpu = common::cpu_frame(
-        pool,
-        &instances,
-        &camera,
-        1.0,
-        PolicySpec::Full,
-        None,
-        SkinMethod::Linear,
-        false,
-    );
+    let cpu = cpu_frame(pool, &instances, &camera);
     let vertex_chunks = g.stats.vertices.div_ceil(caps.vertex_chunk);
     let triangle_chunks = g.stats.triangles.div_ceil(caps.triangle_chunk);
     eprintln!(
@@ -107,16 +116,7 @@ fn overflow_is_clamped_counted_and_reported_a_frame_late() {
     let g = gpu
         .render(&instances, &camera, 1.0, what)
         .expect("gpu frame");
-    let cpu = common::cpu_frame(
-        pool,
-        &instances,
-        &camera,
-        1.0,
-        PolicySpec::Full,
-        None,
-        SkinMethod::Linear,
-        false,
-    );
+    let cpu = cpu_frame(pool, &instances, &camera);
     assert!(
         cpu.plan.vertices > caps.vertices as u64,
         "the frame must overflow"
