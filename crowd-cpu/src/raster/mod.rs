@@ -573,6 +573,22 @@ fn setup_chunk(
     }
 }
 
+/// Every index of triangle `idx` (number `triangle`) points into `src`'s vertices.
+#[inline]
+fn check_indices(src: &Source<'_>, triangle: usize, idx: [u32; 3]) -> Result<(), RasterError> {
+    for &i in &idx {
+        if i as usize >= src.vertices.len() {
+            return Err(RasterError::IndexOutOfRange {
+                buffer: src.buffer,
+                triangle,
+                index: i,
+                vertices: src.vertices.len(),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// The per-triangle state the provoking vertex gives (DESIGN.md: material, slot, flags), checked:
 /// whether the triangle is double-sided and its flat attributes.
 #[inline]
@@ -662,16 +678,7 @@ fn setup_triangle(
     ctx: &SetupContext<'_>,
 ) -> Result<(), RasterError> {
     out.stats.triangles += 1;
-    for &i in &idx {
-        if i as usize >= src.vertices.len() {
-            return Err(RasterError::IndexOutOfRange {
-                buffer: src.buffer,
-                triangle,
-                index: i,
-                vertices: src.vertices.len(),
-            });
-        }
-    }
+    check_indices(src, triangle, idx)?;
     let (double_sided, flat) = triangle_material(src, triangle, idx, ctx)?;
     let pv = &src.vertices[idx[0] as usize];
     let p = idx.map(|i| &src.projected[i as usize]);

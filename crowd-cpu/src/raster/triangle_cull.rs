@@ -12,8 +12,8 @@
 //! Triangles that need clipping are always kept.
 
 use super::{
-    clip, project_vertex, setup, triangle_material, FrameInput, Projected, RasterError,
-    SetupContext, Source, Viewport, SETUP_CHUNK, VERTEX_GROUND,
+    check_indices, clip, project_vertex, setup, triangle_material, FrameInput, Projected,
+    RasterError, SetupContext, Source, Viewport, SETUP_CHUNK, VERTEX_GROUND,
 };
 use crate::raster::setup::{guard_band, SetupOutcome};
 use crowd_core::frame::FrameVertex;
@@ -223,16 +223,7 @@ fn keep(
     stats: &mut TriangleCullStats,
 ) -> Result<bool, RasterError> {
     stats.triangles += 1;
-    for &i in &idx {
-        if i as usize >= src.vertices.len() {
-            return Err(RasterError::IndexOutOfRange {
-                buffer: src.buffer,
-                triangle,
-                index: i,
-                vertices: src.vertices.len(),
-            });
-        }
-    }
+    check_indices(src, triangle, idx)?;
     let p = idx.map(|i| &projected[i as usize]);
     let meta = meta[idx[0] as usize];
     if meta & META_BAD != 0 {
