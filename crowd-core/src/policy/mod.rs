@@ -137,15 +137,15 @@ impl<'a> SelectInput<'a> {
     }
 
     /// The prepared error tables, one per character, when they were made from the current `chars`
-    /// (`None` if `chars` was changed since [`Self::new`]: callers then use
-    /// [`levels::level_for_error`]).
+    /// (`None` if an `error` or `level_up` of `chars` was replaced since [`Self::new`]: callers
+    /// then use [`levels::level_for_error`]).
     pub fn searches(&self) -> Option<&[ErrorSearch]> {
         (self.search.len() == self.chars.len()
             && self
                 .search
                 .iter()
                 .zip(&self.chars)
-                .all(|(s, c)| s.is_for(c.error)))
+                .all(|(s, c)| s.is_for(c.error, c.level_up)))
         .then_some(&self.search[..])
     }
 

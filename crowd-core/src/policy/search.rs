@@ -30,8 +30,9 @@ const MIN_SHIFT: u32 = 16;
 pub struct ErrorSearch {
     /// Whether the table qualified (see the module doc); if not, every query takes the reference.
     fast: bool,
-    /// The table this was built from (address and length), to refuse a table it was not made for.
-    built_for: (usize, usize),
+    /// The tables this was built from (`error`'s then `level_up`'s address and length), to refuse
+    /// tables it was not made for: the fast path answers from copies of both.
+    built_for: [usize; 4],
     /// Values of the run starts of the error table, strictly decreasing, then `-inf`.
     x: Vec<f32>,
     /// `level_up[min(k, v)]` of each run start `k`, then `level_up[min(len, v)]`.
@@ -53,7 +54,7 @@ pub struct ErrorSearch {
 impl ErrorSearch {
     /// Prepares `error` (non-increasing, one entry per level) with its `level_up` table.
     pub fn new(error: &[f32], level_up: &[u32]) -> Self {
-        let built_for = (error.as_ptr() as usize, error.len());
+        let built_for = Self::key(error, level_up);
         let decreasing = error.windows(2).all(|w| w[0] >= w[1]);
         let clean = error.iter().all(|x| !x.is_nan() && *x >= 0.0);
         if level_up.is_empty() || !decreasing || !clean {
@@ -105,10 +106,22 @@ impl ErrorSearch {
         s
     }
 
-    /// Whether this was built from exactly `error` (the same slice of the same table).
+    /// Whether this was built from exactly `error` and `level_up` (the same slices of the same
+    /// tables).
     #[inline]
-    pub fn is_for(&self, error: &[f32]) -> bool {
-        self.built_for == (error.as_ptr() as usize, error.len())
+    pub fn is_for(&self, error: &[f32], level_up: &[u32]) -> bool {
+        self.built_for == Self::key(error, level_up)
+    }
+
+    /// The addresses and lengths of the two tables.
+    #[inline]
+    fn key(error: &[f32], level_up: &[u32]) -> [usize; 4] {
+        [
+            error.as_ptr() as usize,
+            error.len(),
+            level_up.as_ptr() as usize,
+            level_up.len(),
+        ]
     }
 
     /// The number of run starts greater than `e` (for building; `x` is strictly decreasing, so
@@ -180,7 +193,7 @@ mod tests {
 
     fn check(error: &[f32], level_up: &[u32]) {
         let s = ErrorSearch::new(error, level_up);
-        assert!(s.is_for(error));
+        assert!(s.is_for(error, level_up));
         for e in thresholds(error) {
             assert_eq!(
                 s.level(error, level_up, e),
@@ -272,9 +285,14 @@ mod tests {
     fn refuses_another_table() {
         let a = [1.0f32, 0.5, 0.0];
         let b = a;
-        let s = ErrorSearch::new(&a, &[0, 1, 2]);
-        assert!(s.is_for(&a));
-        assert!(!s.is_for(&b));
-        assert!(!s.is_for(&a[..2]));
+        let up = [0, 1, 2];
+        let up2 = up;
+        let s = ErrorSearch::new(&a, &up);
+        assert!(s.is_for(&a, &up));
+        assert!(!s.is_for(&b, &up));
+        assert!(!s.is_for(&a[..2], &up));
+        // The fast path answers from its copy of level_up: another level_up is refused too.
+        assert!(!s.is_for(&a, &up2));
+        assert!(!s.is_for(&a, &up[..2]));
     }
 }
