@@ -373,11 +373,8 @@ impl CpuCrowd {
                 &self.tints,
                 camera.view_proj_relative(),
             );
-            let occluders = if self.config.occlusion.is_some() {
-                self.occlusion.pyramid()
-            } else {
-                None
-            };
+            // `None` when occlusion is off: the pass never ran.
+            let occluders = self.occlusion.pyramid();
             let culled = self.culler.run(
                 camera.width,
                 camera.height,
@@ -521,19 +518,15 @@ impl CpuCrowd {
 
     /// What occlusion culling did in the last frame (all zero when it is off).
     pub fn occlusion_stats(&self) -> occlusion::OcclusionStats {
-        match self.config.occlusion {
-            Some(_) => *self.occlusion.stats(),
-            None => occlusion::OcclusionStats::default(),
-        }
+        // The pass never runs when occlusion is off (the config is fixed at `new`).
+        *self.occlusion.stats()
     }
 
     /// Each instance's occlusion margin in the last frame (`> 0`: hidden and removed), NaN where
-    /// it was not tested; empty when occlusion is off. Cross-validation uses it to find near ties.
+    /// it was not tested; empty when occlusion is off. For near-tie checks of a future GPU
+    /// occlusion stage (cross-validation runs with occlusion off today).
     pub fn occlusion_margins(&self) -> &[f32] {
-        match self.config.occlusion {
-            Some(_) => self.occlusion.margins(),
-            None => &[],
-        }
+        self.occlusion.margins()
     }
 
     /// What triangle culling did in the last frame (all zero when it is off).
