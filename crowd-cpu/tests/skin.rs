@@ -82,6 +82,50 @@ fn dq_palette_of(m: &[Mat4], placement: &Placement) -> (Vec<DqJoint>, Option<f32
     (out, u)
 }
 
+/// The three palette kinds of one case: LBS, DQS on rigid joints (the uniform-scale fast path) and
+/// DQS on stretched joints (the general path).
+struct Palettes {
+    lin: Vec<Affine3A>,
+    dq: (Vec<DqJoint>, Option<f32>),
+    stretched: (Vec<DqJoint>, Option<f32>),
+}
+
+impl Palettes {
+    fn new(m: &[Mat4], stretched: &[Mat4], place: &Placement) -> Self {
+        Palettes {
+            lin: m.iter().map(|m| Affine3A::from_mat4(*m)).collect(),
+            dq: dq_palette_of(m, place),
+            stretched: dq_palette_of(stretched, place),
+        }
+    }
+
+    fn all(&self) -> [Palette<'_>; 3] {
+        [
+            Palette::Linear(&self.lin),
+            Palette::DualQuat {
+                joints: &self.dq.0,
+                uniform_scale: self.dq.1,
+            },
+            Palette::DualQuat {
+                joints: &self.stretched.0,
+                uniform_scale: self.stretched.1,
+            },
+        ]
+    }
+}
+
+/// `n` frame vertices filled with `fill`, inside `buf`, starting `words` 4-byte words past a
+/// 16-byte boundary: aligned for streaming stores only when `words` is 0 (a slice of 48-byte
+/// vertices keeps its start's alignment, so offsets in whole vertices would not misalign it).
+fn frame_at(buf: &mut Vec<u32>, n: usize, words: usize, fill: FrameVertex) -> &mut [FrameVertex] {
+    let per = std::mem::size_of::<FrameVertex>() / 4;
+    *buf = vec![0; n * per + 8];
+    let start = (16 - buf.as_ptr() as usize % 16) % 16 / 4 + words;
+    let out: &mut [FrameVertex] = bytemuck::cast_slice_mut(&mut buf[start..start + n * per]);
+    out.fill(fill);
+    out
+}
+
 fn check_against_reference(job: &SkinJob<'_>, tol_p: f32) -> Result<(), TestCaseError> {
     let mut out = vec![FrameVertex::default(); job.vertices.len()];
     skin_range(job.vertices, &mut out, job.palette, job.slot);
@@ -145,16 +189,9 @@ proptest! {
         m in palette_strategy(12, false),
         stretched in palette_strategy(12, true),
     ) {
-        let lin: Vec<Affine3A> = m.iter().map(|m| Affine3A::from_mat4(*m)).collect();
         let place = Placement { rotation: Quat::from_rotation_y(1.0), scale: 1.7, translation: Vec3::ONE };
-        let (dq, u) = dq_palette_of(&m, &place);
-        let (dqs, us) = dq_palette_of(&stretched, &place);
-        let palettes = [
-            Palette::Linear(&lin),
-            Palette::DualQuat { joints: &dq, uniform_scale: u },
-            Palette::DualQuat { joints: &dqs, uniform_scale: us },
-        ];
-        for palette in palettes {
+        let palettes = Palettes::new(&m, &stretched, &place);
+        for palette in palettes.all() {
             let mut base = vec![FrameVertex::default(); verts.len()];
             skin_range_with(Kernel::Portable, &verts, &mut base, palette, 9);
             for k in Kernel::ALL.into_iter().filter(|k| k.available()) {
@@ -170,30 +207,25 @@ proptest! {
     }
 
     /// Streaming (non-temporal) stores write the same bits as ordinary ones, for every kernel and
-    /// palette kind, at several offsets into the output.
+    /// palette kind, into outputs 16-byte aligned (`words` 0: streamed) and not (ordinary stores).
     #[test]
     fn streaming_stores_write_the_same_bits(
         verts in proptest::collection::vec(vertex_strategy(12), 1..100),
         m in palette_strategy(12, false),
         stretched in palette_strategy(12, true),
-        skip in 0usize..3,
+        words in 0usize..4,
     ) {
-        let lin: Vec<Affine3A> = m.iter().map(|m| Affine3A::from_mat4(*m)).collect();
         let place = Placement { rotation: Quat::from_rotation_y(0.2), scale: 1.1, translation: Vec3::ONE };
-        let (dq, u) = dq_palette_of(&m, &place);
-        let (dqs, us) = dq_palette_of(&stretched, &place);
-        let palettes = [
-            Palette::Linear(&lin),
-            Palette::DualQuat { joints: &dq, uniform_scale: u },
-            Palette::DualQuat { joints: &dqs, uniform_scale: us },
-        ];
-        for palette in palettes {
+        let palettes = Palettes::new(&m, &stretched, &place);
+        let (mut buf_a, mut buf_b) = (vec![], vec![]);
+        for palette in palettes.all() {
             for k in Kernel::ALL.into_iter().filter(|k| k.available()) {
-                let mut a = vec![FrameVertex::default(); verts.len() + skip];
-                let mut b = vec![FrameVertex { slot: 5, ..FrameVertex::default() }; verts.len() + skip];
-                skin_range_stores(k, Stores::Cached, &verts, &mut a[skip..], palette, 2);
-                skin_range_stores(k, Stores::Streaming, &verts, &mut b[skip..], palette, 2);
-                prop_assert_eq!(&a[skip..], &b[skip..], "{:?}", k);
+                let a = frame_at(&mut buf_a, verts.len(), words, FrameVertex::default());
+                let b = frame_at(&mut buf_b, verts.len(), words, FrameVertex { slot: 5, ..FrameVertex::default() });
+                prop_assert_eq!(b.as_ptr() as usize % 16, 4 * words);
+                skin_range_stores(k, Stores::Cached, &verts, a, palette, 2);
+                skin_range_stores(k, Stores::Streaming, &verts, b, palette, 2);
+                prop_assert_eq!(&*a, &*b, "{:?}", k);
             }
         }
     }
