@@ -87,7 +87,10 @@ impl CullScratch {
     /// Forgets the headings (as if every instance had turned), so that the next [`cull`]
     /// computes every `sin_cos`: for measuring a frame whose instances all changed.
     pub fn forget_headings(&mut self) {
-        self.headings.fill(Heading::of(0.0));
+        // Keyed by a NaN's bits, not 0.0's: scenes often face every instance to heading 0 (grid
+        // and column layouts), which would still hit, and scene files refuse non-finite headings.
+        // The entry stays true to its key whichever heading it meets.
+        self.headings.fill(Heading::of(f32::from_bits(u32::MAX)));
     }
 }
 
