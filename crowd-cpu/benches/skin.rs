@@ -144,6 +144,23 @@ fn jobs<'a>(src: &'a [PoolVertex], palette: Palette<'a>) -> Vec<SkinJob<'a>> {
         .collect()
 }
 
+/// The copy peers' parallel loop: `copy` over `src` into `dst` in [`CHUNK`]-sized pieces on `pool`,
+/// as `skin_frame` splits its work.
+///
+/// [`CHUNK`]: crowd_cpu::skin::CHUNK
+fn par_copy(
+    pool: &rayon::ThreadPool,
+    src: &[PoolVertex],
+    dst: &mut [FrameVertex],
+    copy: fn(&[PoolVertex], &mut [FrameVertex]),
+) {
+    pool.install(|| {
+        src.par_chunks(crowd_cpu::skin::CHUNK)
+            .zip(dst.par_chunks_mut(crowd_cpu::skin::CHUNK))
+            .for_each(|(s, d)| copy(s, d))
+    })
+}
+
 fn two_threads() -> rayon::ThreadPool {
     rayon::ThreadPoolBuilder::new()
         .num_threads(2)
@@ -220,34 +237,15 @@ fn table() {
         let out = std::cell::RefCell::new(&mut out[..]);
         let pool = two_threads();
         let (lj, dj) = (jobs(&src, lin_p), jobs(&src, dq_p));
-        let mut c = || {
+        let mut c = || par_copy(&pool, &src, &mut out.borrow_mut(), copy);
+        let framed = |jobs: &[SkinJob<'_>]| {
             let mut o = out.borrow_mut();
             let o: &mut [FrameVertex] = &mut o;
-            pool.install(|| {
-                src.par_chunks(crowd_cpu::skin::CHUNK)
-                    .zip(o.par_chunks_mut(crowd_cpu::skin::CHUNK))
-                    .for_each(|(s, d)| copy(s, d))
-            })
+            pool.install(|| skin_frame(jobs, o).unwrap())
         };
-        let mut l = || {
-            let mut o = out.borrow_mut();
-            let o: &mut [FrameVertex] = &mut o;
-            pool.install(|| skin_frame(&lj, o).unwrap())
-        };
-        let mut d = || {
-            let mut o = out.borrow_mut();
-            let o: &mut [FrameVertex] = &mut o;
-            pool.install(|| skin_frame(&dj, o).unwrap())
-        };
-        let mut cs = || {
-            let mut o = out.borrow_mut();
-            let o: &mut [FrameVertex] = &mut o;
-            pool.install(|| {
-                src.par_chunks(crowd_cpu::skin::CHUNK)
-                    .zip(o.par_chunks_mut(crowd_cpu::skin::CHUNK))
-                    .for_each(|(s, d)| copy_streaming(s, d))
-            })
-        };
+        let mut l = || framed(&lj);
+        let mut d = || framed(&dj);
+        let mut cs = || par_copy(&pool, &src, &mut out.borrow_mut(), copy_streaming);
         let cached = |jobs: &[SkinJob<'_>]| {
             let mut o = out.borrow_mut();
             let o: &mut [FrameVertex] = &mut o;
@@ -321,23 +319,9 @@ fn two_cores(c: &mut Criterion) {
     let bytes = LARGE * (std::mem::size_of::<PoolVertex>() + std::mem::size_of::<FrameVertex>());
     let mut g = c.benchmark_group("skin_2m_2cores");
     g.throughput(Throughput::Bytes(bytes as u64));
-    g.bench_function("copy", |b| {
-        b.iter(|| {
-            pool.install(|| {
-                src.par_chunks(crowd_cpu::skin::CHUNK)
-                    .zip(out.par_chunks_mut(crowd_cpu::skin::CHUNK))
-                    .for_each(|(s, d)| copy(s, d))
-            })
-        })
-    });
+    g.bench_function("copy", |b| b.iter(|| par_copy(&pool, &src, &mut out, copy)));
     g.bench_function("copy_streaming", |b| {
-        b.iter(|| {
-            pool.install(|| {
-                src.par_chunks(crowd_cpu::skin::CHUNK)
-                    .zip(out.par_chunks_mut(crowd_cpu::skin::CHUNK))
-                    .for_each(|(s, d)| copy_streaming(s, d))
-            })
-        })
+        b.iter(|| par_copy(&pool, &src, &mut out, copy_streaming))
     });
     g.bench_function("lbs", |b| {
         b.iter(|| pool.install(|| skin_frame(black_box(&lin_jobs), &mut out).unwrap()))
