@@ -36,6 +36,7 @@
 //! Each plant was caught by every GPU property within its 4-48 cases, so the case counts are
 //! enough for these bugs; the run under a plant takes 1.5-6.5 minutes (shrinking big crowds).
 
+use crowd::validate::compare::names;
 use crowd::validate::gpu::gpu_backend;
 use crowd::validate::reference::{candidates, Reference};
 use crowd::validate::{cpu::Cpu, run_pair, Backend, FrameRequest, Report, Tolerances};
@@ -342,9 +343,7 @@ fn record(r: &Report) {
     }
     let mut px = PIXELS.lock().unwrap();
     for q in &r.quantities {
-        if q.name == crowd::validate::compare::names::COLOR
-            || q.name == crowd::validate::compare::names::DEPTH
-        {
+        if q.name == names::COLOR || q.name == names::DEPTH {
             px.0 += q.exempt;
             px.1 += q.compared - q.agree - q.exempt;
             px.2 += q.compared;
@@ -678,11 +677,7 @@ fn depth_and_colour(
     };
     let r = crowd::validate::compare(procedural(), &request, a, b, tol);
     let q = |n| r.quantity(n).expect("quantity").clone();
-    (
-        q(crowd::validate::compare::names::DEPTH),
-        q(crowd::validate::compare::names::COLOR),
-        r,
-    )
+    (q(names::DEPTH), q(names::COLOR), r)
 }
 
 /// The depth tolerance follows the position tolerance next to the near plane: vertices moved
@@ -710,7 +705,7 @@ fn depth_tolerance_follows_the_position_tolerance_next_to_the_near_plane() {
         "the character fills the view: {depth:?}"
     );
     assert!(nearest < 0.8, "surfaces next to the near plane: {nearest}");
-    assert!(r.quantity("positions").is_some_and(|q| q.ok), "{r}");
+    assert!(r.quantity(names::POSITIONS).is_some_and(|q| q.ok), "{r}");
     assert!(depth.ok, "{r}");
     // The flat 1e-5 alone fails the same frames.
     let flat = Tolerances {
@@ -794,7 +789,7 @@ fn a_clamped_gpu_frame_is_reported_and_its_prefix_compared() {
     assert!(r.ok, "{r}");
     assert_eq!(r.clamped.len(), 1, "{r}");
     assert!(
-        r.quantity("image colour").is_none(),
+        r.quantity(names::COLOR).is_none(),
         "no images of a clamped frame"
     );
     // A GPU that dropped the entries without counting them disagrees on the culled set.
@@ -803,12 +798,12 @@ fn a_clamped_gpu_frame_is_reported_and_its_prefix_compared() {
         ..b.clone()
     };
     let r = crowd::validate::compare(pool, &request, &a, &silent, &tol);
-    assert!(!r.ok && r.failures().contains(&"culled set"), "{r}");
+    assert!(!r.ok && r.failures().contains(&names::CULL), "{r}");
     // One that miscounts them fails the capacity check.
     let miscounted = crowd::validate::FrameOutput {
         overflow: b.overflow + 1,
         ..b
     };
     let r = crowd::validate::compare(pool, &request, &a, &miscounted, &tol);
-    assert!(!r.ok && r.failures().contains(&"capacity clamp"), "{r}");
+    assert!(!r.ok && r.failures().contains(&names::CAPACITY), "{r}");
 }
