@@ -543,10 +543,11 @@ fn instance_height(pool: &CharacterPool, inst: &crowd_core::frame::InstanceRecor
 /// Whether pixel `px`, ground on one side and a character on the other, is a contact of the two
 /// that the backends' ground depths cannot order: the character's depth is within the ground
 /// depths' own disagreement (largest over the pixels within 2 of `px` that both sides show as
-/// ground) plus `allowed` of the ground's depth. Why: the ground is a square reaching the far
-/// plane (kilometres), clipped at the near plane in `f32` by each backend, so its depth is off by
-/// up to a pixel's depth gradient on either (measured: 1.5e-4 and 2.1e-4 around the exact plane's
-/// 0.9910 with a 30 km ground); where a character's feet meet it, which wins is that rounding.
+/// ground) plus `allowed` of the ground's depth. Why: the ground (`GroundMesh::around_camera`, as
+/// wide as the far distance) is clipped at the near plane in `f32` by each backend, so its depth is
+/// off by up to a pixel's depth gradient on either (measured when it was still two triangles
+/// reaching past the far plane: 1.5e-4 and 2.1e-4 around the exact plane's 0.9910 with a 30 km
+/// ground); where a character's feet meet it, which wins is that rounding.
 fn ground_contact(a: &FrameImage, b: &FrameImage, px: usize, allowed: f32) -> bool {
     let (ga, gb) = (a.ids[px] == GROUND_ID, b.ids[px] == GROUND_ID);
     let (ca, cb) = (a.ids[px] < GROUND_ID, b.ids[px] < GROUND_ID);
