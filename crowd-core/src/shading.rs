@@ -162,7 +162,8 @@ impl GroundMesh {
             .max(1.0);
         let mut lines = vec![0.0f32];
         let mut k = 1.0f32;
-        while k < cells && lines.len() < MAX_GRID_LINES / 2 {
+        // At most MAX_GRID_LINES / 2 entries with `cells`, so 2 * that - 1 offsets fit.
+        while k < cells && lines.len() + 1 < MAX_GRID_LINES / 2 {
             lines.push(k);
             k *= 2.0;
         }
@@ -235,6 +236,21 @@ mod tests {
         );
         assert!(g.vertices.len() <= GroundMesh::MAX_VERTICES);
         assert!(g.indices.len() <= GroundMesh::MAX_INDICES);
+        // The limits hold for any reach, even absurd ones (the GPU sizes its buffers by them).
+        let huge = GroundMesh::around_camera(
+            Vec3::ZERO,
+            &Ground {
+                half_extent: 1e30,
+                cell: 1e-3,
+                ..Ground::default()
+            },
+        );
+        assert!(
+            huge.vertices.len() <= GroundMesh::MAX_VERTICES,
+            "{}",
+            huge.vertices.len()
+        );
+        assert!(huge.indices.len() <= GroundMesh::MAX_INDICES);
         let far = g
             .vertices
             .iter()
