@@ -636,7 +636,8 @@ pub enum Stores {
     /// vertices fit in the caches.
     #[default]
     Cached,
-    /// Non-temporal (streaming) stores, where the kernel has them (AVX2) and the output is 16-byte
+    /// Non-temporal (streaming) stores, where the kernel has them (AVX2, AVX-512: not the portable
+    /// one, nor the AVX2 build of it that serves tails and stretched DQS) and the output is 16-byte
     /// aligned, else ordinary ones: the output goes to memory without being read first (an
     /// ordinary store reads each line before writing it), a third less memory traffic for a frame
     /// far larger than the caches, whose vertices would be evicted before use anyway.
@@ -661,6 +662,16 @@ pub fn skin_range_stores(
     #[cfg(target_arch = "x86_64")]
     if kernel != Kernel::Portable && kernel.available() {
         let stream = stores == Stores::Streaming && (dst.as_ptr() as usize) % 16 == 0;
+        // `kernel::<STREAM>(args)` with `STREAM` from `stream`: the const generic needs a literal.
+        macro_rules! with_stores {
+            ($($f:ident)::+ ($($arg:expr),*)) => {
+                if stream {
+                    $($f)::+::<true>($($arg),*)
+                } else {
+                    $($f)::+::<false>($($arg),*)
+                }
+            };
+        }
         // The AVX-512 LBS kernel takes the multiple of 16, the AVX2 ones what is left of 8.
         #[allow(unused_mut)]
         let (mut src, mut dst) = (src, dst);
@@ -675,11 +686,7 @@ pub fn skin_range_stores(
                 // kernel clamps every joint index to it; streaming only where `dst` is 16-byte
                 // aligned.
                 unsafe {
-                    if stream {
-                        avx512::lbs::<true>(pal.as_ptr(), last, s, d, n16, slot);
-                    } else {
-                        avx512::lbs::<false>(pal.as_ptr(), last, s, d, n16, slot);
-                    }
+                    with_stores!(avx512::lbs(pal.as_ptr(), last, s, d, n16, slot));
                 }
                 (src, dst) = (&src[n16..], &mut dst[n16..]);
             }
@@ -694,11 +701,7 @@ pub fn skin_range_stores(
             match palette {
                 Palette::Linear(pal) if !pal.is_empty() => {
                     let last = (pal.len() - 1).min(u32::MAX as usize) as u32;
-                    if stream {
-                        avx2::lbs::<true>(pal.as_ptr(), last, s, d, n8, slot);
-                    } else {
-                        avx2::lbs::<false>(pal.as_ptr(), last, s, d, n8, slot);
-                    }
+                    with_stores!(avx2::lbs(pal.as_ptr(), last, s, d, n8, slot));
                 }
                 Palette::DualQuat {
                     joints,
@@ -706,11 +709,7 @@ pub fn skin_range_stores(
                 } if !joints.is_empty() => {
                     let last = (joints.len() - 1).min(u32::MAX as usize) as u32;
                     let j = joints.as_ptr();
-                    if stream {
-                        avx2::dqs_uniform::<true>(j, last, scale, s, d, n8, slot);
-                    } else {
-                        avx2::dqs_uniform::<false>(j, last, scale, s, d, n8, slot);
-                    }
+                    with_stores!(avx2::dqs_uniform(j, last, scale, s, d, n8, slot));
                 }
                 _ => {
                     wide::frame(src, dst, palette, slot);
