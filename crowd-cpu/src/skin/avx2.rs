@@ -173,9 +173,10 @@ unsafe fn joint_offsets(src: *const PoolVertex, last: u32, stride: u32) -> [[u32
 }
 
 /// Offset `k` of vertex `i`, read back from memory: a volatile load keeps LLVM from turning the
-/// 32 reads into lane extracts (two vector-port uops each, where a load is free on a load port).
+/// reads into lane extracts (two vector-port uops each, where a load is free on a load port).
+/// `N` vertices a step: 8 here, 16 in the AVX-512 kernel.
 #[inline(always)]
-fn offset(offs: &[[u32; 8]; 4], k: usize, i: usize) -> usize {
+pub(super) fn offset<const N: usize>(offs: &[[u32; N]; 4], k: usize, i: usize) -> usize {
     // SAFETY: a plain read of an initialized local array element.
     unsafe { std::ptr::read_volatile(&offs[k][i]) as usize }
 }

@@ -18,6 +18,7 @@
 
 #![allow(unsafe_op_in_unsafe_fn)]
 
+use super::avx2::offset;
 use crowd_core::frame::FrameVertex;
 use crowd_core::pool::PoolVertex;
 use glam::Affine3A;
@@ -57,14 +58,6 @@ unsafe fn joint_offsets(src: *const PoolVertex, last: u32) -> [[u32; 16]; 4] {
         _mm512_storeu_si512(o.as_mut_ptr() as _, off(j));
     }
     out
-}
-
-/// Offset `k` of vertex `i`, read back from memory (volatile: a load-port uop instead of lane
-/// extracts on the shuffle port).
-#[inline(always)]
-fn offset(offs: &[[u32; 16]; 4], k: usize, i: usize) -> usize {
-    // SAFETY: a plain read of an initialized local array element.
-    unsafe { std::ptr::read_volatile(&offs[k][i]) as usize }
 }
 
 /// The 16 blended matrices `[c0 | c1 | c2 | t]` (one vertex per register) as 12 registers of 16
