@@ -4,7 +4,6 @@
 use anyhow::{bail, Context};
 use crowd_core::occlusion::OcclusionSettings;
 use crowd_core::policy::PolicySpec;
-use crowd_core::scene::Scene;
 use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
 use crowd_cpu::frame::{CpuConfig, CpuCrowd, RenderOptions};
 use crowd_cpu::raster::RenderTarget;
@@ -100,29 +99,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         bail!("--time {} is not a finite number of seconds", args.time);
     }
     let t_scene = Instant::now();
-    let mut scene = match (&args.scene, args.instances) {
-        (Some(_), Some(_)) => {
-            bail!("--instances scales the built-in default scene; it cannot be used with --scene")
-        }
-        (Some(path), None) => Scene::from_file(path)?,
-        (None, n) => {
-            let n = n.unwrap_or(crowd_core::scene::default::DEFAULT_INSTANCES);
-            if n == 0 {
-                bail!("--instances must be at least 1");
-            }
-            Scene::default_crowd(n)?
-        }
-    };
+    let scene = super::scene_args::load_scene(
+        args.scene.as_deref(),
+        args.instances,
+        args.width,
+        args.height,
+    )?;
     let scene_ms = t_scene.elapsed().as_secs_f64() * 1e3;
-    if let Some(w) = args.width {
-        scene.camera.width = w;
-    }
-    if let Some(h) = args.height {
-        scene.camera.height = h;
-    }
-    if let Some(p) = scene.camera.problem() {
-        bail!("camera: {p}");
-    }
     let policy = args.lod.unwrap_or(scene.lod.policy);
     let budget = args.budget.or(scene.lod.budget);
 

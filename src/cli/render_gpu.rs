@@ -14,45 +14,6 @@ use serde_json::json;
 use std::process::ExitCode;
 use std::time::Instant;
 
-fn depth_rgba8(depth: &[f32]) -> Vec<u8> {
-    // crowd_cpu::raster::RenderTarget::depth_rgba8's mapping
-    let drawn = || depth.iter().copied().filter(|&d| d < 1.0);
-    let lo = drawn().fold(f32::INFINITY, f32::min);
-    let hi = drawn().fold(f32::NEG_INFINITY, f32::max);
-    let span = (hi - lo).max(f32::MIN_POSITIVE);
-    depth
-        .iter()
-        .flat_map(|&d| {
-            let v = if d < 1.0 {
-                (255.0 - 223.0 * (d - lo) / span).round() as u8
-            } else {
-                0
-            };
-            [v, v, v, 255]
-        })
-        .collect()
-}
-
-fn ids_rgba8(ids: &[u32]) -> Vec<u8> {
-    // crowd_cpu::raster::RenderTarget::ids_rgba8's colours
-    use crowd_core::shading::{EMPTY_ID, GROUND_ID};
-    ids.iter()
-        .flat_map(|&id| match id {
-            EMPTY_ID => [0, 0, 0, 255],
-            GROUND_ID => [48, 48, 48, 255],
-            s => {
-                let h = s.wrapping_add(1).wrapping_mul(0x9E37_79B9);
-                [
-                    64 | (h >> 24) as u8,
-                    64 | (h >> 16) as u8,
-                    64 | (h >> 8) as u8,
-                    255,
-                ]
-            }
-        })
-        .collect()
-}
-
 /// Runs `crowd render --backend gpu`.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if !args.time.is_finite() {
@@ -104,10 +65,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     crowd_cpu::raster::save_png(&args.out, w, h, &frame.rgba)
         .with_context(|| format!("writing {}", args.out.display()))?;
     if let Some(p) = &args.depth_out {
-        crowd_cpu::raster::save_png(p, w, h, &depth_rgba8(&frame.depth))?;
+        crowd_cpu::raster::save_png(p, w, h, &crowd_cpu::raster::depth_rgba8(&frame.depth))?;
     }
     if let Some(p) = &args.ids_out {
-        crowd_cpu::raster::save_png(p, w, h, &ids_rgba8(&frame.ids))?;
+        crowd_cpu::raster::save_png(p, w, h, &crowd_cpu::raster::ids_rgba8(&frame.ids))?;
     }
     let plan = &frame.plan;
     if let Some(p) = &args.frame_plan {

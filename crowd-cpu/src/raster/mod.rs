@@ -53,7 +53,7 @@ pub use crowd_core::shading::{
 pub use png::{decode_png, encode_png, load_png, save_png};
 pub use setup::SUBPIXEL_BITS;
 pub use shade::{encode_pixel, sample_bilinear, srgb_decode, srgb_encode};
-pub use target::{RenderTarget, MAX_TARGET_SIZE};
+pub use target::{depth_rgba8, ids_rgba8, RenderTarget, MAX_TARGET_SIZE};
 pub use tiles::TILE_ROWS;
 pub use triangle_cull::{Projection, TriangleCullStats, TriangleCuller};
 

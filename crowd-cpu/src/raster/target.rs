@@ -100,44 +100,53 @@ impl RenderTarget {
         (&mut self.color, &mut self.depth, &mut self.ids)
     }
 
-    /// The depth image for a person: near is bright, the drawn depth range stretched over 255..=32,
-    /// nothing drawn is black. Row-major RGBA8.
+    /// The depth image for a person (see [`depth_rgba8`]).
     pub fn depth_rgba8(&self) -> Vec<u8> {
-        let drawn = || self.depth.iter().copied().filter(|&d| d < 1.0);
-        let lo = drawn().fold(f32::INFINITY, f32::min);
-        let hi = drawn().fold(f32::NEG_INFINITY, f32::max);
-        let span = (hi - lo).max(f32::MIN_POSITIVE);
-        self.depth
-            .iter()
-            .flat_map(|&d| {
-                let v = if d < 1.0 {
-                    (255.0 - 223.0 * (d - lo) / span).round() as u8
-                } else {
-                    0
-                };
-                [v, v, v, 255]
-            })
-            .collect()
+        depth_rgba8(&self.depth)
     }
 
-    /// The id image for a person: each slot a colour of its own (a hash), ground dark grey, nothing
-    /// black. Row-major RGBA8.
+    /// The id image for a person (see [`ids_rgba8`]).
     pub fn ids_rgba8(&self) -> Vec<u8> {
-        self.ids
-            .iter()
-            .flat_map(|&id| match id {
-                EMPTY_ID => [0, 0, 0, 255],
-                GROUND_ID => [48, 48, 48, 255],
-                s => {
-                    let h = s.wrapping_add(1).wrapping_mul(0x9E37_79B9);
-                    [
-                        64 | (h >> 24) as u8,
-                        64 | (h >> 16) as u8,
-                        64 | (h >> 8) as u8,
-                        255,
-                    ]
-                }
-            })
-            .collect()
+        ids_rgba8(&self.ids)
     }
+}
+
+/// A depth image (any backend's, row-major) for a person: near is bright, the drawn depth range
+/// stretched over 255..=32, nothing drawn (depth 1) is black. Row-major RGBA8.
+pub fn depth_rgba8(depth: &[f32]) -> Vec<u8> {
+    let drawn = || depth.iter().copied().filter(|&d| d < 1.0);
+    let lo = drawn().fold(f32::INFINITY, f32::min);
+    let hi = drawn().fold(f32::NEG_INFINITY, f32::max);
+    let span = (hi - lo).max(f32::MIN_POSITIVE);
+    depth
+        .iter()
+        .flat_map(|&d| {
+            let v = if d < 1.0 {
+                (255.0 - 223.0 * (d - lo) / span).round() as u8
+            } else {
+                0
+            };
+            [v, v, v, 255]
+        })
+        .collect()
+}
+
+/// An id image (plan slots, [`GROUND_ID`], [`EMPTY_ID`]; any backend's) for a person: each slot a
+/// colour of its own (a hash), ground dark grey, nothing black. Row-major RGBA8.
+pub fn ids_rgba8(ids: &[u32]) -> Vec<u8> {
+    ids.iter()
+        .flat_map(|&id| match id {
+            EMPTY_ID => [0, 0, 0, 255],
+            GROUND_ID => [48, 48, 48, 255],
+            s => {
+                let h = s.wrapping_add(1).wrapping_mul(0x9E37_79B9);
+                [
+                    64 | (h >> 24) as u8,
+                    64 | (h >> 16) as u8,
+                    64 | (h >> 8) as u8,
+                    255,
+                ]
+            }
+        })
+        .collect()
 }
