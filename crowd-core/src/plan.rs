@@ -41,21 +41,33 @@ pub fn allocate(
         v += n as u64;
         t += tris as u64;
     }
-    let limit = max_vertices.min(u32::MAX as u64);
-    if v > limit || 3 * t > u32::MAX as u64 {
+    if let Err(e) = check_limits(v, t, max_vertices) {
         plan.instances.clear();
-        let (what, limit) = if v > limit {
-            (format!("{v} frame vertices"), limit)
-        } else {
-            (format!("{} frame indices", 3 * t), u32::MAX as u64)
-        };
-        return Err(CoreError::Limit {
-            context: "frame plan".into(),
-            what: format!("{what} (lower the detail or set a --budget)"),
-            limit,
-        });
+        return Err(e);
     }
     plan.vertices = v;
     plan.triangles = t;
     Ok(())
+}
+
+/// The limits of a frame of `vertices` vertices and `triangles` triangles: an error (suggesting a
+/// budget) past `max_vertices` or `u32::MAX` vertices, or past `u32::MAX` indices. Shared by
+/// [`allocate`] and any backend that allocates in its own pass, so that both refuse the same
+/// frames with the same words.
+pub fn check_limits(vertices: u64, triangles: u64, max_vertices: u64) -> Result<()> {
+    let limit = max_vertices.min(u32::MAX as u64);
+    let indices = triangles.saturating_mul(3);
+    if vertices <= limit && indices <= u32::MAX as u64 {
+        return Ok(());
+    }
+    let (what, limit) = if vertices > limit {
+        (format!("{vertices} frame vertices"), limit)
+    } else {
+        (format!("{indices} frame indices"), u32::MAX as u64)
+    };
+    Err(CoreError::Limit {
+        context: "frame plan".into(),
+        what: format!("{what} (lower the detail or set a --budget)"),
+        limit,
+    })
 }

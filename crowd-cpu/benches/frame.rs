@@ -14,7 +14,7 @@ use crowd_core::policy::{screen, Candidate, Exec, PolicySpec, SelectInput, View}
 use crowd_core::scene::Scene;
 use crowd_core::CharacterPool;
 use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
-use crowd_cpu::frame::stages;
+use crowd_cpu::frame::{fused, stages};
 use crowd_cpu::frame::{CpuConfig, CpuCrowd, RayonExec, RenderOptions};
 use crowd_cpu::raster::RenderTarget;
 use crowd_cpu::skin::SkinMethod;
@@ -300,6 +300,59 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
     });
     g.run("allocate", || {
         let _ = crowd_core::plan::allocate(&input, &levels, inst.len(), u64::MAX, &mut plan);
+    });
+    // The three stages one after the other (the peer of the fused pass below).
+    g.run("cull+select+allocate", || {
+        cull(&mut margins, &mut counts, &mut scratch, &mut cands);
+        let input = SelectInput::new(pool, view, &cands);
+        levels2.resize(cands.len(), 0);
+        policy.select(&input, &RayonExec, &mut levels2);
+        let _ = crowd_core::plan::allocate(&input, &levels2, inst.len(), u64::MAX, &mut plan);
+    });
+    // Cull, select and allocate in one pass (crowd_cpu::frame::fused), as CpuCrowd::update runs
+    // them for screen, fixed and full; it must give the same plan and margins.
+    let rule = policy.per_instance().unwrap();
+    let mut fused_scratch = (
+        stages::CullScratch::default(),
+        fused::FusedScratch::default(),
+    );
+    let (mut fused_margins, mut fused_plan) = (Vec::new(), FramePlan::default());
+    let mut run_fused = |m: &mut Vec<f32>, p: &mut FramePlan| {
+        let input = SelectInput::new(pool, view, &[]);
+        fused::cull_select_allocate(
+            pool,
+            inst,
+            &frustum,
+            eye,
+            TIME,
+            &input,
+            rule,
+            None,
+            u64::MAX,
+            m,
+            &mut fused_scratch.0,
+            &mut fused_scratch.1,
+            p,
+        )
+        .unwrap()
+    };
+    assert_eq!(
+        run_fused(&mut fused_margins, &mut fused_plan),
+        fused::Fused::Planned
+    );
+    assert!(
+        fused_plan == plan,
+        "the fused plan differs from the stages'"
+    );
+    assert!(
+        fused_margins
+            .iter()
+            .zip(&margins)
+            .all(|(a, b)| a.to_bits() == b.to_bits()),
+        "fused margins differ"
+    );
+    g.run("cull+select+allocate-fused", || {
+        run_fused(&mut fused_margins, &mut fused_plan);
     });
     let mut cache = stages::LevelCache::default();
     g.run("generate", || {

@@ -77,4 +77,11 @@ impl LodPolicy for Fixed {
     fn budget(&self) -> Option<u64> {
         self.budget
     }
+
+    fn per_instance(&self) -> Option<super::PerInstance> {
+        Some(super::PerInstance::Fixed {
+            ratio: self.ratio,
+            full: self.full,
+        })
+    }
 }

@@ -177,6 +177,83 @@ pub trait LodPolicy: Send + Sync + std::fmt::Debug {
 
     /// The frame vertex budget, if any.
     fn budget(&self) -> Option<u64>;
+
+    /// The rule of a policy that decides each instance alone (`screen`, `fixed`, `full`), for a
+    /// backend that selects while culling: [`PerInstance::level`] gives, for every candidate,
+    /// the level that [`Self::select`] would write when the frame's total stays within
+    /// [`Self::budget`] (past it, `select` must run). `None` (the default) for policies that
+    /// need every candidate first (`paper`).
+    fn per_instance(&self) -> Option<PerInstance> {
+        None
+    }
+}
+
+/// A per-instance selection rule (see [`LodPolicy::per_instance`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PerInstance {
+    /// `screen`: [`screen::level_searched`] (or [`screen::level`]) at this threshold.
+    Screen {
+        /// Largest projected error, pixels.
+        pixels: f32,
+    },
+    /// `fixed` and `full`: one level per character, whatever the instance ([`fixed::level`]
+    /// at `ratio`, or the full mesh for `full`).
+    Fixed {
+        /// Fraction of each character's triangles.
+        ratio: f32,
+        /// The `full` policy: every character's `vertex_count`.
+        full: bool,
+    },
+}
+
+impl PerInstance {
+    /// Per character, the level of every candidate of that character when the rule ignores the
+    /// instance (`Fixed`), written into `out` (resized); `false`, leaving `out` empty, for
+    /// `Screen`, whose level depends on the candidate.
+    pub fn character_levels(&self, input: &SelectInput<'_>, out: &mut Vec<u32>) -> bool {
+        out.clear();
+        let PerInstance::Fixed { ratio, full } = *self else {
+            return false;
+        };
+        out.extend((0..input.chars.len()).map(|ch| {
+            // The same functions as `Fixed::select`, on a candidate of that character (the
+            // level reads nothing else of it).
+            let c = Candidate {
+                character: ch as u32,
+                ..Candidate::default()
+            };
+            if full && ratio >= 1.0 {
+                input.chars[ch].vertex_count
+            } else {
+                fixed::level(input, &c, ratio)
+            }
+        }));
+        true
+    }
+
+    /// The level of candidate `c` under this rule, as the policy's `select` gives it (`search`:
+    /// [`SelectInput::searches`] of `input`). For `Fixed`, prefer [`Self::character_levels`].
+    #[inline(always)]
+    pub fn level(
+        &self,
+        input: &SelectInput<'_>,
+        search: Option<&[ErrorSearch]>,
+        c: &Candidate,
+    ) -> u32 {
+        match *self {
+            PerInstance::Screen { pixels } => match search {
+                Some(s) => screen::level_searched(input, s, c, pixels),
+                None => screen::level(input, c, pixels),
+            },
+            PerInstance::Fixed { ratio, full } => {
+                if full && ratio >= 1.0 {
+                    input.lod(c).vertex_count
+                } else {
+                    fixed::level(input, c, ratio)
+                }
+            }
+        }
+    }
 }
 
 /// The sum of `out` (a frame's vertices).

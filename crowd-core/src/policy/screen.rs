@@ -121,4 +121,10 @@ impl LodPolicy for Screen {
     fn budget(&self) -> Option<u64> {
         self.budget
     }
+
+    fn per_instance(&self) -> Option<super::PerInstance> {
+        Some(super::PerInstance::Screen {
+            pixels: self.pixels,
+        })
+    }
 }

@@ -146,7 +146,12 @@ impl ErrorSearch {
             self.positive
         } else {
             let mut c = self.bucket[((u >> self.shift) - self.base) as usize];
-            // Terminates at the -inf sentinel at the latest.
+            // The first two steps of the scan without a branch: whether the threshold passes a
+            // run start inside its bucket follows the instances' distances, which a branch
+            // predictor cannot, and few buckets hold more than two run starts. Never past the
+            // -inf sentinel (no threshold here is below it), where the scan ends at the latest.
+            c += (self.x[c as usize] > e) as u32;
+            c += (self.x[c as usize] > e) as u32;
             while self.x[c as usize] > e {
                 c += 1;
             }

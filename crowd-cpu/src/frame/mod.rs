@@ -13,6 +13,7 @@
 //! # Ok(()) }
 //! ```
 
+pub mod fused;
 pub mod occlusion;
 pub mod prepare;
 pub mod split;
@@ -184,6 +185,7 @@ pub struct CpuCrowd {
     margins: Vec<f32>,
     counts: Vec<u32>,
     scratch: stages::CullScratch,
+    fused: fused::FusedScratch,
     candidates: Vec<Candidate>,
     levels: Vec<u32>,
     plan: FramePlan,
@@ -216,6 +218,7 @@ impl CpuCrowd {
             margins: Vec::new(),
             counts: Vec::new(),
             scratch: stages::CullScratch::default(),
+            fused: fused::FusedScratch::default(),
             candidates: Vec::new(),
             levels: Vec::new(),
             plan: FramePlan::default(),
@@ -265,18 +268,31 @@ impl CpuCrowd {
         let eye = camera.position;
         let frustum = Frustum::from_view_proj(&camera.view_proj_relative());
 
+        let view = View {
+            projection_scale: camera.projection_scale(),
+            near: camera.near,
+        };
+        // Cull, select and allocate in one pass where the policy allows (frame/fused.rs).
+        let fused = self.plan_fused(instances, &frustum, view)?;
+        if fused {
+            self.candidates.clear();
+        }
         let t = Instant::now();
-        let bad = stages::cull(
-            &self.pool,
-            instances,
-            &frustum,
-            eye,
-            time,
-            &mut self.margins,
-            &mut self.counts,
-            &mut self.scratch,
-            &mut self.candidates,
-        );
+        let bad = (!fused)
+            .then(|| {
+                stages::cull(
+                    &self.pool,
+                    instances,
+                    &frustum,
+                    eye,
+                    time,
+                    &mut self.margins,
+                    &mut self.counts,
+                    &mut self.scratch,
+                    &mut self.candidates,
+                )
+            })
+            .flatten();
         if let Some(index) = bad {
             self.plan = FramePlan::default();
             let i = &instances[index];
@@ -290,17 +306,17 @@ impl CpuCrowd {
                 ),
             });
         }
-        self.timings.cull = ms(t);
+        if !fused {
+            self.timings.cull = ms(t);
+        }
 
         let t = Instant::now();
-        let view = View {
-            projection_scale: camera.projection_scale(),
-            near: camera.near,
-        };
         let input = SelectInput::new(&self.pool, view, &self.candidates);
         self.levels.resize(self.candidates.len(), 0);
-        self.policy.select(&input, &RayonExec, &mut self.levels);
-        self.timings.select = ms(t);
+        if !fused {
+            self.policy.select(&input, &RayonExec, &mut self.levels);
+            self.timings.select = ms(t);
+        }
 
         let t = Instant::now();
         if let Some(settings) = &self.config.occlusion {
@@ -322,15 +338,17 @@ impl CpuCrowd {
         self.timings.occlusion = ms(t);
 
         let t = Instant::now();
-        let alloc = crowd_core::plan::allocate(
-            &input,
-            &self.levels,
-            instances.len(),
-            self.config.max_vertices,
-            &mut self.plan,
-        );
-        self.timings.allocate = ms(t);
-        alloc?;
+        if !fused {
+            let alloc = crowd_core::plan::allocate(
+                &input,
+                &self.levels,
+                instances.len(),
+                self.config.max_vertices,
+                &mut self.plan,
+            );
+            self.timings.allocate = ms(t);
+            alloc?;
+        }
 
         let t = Instant::now();
         stages::generate(

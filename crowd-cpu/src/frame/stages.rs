@@ -51,7 +51,7 @@ pub struct CullScratch {
 /// matching entry gives exactly what computing it again would. Instances keep their heading from
 /// frame to frame (they walk straight on), and `sin_cos` was a third of the cull pass.
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct Heading {
+pub(super) struct Heading {
     bits: u32,
     sin: f32,
     cos: f32,
@@ -70,7 +70,7 @@ impl Heading {
 
     /// `h.sin_cos()`, from this entry when it holds `h`'s bits (else computed and stored).
     #[inline(always)]
-    fn sin_cos(&mut self, h: f32) -> (f32, f32) {
+    pub(super) fn sin_cos(&mut self, h: f32) -> (f32, f32) {
         if self.bits != h.to_bits() {
             *self = Heading::of(h);
         }
@@ -82,6 +82,13 @@ impl CullScratch {
     /// Instances whose heading's `(sin, cos)` is held (the instance count of the last frame).
     pub fn headings(&self) -> usize {
         self.headings.len()
+    }
+
+    /// The heading entries of `n` instances (kept, or made, for the next frame): shared by
+    /// [`cull`] and the fused pass of [`super::fused`], so that switching passes keeps them.
+    pub(super) fn headings_for(&mut self, n: usize) -> &mut [Heading] {
+        self.headings.resize(n, Heading::of(0.0));
+        &mut self.headings
     }
 
     /// Forgets the headings (as if every instance had turned), so that the next [`cull`]

@@ -1,0 +1,547 @@
+//! Cull, select and allocate in one pass, for the policies that decide each instance alone
+//! (`screen`, `fixed`, `full`: [`LodPolicy::per_instance`]).
+//!
+//! Why: at a million instances the separate stages write every kept instance's candidate (20
+//! bytes) into chunk blocks, pack the blocks (a copy), read every candidate again to select its
+//! level, and read candidates and levels a third time to allocate, one thread. Here each chunk of
+//! instances is culled, and each kept instance's level and triangle count found while its sphere
+//! is in registers, straight into the chunk's block of [`PlannedInstance`]s with offsets local to
+//! the chunk; one parallel copy then puts the blocks in place, adding each chunk's prefix-summed
+//! offsets. Each chunk's work writes its own ranges only (no atomics, no ordering between
+//! threads), and the offsets are integer sums in instance order: the same plan whatever the split.
+//!
+//! Exactness: the sphere and margin are [`Frustum::cull_lanes`]'s (the bits of `cull_instance`),
+//! the level is [`PerInstance::level`] on the same [`Candidate`] the two-pass path builds (the
+//! policy's own functions), and the triangle count and offsets follow `plan::allocate` line by
+//! line; tests compare whole plans and margins against the two-pass path.
+//!
+//! [`LodPolicy::per_instance`]: crowd_core::policy::LodPolicy::per_instance
+
+use super::split::for_each_group;
+use super::stages::{clip_bounds, CullScratch, Heading, CULL_CHUNK};
+use crowd_core::cull::{CullLanes, CullResult, Frustum, LANES};
+use crowd_core::frame::{FramePlan, InstanceRecord, PlannedInstance};
+use crowd_core::policy::{Candidate, ErrorSearch, PerInstance, SelectInput};
+use crowd_core::pool::CharacterPool;
+use crowd_core::CoreError;
+use glam::Vec3;
+use rayon::prelude::*;
+
+/// The fused pass's buffers, kept from frame to frame.
+#[derive(Clone, Debug, Default)]
+pub struct FusedScratch {
+    /// One block of [`CULL_CHUNK`] planned instances per chunk (sized to the instance count).
+    blocks: Vec<PlannedInstance>,
+    /// Per chunk, what it kept; then its place in the plan.
+    chunks: Vec<ChunkTotals>,
+    /// Per character, its level when the rule ignores the instance (`fixed`, `full`).
+    char_levels: Vec<u32>,
+}
+
+/// One chunk's sums, then (after the prefix sums) where its block goes.
+#[derive(Clone, Copy, Debug, Default)]
+struct ChunkTotals {
+    /// Instances planned (kept by the frustum, given vertices).
+    kept: u32,
+    /// Whether an instance of the chunk names a character or clip that does not exist.
+    bad: bool,
+    /// Sum of their `n`.
+    vertices: u64,
+    /// Sum of their `t`.
+    triangles: u64,
+}
+
+/// What the fused pass did with a frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fused {
+    /// The plan is made.
+    Planned,
+    /// Instance `.0` names a character or clip the pool lacks (the first one); the plan is
+    /// cleared.
+    BadInstance(usize),
+    /// The frame's vertices exceed the policy's budget: the policy must select over the
+    /// candidates (the two-pass path); the margins are made, the plan is not.
+    OverBudget,
+}
+
+/// The per-frame constants of the pass.
+struct Ctx<'a> {
+    pool: &'a CharacterPool,
+    frustum: &'a Frustum,
+    eye: Vec3,
+    time: f32,
+    input: &'a SelectInput<'a>,
+    rule: PerInstance,
+    search: Option<&'a [ErrorSearch]>,
+    /// Per character, its level under a rule that ignores the instance; empty for `screen`.
+    char_levels: &'a [u32],
+}
+
+/// Culls every instance, selects the kept ones' levels by `rule` and allocates them into `plan`,
+/// as `stages::cull`, then the policy's `select`, then `plan::allocate` would (the same margins,
+/// plan and errors). `input` gives the pool's tables and the view (its candidates are not read);
+/// `budget` is the policy's. Fails on the limits of `plan::check_limits`, leaving the plan
+/// empty.
+#[allow(clippy::too_many_arguments)]
+pub fn cull_select_allocate(
+    pool: &CharacterPool,
+    instances: &[InstanceRecord],
+    frustum: &Frustum,
+    eye: Vec3,
+    time: f32,
+    input: &SelectInput<'_>,
+    rule: PerInstance,
+    budget: Option<u64>,
+    max_vertices: u64,
+    margins: &mut Vec<f32>,
+    cull: &mut CullScratch,
+    scratch: &mut FusedScratch,
+    plan: &mut FramePlan,
+) -> Result<Fused, CoreError> {
+    let n = instances.len();
+    margins.resize(n, 0.0);
+    scratch.blocks.resize(n, PlannedInstance::default());
+    let chunks = n.div_ceil(CULL_CHUNK);
+    scratch.chunks.clear();
+    scratch.chunks.resize(chunks, ChunkTotals::default());
+    rule.character_levels(input, &mut scratch.char_levels);
+    let ctx = Ctx {
+        pool,
+        frustum,
+        eye,
+        time,
+        input,
+        rule,
+        search: input.searches(),
+        char_levels: &scratch.char_levels,
+    };
+    let headings = cull.headings_for(n);
+    margins
+        .par_chunks_mut(CULL_CHUNK)
+        .zip(instances.par_chunks(CULL_CHUNK))
+        .zip(scratch.blocks.par_chunks_mut(CULL_CHUNK))
+        .zip(headings.par_chunks_mut(CULL_CHUNK))
+        .zip(scratch.chunks.par_iter_mut())
+        .enumerate()
+        .for_each(|(k, ((((m, inst), out), hs), totals))| {
+            *totals = chunk(&ctx, k * CULL_CHUNK, inst, hs, m, out);
+        });
+
+    // The plan's buffer is kept (resized below, not cleared: a clear then a resize would write
+    // every entry twice).
+    plan.vertices = 0;
+    plan.triangles = 0;
+    if let Some(c) = scratch.chunks.iter().position(|c| c.bad) {
+        let first = c * CULL_CHUNK;
+        let end = (first + CULL_CHUNK).min(n);
+        let bad = (first..end).find(|&i| clip_bounds(pool, &instances[i]).is_none());
+        // A chunk is marked bad only for such an instance.
+        plan.instances.clear();
+        return Ok(Fused::BadInstance(bad.unwrap_or(first)));
+    }
+    // Exclusive prefix sums, in chunk order: each chunk's place in the plan.
+    let (mut kept, mut v, mut t) = (0u64, 0u64, 0u64);
+    for c in scratch.chunks.iter_mut() {
+        let sums = (kept, v, t);
+        kept += c.kept as u64;
+        v += c.vertices;
+        t += c.triangles;
+        (c.kept, c.vertices, c.triangles) = (sums.0 as u32, sums.1, sums.2);
+    }
+    plan.culled = n.saturating_sub(kept as usize) as u32;
+    if budget.is_some_and(|b| v > b) {
+        plan.instances.clear();
+        return Ok(Fused::OverBudget);
+    }
+    if let Err(e) = crowd_core::plan::check_limits(v, t, max_vertices) {
+        plan.instances.clear();
+        return Err(e);
+    }
+    plan.vertices = v;
+    plan.triangles = t;
+    plan.instances
+        .resize(kept as usize, PlannedInstance::default());
+    let (places, blocks) = (&scratch.chunks[..], &scratch.blocks[..]);
+    let start = |g: usize| places.get(g).map_or(kept as usize, |c| c.kept as usize);
+    for_each_group(&mut plan.instances, 0..chunks, 4, &start, &|g, out| {
+        let (first, c) = (g * CULL_CHUNK, &places[g]);
+        // Every offset fits in u32 (checked above); the block's are local to its chunk.
+        let (vb, ib) = (c.vertices as u32, (3 * c.triangles) as u32);
+        for (o, b) in out.iter_mut().zip(&blocks[first..]) {
+            *o = PlannedInstance {
+                vertex_offset: b.vertex_offset.wrapping_add(vb),
+                index_offset: b.index_offset.wrapping_add(ib),
+                ..*b
+            };
+        }
+    });
+    Ok(Fused::Planned)
+}
+
+/// Batches of [`LANES`] staged together by [`chunk`] (256 instances, about 13 KB of lanes).
+const GROUP: usize = 32;
+
+/// One chunk: instances `inst` (the first being instance `first`, with their heading entries
+/// `hs`) into their margins `m` and their planned entries at the front of `out`, offsets counted
+/// from the chunk's start.
+///
+/// The instances go [`GROUP`] batches at a time through three loops: the records are copied into
+/// lanes, every batch of lanes is culled, then the kept instances get their levels. Why not one
+/// batch at a time: the lanes are written one float at a time and read as vectors, and a vector
+/// load right after the scalar stores it reads cannot take their values from the store buffer
+/// (it waits for them to reach the cache); by the time a group's first batch is culled its
+/// stores have long landed.
+#[inline(never)]
+fn chunk(
+    ctx: &Ctx<'_>,
+    first: usize,
+    inst: &[InstanceRecord],
+    hs: &mut [Heading],
+    m: &mut [f32],
+    out: &mut [PlannedInstance],
+) -> ChunkTotals {
+    let mut totals = ChunkTotals::default();
+    let mut kept = 0usize;
+    let mut lanes = [CullLanes::default(); GROUP];
+    let mut culled = [CullResult::default(); GROUP];
+    let chars = &ctx.input.chars;
+    for (g, group) in inst.chunks(GROUP * LANES).enumerate() {
+        let gfirst = g * GROUP * LANES;
+        let batches = group.len().div_ceil(LANES);
+        // Bit j of invalid[b]: lane j of batch b names a character or clip the pool lacks.
+        let mut invalid = [0u8; GROUP];
+        for (b, batch) in group.chunks(LANES).enumerate() {
+            for (j, i) in batch.iter().enumerate() {
+                let bounds = clip_bounds(ctx.pool, i);
+                invalid[b] |= (bounds.is_none() as u8) << j;
+                // An invalid lane computes on zeros (and a short batch's last lanes on stale
+                // values); their margins are replaced or unused below.
+                let sc = hs[gfirst + b * LANES + j].sin_cos(i.heading);
+                lanes[b].set(j, i, bounds.unwrap_or_default(), sc);
+            }
+        }
+        for (r, l) in culled.iter_mut().zip(&lanes).take(batches) {
+            *r = ctx.frustum.cull_lanes(l, ctx.eye, ctx.time);
+        }
+        totals.bad |= invalid.iter().any(|&b| b != 0);
+        for (b, batch) in group.chunks(LANES).enumerate() {
+            let r = &culled[b];
+            for (j, i) in batch.iter().enumerate() {
+                let k = gfirst + b * LANES + j;
+                let margin = if invalid[b] >> j & 1 == 0 {
+                    r.margin[j]
+                } else {
+                    f32::NAN
+                };
+                m[k] = margin;
+                if !Frustum::keeps(margin) {
+                    continue;
+                }
+                let c = Candidate {
+                    id: (first + k) as u32,
+                    character: i.character,
+                    distance: r.distance[j],
+                    radius: r.radius[j],
+                    scale: i.scale,
+                };
+                let n = match ctx.char_levels.get(i.character as usize) {
+                    Some(&n) => n,
+                    None => ctx.rule.level(ctx.input, ctx.search, &c),
+                };
+                if n == 0 {
+                    // Counted as culled, as `plan::allocate` does.
+                    continue;
+                }
+                let lod = &chars[i.character as usize];
+                let tris = lod.tri_count[(n as usize).min(lod.tri_count.len() - 1)];
+                out[kept] = PlannedInstance {
+                    id: c.id,
+                    n,
+                    t: tris,
+                    vertex_offset: totals.vertices as u32,
+                    index_offset: (3 * totals.triangles) as u32,
+                };
+                kept += 1;
+                totals.vertices += n as u64;
+                totals.triangles += tris as u64;
+            }
+        }
+    }
+    totals.kept = kept as u32;
+    totals
+}
+
+impl super::CpuCrowd {
+    /// Plans the frame through [`cull_select_allocate`] when it can (occlusion off, a policy that
+    /// decides each instance alone, the frame within the policy's budget), filling the margins,
+    /// the plan and the cull, select and allocate timings; `Ok(false)` when the stages must run
+    /// one after the other instead.
+    pub(super) fn plan_fused(
+        &mut self,
+        instances: &[InstanceRecord],
+        frustum: &Frustum,
+        view: crowd_core::policy::View,
+    ) -> Result<bool, super::FrameError> {
+        let Some(rule) = self.policy.per_instance() else {
+            return Ok(false);
+        };
+        if self.config.occlusion.is_some() {
+            // The occlusion stage reads the candidates and their levels.
+            return Ok(false);
+        }
+        let t = std::time::Instant::now();
+        let input = SelectInput::new(&self.pool, view, &[]);
+        let fused = cull_select_allocate(
+            &self.pool,
+            instances,
+            frustum,
+            self.camera.position,
+            self.time,
+            &input,
+            rule,
+            self.policy.budget(),
+            self.config.max_vertices,
+            &mut self.margins,
+            &mut self.scratch,
+            &mut self.fused,
+            &mut self.plan,
+        );
+        self.timings.cull = super::ms(t);
+        self.timings.select = 0.0;
+        self.timings.allocate = 0.0;
+        match fused {
+            Ok(Fused::Planned) => Ok(true),
+            Ok(Fused::OverBudget) => Ok(false),
+            Ok(Fused::BadInstance(index)) => {
+                self.plan = FramePlan::default();
+                let i = &instances[index];
+                Err(super::FrameError::BadInstance {
+                    index,
+                    what: format!(
+                        "character {} clip {} is not in the pool ({} characters)",
+                        i.character,
+                        i.clip,
+                        self.pool.characters.len()
+                    ),
+                })
+            }
+            Err(e) => Err(e.into()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frame::{stages, RayonExec};
+    use crowd_core::policy::{PolicySpec, View};
+    use crowd_core::pool::{CharacterRecord, ClipRecord};
+    use crowd_core::scene::Camera;
+
+    /// Three characters with small LOD tables: one ordinary, one whose coarsest level has no
+    /// vertex but a triangle (so that a far instance gets level 0 and is counted as culled), one
+    /// whose errors are all equal.
+    fn pool() -> CharacterPool {
+        let mut pool = CharacterPool::default();
+        let tables: [(&[u32], &[f32], &[u32]); 3] = [
+            (
+                &[0, 0, 1, 2, 2, 3, 5],
+                &[0.09, 0.04, 0.04, 0.01, 0.005, 0.005, 0.0],
+                &[0, 2, 2, 3, 6, 6, 6],
+            ),
+            (&[1, 1, 2, 4], &[0.5, 0.02, 0.001, 0.0], &[0, 1, 2, 3]),
+            (&[0, 1, 1], &[0.03, 0.03, 0.03], &[0, 2, 2]),
+        ];
+        for (k, (tri, err, up)) in tables.iter().enumerate() {
+            pool.characters.push(CharacterRecord {
+                vertex_count: tri.len() as u32 - 1,
+                triangle_count: *tri.last().unwrap(),
+                lod_offset: pool.tri_count.len() as u32,
+                clip_offset: pool.clips.len() as u32,
+                clip_count: 2,
+                ..Default::default()
+            });
+            pool.tri_count.extend_from_slice(tri);
+            pool.lod_error.extend_from_slice(err);
+            pool.level_up.extend_from_slice(up);
+            for b in [[0.0, 0.9, 0.1, 1.0], [0.2, 0.4, -0.3, 0.6 + k as f32]] {
+                pool.clips.push(ClipRecord {
+                    bounds: b,
+                    ..Default::default()
+                });
+            }
+        }
+        pool
+    }
+
+    /// A spread of instances around the default camera, near and far, some degenerate.
+    fn instances(n: usize) -> Vec<InstanceRecord> {
+        let odd = [0.0, -0.0, f32::NAN, f32::INFINITY, 1e-40, 1e30];
+        (0..n)
+            .map(|k| {
+                let f = k as f32;
+                let reach = [20.0, 90.0, 400.0][k % 3];
+                let mut i = InstanceRecord {
+                    position: [(f * 0.37).sin() * reach, 0.0, (f * 0.11).cos() * reach],
+                    heading: f * 0.7,
+                    scale: 0.5 + (k % 5) as f32 * 0.3,
+                    character: (k % 3) as u32,
+                    clip: (k / 3 % 2) as u32,
+                    walk_speed: (k % 4) as f32,
+                    ..Default::default()
+                };
+                if k % 97 == 0 {
+                    i.heading = odd[k % odd.len()];
+                    i.scale = odd[(k / 7) % odd.len()];
+                }
+                i
+            })
+            .collect()
+    }
+
+    fn view(cam: &Camera) -> View {
+        View {
+            projection_scale: cam.projection_scale(),
+            near: cam.near,
+        }
+    }
+
+    /// The stages one after the other: cull, the policy's select, allocate.
+    fn two_pass(
+        pool: &CharacterPool,
+        inst: &[InstanceRecord],
+        cam: &Camera,
+        policy: &dyn crowd_core::policy::LodPolicy,
+        max_vertices: u64,
+    ) -> (Result<FramePlan, String>, Vec<f32>) {
+        let f = Frustum::from_view_proj(&cam.view_proj_relative());
+        let (mut margins, mut counts, mut cands) = (Vec::new(), Vec::new(), Vec::new());
+        let mut scratch = CullScratch::default();
+        let bad = stages::cull(
+            pool,
+            inst,
+            &f,
+            cam.position,
+            1.5,
+            &mut margins,
+            &mut counts,
+            &mut scratch,
+            &mut cands,
+        );
+        assert_eq!(bad, None);
+        let input = SelectInput::new(pool, view(cam), &cands);
+        let mut levels = vec![0; cands.len()];
+        policy.select(&input, &RayonExec, &mut levels);
+        let mut plan = FramePlan::default();
+        let r = crowd_core::plan::allocate(&input, &levels, inst.len(), max_vertices, &mut plan);
+        (r.map(|_| plan).map_err(|e| e.to_string()), margins)
+    }
+
+    fn fused(
+        pool: &CharacterPool,
+        inst: &[InstanceRecord],
+        cam: &Camera,
+        policy: &dyn crowd_core::policy::LodPolicy,
+        max_vertices: u64,
+        scratch: &mut (CullScratch, FusedScratch),
+    ) -> (Result<(Fused, FramePlan), String>, Vec<f32>) {
+        let f = Frustum::from_view_proj(&cam.view_proj_relative());
+        let input = SelectInput::new(pool, view(cam), &[]);
+        let (mut margins, mut plan) = (Vec::new(), FramePlan::default());
+        let r = cull_select_allocate(
+            pool,
+            inst,
+            &f,
+            cam.position,
+            1.5,
+            &input,
+            policy.per_instance().unwrap(),
+            policy.budget(),
+            max_vertices,
+            &mut margins,
+            &mut scratch.0,
+            &mut scratch.1,
+            &mut plan,
+        );
+        (r.map(|o| (o, plan)).map_err(|e| e.to_string()), margins)
+    }
+
+    fn bits(m: &[f32]) -> Vec<u32> {
+        m.iter().map(|x| x.to_bits()).collect()
+    }
+
+    #[test]
+    fn fused_plans_and_margins_are_the_two_pass_ones() {
+        let pool = pool();
+        let cam = Camera::default();
+        let mut scratch = Default::default();
+        let specs = [
+            PolicySpec::Screen { pixels: 1.0 },
+            PolicySpec::Screen { pixels: 0.0 },
+            PolicySpec::Screen { pixels: 40.0 },
+            PolicySpec::Fixed { ratio: 0.3 },
+            PolicySpec::Fixed { ratio: 0.0 },
+            PolicySpec::Full,
+        ];
+        // Several chunks and a ragged end; then fewer instances with the same scratch.
+        for n in [3 * CULL_CHUNK + 13, CULL_CHUNK - 3, 0] {
+            let inst = instances(n);
+            for spec in specs {
+                let policy = spec.build(None);
+                let (want, want_m) = two_pass(&pool, &inst, &cam, &*policy, u64::MAX);
+                let (got, got_m) = fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut scratch);
+                let want = want.unwrap();
+                assert_eq!(
+                    got.unwrap(),
+                    (Fused::Planned, want.clone()),
+                    "{spec} at {n}"
+                );
+                assert_eq!(bits(&got_m), bits(&want_m), "margins, {spec} at {n}");
+                if n > 0 {
+                    assert!(want.instances.len() > 10 && (want.culled as usize) > 10);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn budgets_and_limits_as_the_two_pass_path() {
+        let pool = pool();
+        let cam = Camera::default();
+        let inst = instances(2 * CULL_CHUNK + 100);
+        let mut scratch = Default::default();
+        let spec = PolicySpec::Screen { pixels: 1.0 };
+        let (plan, _) = two_pass(&pool, &inst, &cam, &*spec.build(None), u64::MAX);
+        let total = plan.unwrap().vertices;
+        // Within the budget (to the vertex): planned here. Past it: left to the policy.
+        let policy = spec.build(Some(total));
+        let (want, _) = two_pass(&pool, &inst, &cam, &*policy, u64::MAX);
+        let (got, _) = fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut scratch);
+        assert_eq!(got.unwrap(), (Fused::Planned, want.unwrap()));
+        let policy = spec.build(Some(total - 1));
+        let (got, _) = fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut scratch);
+        assert_eq!(got.unwrap().0, Fused::OverBudget);
+        // The vertex limit: the same error, an empty plan.
+        let policy = spec.build(None);
+        for max in [total, total - 1] {
+            let (want, _) = two_pass(&pool, &inst, &cam, &*policy, max);
+            let (got, _) = fused(&pool, &inst, &cam, &*policy, max, &mut scratch);
+            assert_eq!(got.map(|g| g.1), want, "max_vertices {max}");
+        }
+    }
+
+    #[test]
+    fn the_first_instance_naming_a_missing_clip_is_reported() {
+        let pool = pool();
+        let cam = Camera::default();
+        let mut inst = instances(3 * CULL_CHUNK);
+        inst[2 * CULL_CHUNK + 9].clip = 2;
+        inst[2 * CULL_CHUNK + 30].character = 3;
+        inst[CULL_CHUNK + 7].character = 9;
+        let policy = PolicySpec::default().build(None);
+        let mut scratch = Default::default();
+        let (got, m) = fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut scratch);
+        assert_eq!(got.unwrap().0, Fused::BadInstance(CULL_CHUNK + 7));
+        assert!(m[CULL_CHUNK + 7].is_nan() && m[2 * CULL_CHUNK + 9].is_nan());
+    }
+}
