@@ -535,6 +535,9 @@ mod avx2;
 #[cfg(all(target_arch = "x86_64", crowd_avx512))]
 #[clippy::msrv = "1.89"]
 mod avx512;
+#[cfg(all(target_arch = "x86_64", crowd_avx512))]
+#[clippy::msrv = "1.89"]
+mod avx512_table;
 
 // The portable kernels compiled again for AVX2+FMA (VEX encoding, FMA contraction where LLVM finds
 // it): the tails of the 8-wide kernels and the paths they do not cover.
@@ -574,14 +577,26 @@ pub enum Kernel {
     Portable,
     /// Eight vertices at a time in AVX2+FMA registers (x86-64 CPUs since 2013), chosen at run time.
     Avx2,
-    /// LBS sixteen vertices at a time in AVX-512F registers (DQS as [`Kernel::Avx2`]), chosen at
-    /// run time; compiled only by Rust 1.89 or later (elsewhere never available).
+    /// Sixteen vertices at a time in AVX-512F registers, chosen at run time; compiled only by
+    /// Rust 1.89 or later (elsewhere never available). LBS and rigid-joint DQS with palettes of
+    /// up to 32 joints: the palette as per-component tables, looked up by permutes; larger LBS
+    /// palettes as [`Kernel::Avx512Gather`], larger DQS palettes and stretched DQS joints as
+    /// [`Kernel::Avx2`].
     Avx512,
+    /// The AVX-512F LBS kernel that reads each vertex's joint matrices by address (any palette
+    /// size; what [`Kernel::Avx512`] uses past 32 joints), DQS as [`Kernel::Avx2`]. Kept
+    /// selectable so that tests and benchmarks reach it with small palettes too.
+    Avx512Gather,
 }
 
 impl Kernel {
     /// Every kernel, portable first.
-    pub const ALL: [Kernel; 3] = [Kernel::Portable, Kernel::Avx2, Kernel::Avx512];
+    pub const ALL: [Kernel; 4] = [
+        Kernel::Portable,
+        Kernel::Avx2,
+        Kernel::Avx512,
+        Kernel::Avx512Gather,
+    ];
 
     /// Whether this CPU (and this build) can run it.
     pub fn available(self) -> bool {
@@ -590,11 +605,11 @@ impl Kernel {
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2 => avx2::available(),
             #[cfg(all(target_arch = "x86_64", crowd_avx512))]
-            Kernel::Avx512 => avx512::available(),
+            Kernel::Avx512 | Kernel::Avx512Gather => avx512::available(),
             #[cfg(not(target_arch = "x86_64"))]
             Kernel::Avx2 => false,
             #[cfg(not(all(target_arch = "x86_64", crowd_avx512)))]
-            Kernel::Avx512 => false,
+            Kernel::Avx512 | Kernel::Avx512Gather => false,
         }
     }
 
@@ -672,22 +687,42 @@ pub fn skin_range_stores(
                 }
             };
         }
-        // The AVX-512 LBS kernel takes the multiple of 16, the AVX2 ones what is left of 8.
+        // The AVX-512 kernels take the multiple of 16, the AVX2 ones what is left of 8.
         #[allow(unused_mut)]
         let (mut src, mut dst) = (src, dst);
         #[cfg(crowd_avx512)]
-        if let (Kernel::Avx512, Palette::Linear(pal)) = (kernel, palette) {
-            if !pal.is_empty() {
-                let n16 = n & !15;
-                let last = (pal.len() - 1).min(u32::MAX as usize) as u32;
-                let (s, d) = (src.as_ptr(), dst.as_mut_ptr());
-                // SAFETY: the CPU has AVX-512F, AVX2 and FMA (`kernel.available()`); `src` and
-                // `dst` hold `n >= n16` vertices; `last` is the palette's last index and the
-                // kernel clamps every joint index to it; streaming only where `dst` is 16-byte
-                // aligned.
-                unsafe {
-                    with_stores!(avx512::lbs(pal.as_ptr(), last, s, d, n16, slot));
+        if matches!(kernel, Kernel::Avx512 | Kernel::Avx512Gather) {
+            let n16 = n & !15;
+            let (s, d) = (src.as_ptr(), dst.as_mut_ptr());
+            let table = |len: usize| {
+                kernel == Kernel::Avx512 && (1..=avx512_table::MAX_JOINTS).contains(&len)
+            };
+            // SAFETY: the CPU has AVX-512F, AVX2 and FMA (`kernel.available()`); `src` and `dst`
+            // hold `n >= n16` vertices; the table kernels get 1 to MAX_JOINTS joints, the gather
+            // kernel a non-empty palette and its last index, and every kernel clamps each joint
+            // index to the last; streaming only where `dst` is 16-byte aligned.
+            let done = unsafe {
+                match palette {
+                    Palette::Linear(pal) if table(pal.len()) => {
+                        with_stores!(avx512_table::lbs(pal, s, d, n16, slot));
+                        true
+                    }
+                    Palette::Linear(pal) if !pal.is_empty() => {
+                        let last = (pal.len() - 1).min(u32::MAX as usize) as u32;
+                        with_stores!(avx512::lbs(pal.as_ptr(), last, s, d, n16, slot));
+                        true
+                    }
+                    Palette::DualQuat {
+                        joints,
+                        uniform_scale: Some(scale),
+                    } if table(joints.len()) => {
+                        with_stores!(avx512_table::dqs_uniform(joints, scale, s, d, n16, slot));
+                        true
+                    }
+                    _ => false,
                 }
+            };
+            if done {
                 (src, dst) = (&src[n16..], &mut dst[n16..]);
             }
         }

@@ -315,6 +315,57 @@ fn frame_jobs_write_their_ranges_and_reject_bad_layouts() {
     ));
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 16, ..ProptestConfig::default() })]
+
+    /// Palette sizes on both sides of the AVX-512 table kernels' limits (16 joints: one table
+    /// register, 32: two; past that the gather kernel and AVX2 DQS): every kernel agrees with the
+    /// portable one, on vertices whose joint indices run past the palette (clamped to its last
+    /// joint by every kernel), over lengths with full 16-vertex blocks and a tail.
+    #[test]
+    fn kernels_agree_across_palette_sizes(
+        joints in prop::sample::select(vec![1usize, 5, 16, 17, 32, 33, 40]),
+        verts in proptest::collection::vec(vertex_strategy(48), 16..70),
+        m in palette_strategy(40, false),
+        stretched in palette_strategy(40, true),
+    ) {
+        let place = Placement { rotation: Quat::from_rotation_y(-0.7), scale: 0.8, translation: Vec3::ONE };
+        let palettes = Palettes::new(&m[..joints], &stretched[..joints], &place);
+        for palette in palettes.all() {
+            let mut base = vec![FrameVertex::default(); verts.len()];
+            skin_range_with(Kernel::Portable, &verts, &mut base, palette, 4);
+            for k in Kernel::ALL.into_iter().filter(|k| k.available()) {
+                let mut out = vec![FrameVertex::default(); verts.len()];
+                skin_range_with(k, &verts, &mut out, palette, 4);
+                for (i, (a, b)) in base.iter().zip(&out).enumerate() {
+                    prop_assert!(Vec3::from(a.position).distance(Vec3::from(b.position)) <= 1e-5 * 40.0, "{k:?} {joints} joints, vertex {i}");
+                    prop_assert!(Vec3::from(a.normal).distance(Vec3::from(b.normal)) <= 1e-5, "{k:?} {joints} joints, vertex {i}");
+                    prop_assert_eq!((a.slot, a.material, a.uv, a._pad), (b.slot, b.material, b.uv, b._pad));
+                }
+            }
+        }
+    }
+
+    /// The AVX-512 LBS table kernel does the gather kernel's arithmetic in the same order: the same
+    /// bits, for palettes it takes (up to 32 joints).
+    #[test]
+    fn avx512_table_and_gather_kernels_give_the_same_bits(
+        joints in prop::sample::select(vec![1usize, 12, 16, 17, 32]),
+        verts in proptest::collection::vec(vertex_strategy(40), 16..70),
+        m in palette_strategy(32, true),
+    ) {
+        if !Kernel::Avx512.available() {
+            return Ok(());
+        }
+        let lin: Vec<Affine3A> = m[..joints].iter().map(|m| Affine3A::from_mat4(*m)).collect();
+        let mut a = vec![FrameVertex::default(); verts.len()];
+        let mut b = vec![FrameVertex::default(); verts.len()];
+        skin_range_with(Kernel::Avx512, &verts, &mut a, Palette::Linear(&lin), 1);
+        skin_range_with(Kernel::Avx512Gather, &verts, &mut b, Palette::Linear(&lin), 1);
+        prop_assert_eq!(a, b);
+    }
+}
+
 #[test]
 fn bad_joint_indices_and_empty_palettes_do_not_panic() {
     let v = [vertex(

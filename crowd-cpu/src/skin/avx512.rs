@@ -113,15 +113,16 @@ unsafe fn pair_blocks(r: &[__m512; 8]) -> [__m512; 8] {
     ]
 }
 
-/// Position, material and normal of sixteen consecutive vertices (the first 32 bytes of each),
-/// `[px, py, pz, material, nx, ny, nz]`: vertices `i` and `i + 8` share a register, then an 8x8
-/// transpose in both halves at once, then one two-source permute per column.
+/// The eight words at byte `OFF` (0 or 32) of sixteen consecutive vertices as eight 16-wide
+/// columns: vertices `i` and `i + 8` share a register, then an 8x8 transpose in both halves at
+/// once, then one two-source permute per column (a column the caller drops is dead code once
+/// inlined).
 #[inline]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn load_front(src: *const PoolVertex) -> [__m512; 7] {
+pub(super) unsafe fn load_half<const OFF: usize>(src: *const PoolVertex) -> [__m512; 8] {
     let r: [__m512; 8] = std::array::from_fn(|i| {
-        let lo = _mm256_loadu_ps(src.add(i) as *const f32);
-        let hi = _mm256_loadu_pd(src.add(i + 8) as *const f64);
+        let lo = _mm256_loadu_ps((src.add(i) as *const u8).add(OFF) as *const f32);
+        let hi = _mm256_loadu_pd((src.add(i + 8) as *const u8).add(OFF) as *const f64);
         _mm512_castpd_ps(_mm512_insertf64x4::<1>(
             _mm512_castpd256_pd512(_mm256_castps_pd(lo)),
             hi,
@@ -147,7 +148,15 @@ unsafe fn load_front(src: *const PoolVertex) -> [__m512; 7] {
         _mm512_shuffle_ps::<0x44>(t5, t7),
         _mm512_shuffle_ps::<0xEE>(t5, t7),
     ];
-    let [px, py, pz, mat, nx, ny, nz, _] = pair_blocks(&s);
+    pair_blocks(&s)
+}
+
+/// Position, material and normal of sixteen consecutive vertices (the first 32 bytes of each),
+/// `[px, py, pz, material, nx, ny, nz]`.
+#[inline]
+#[target_feature(enable = "avx512f,avx2,fma")]
+pub(super) unsafe fn load_front(src: *const PoolVertex) -> [__m512; 7] {
+    let [px, py, pz, mat, nx, ny, nz, _] = load_half::<0>(src);
     [px, py, pz, mat, nx, ny, nz]
 }
 
@@ -156,7 +165,7 @@ unsafe fn load_front(src: *const PoolVertex) -> [__m512; 7] {
 /// `STREAM`, by 16-byte non-temporal stores (`dst` 16-byte aligned).
 #[inline]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn store_vertices<const STREAM: bool>(
+pub(super) unsafe fn store_vertices<const STREAM: bool>(
     src: *const PoolVertex,
     dst: *mut FrameVertex,
     c: [__m512; 8],
@@ -214,15 +223,15 @@ unsafe fn store_vertices<const STREAM: bool>(
     }
 }
 
-type V3 = (__m512, __m512, __m512);
+pub(super) type V3 = (__m512, __m512, __m512);
 
 /// How many vertices ahead the source is prefetched.
-const PREFETCH: usize = 32;
+pub(super) const PREFETCH: usize = 32;
 
 /// `a x b`, sixteen at a time.
 #[inline]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn cross(a: V3, b: V3) -> V3 {
+pub(super) unsafe fn cross(a: V3, b: V3) -> V3 {
     (
         _mm512_fmsub_ps(a.1, b.2, _mm512_mul_ps(a.2, b.1)),
         _mm512_fmsub_ps(a.2, b.0, _mm512_mul_ps(a.0, b.2)),
@@ -234,7 +243,7 @@ unsafe fn cross(a: V3, b: V3) -> V3 {
 /// estimate (relative error under 2^-14) and one Newton step (then within a few ulps).
 #[inline]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn normalize(v: V3, fallback: V3) -> V3 {
+pub(super) unsafe fn normalize(v: V3, fallback: V3) -> V3 {
     let l2 = _mm512_fmadd_ps(v.0, v.0, _mm512_fmadd_ps(v.1, v.1, _mm512_mul_ps(v.2, v.2)));
     let ok = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(l2, _mm512_set1_ps(1e-30))
         & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(l2, _mm512_set1_ps(f32::INFINITY));
@@ -247,6 +256,56 @@ unsafe fn normalize(v: V3, fallback: V3) -> V3 {
         _mm512_mask_mul_ps(fallback.1, ok, v.1, inv),
         _mm512_mask_mul_ps(fallback.2, ok, v.2, inv),
     )
+}
+
+/// The rest of LBS for sixteen vertices once their matrices are blended, `m` = `[c0x, c0y, c0z,
+/// c1x, c1y, c1z, c2x, c2y, c2z, tx, ty, tz]` 16-wide (both kernels end here): position, cofactor
+/// normal with the determinant's sign, normalization, and the sixteen frame vertices written.
+#[inline]
+#[target_feature(enable = "avx512f,avx2,fma")]
+pub(super) unsafe fn blended_to_frame<const STREAM: bool>(
+    m: [__m512; 12],
+    s: *const PoolVertex,
+    d: *mut FrameVertex,
+    slot_v: __m512,
+) {
+    let sign_bit = _mm512_set1_epi32(i32::MIN);
+    let [c0x, c0y, c0z, c1x, c1y, c1z, c2x, c2y, c2z, tx, ty, tz] = m;
+    let [px, py, pz, mat, nx, ny, nz] = load_front(s);
+    let (c0, c1, c2) = ((c0x, c0y, c0z), (c1x, c1y, c1z), (c2x, c2y, c2z));
+    // Position: c0 px + c1 py + c2 pz + t.
+    let ox = _mm512_fmadd_ps(
+        c0x,
+        px,
+        _mm512_fmadd_ps(c1x, py, _mm512_fmadd_ps(c2x, pz, tx)),
+    );
+    let oy = _mm512_fmadd_ps(
+        c0y,
+        px,
+        _mm512_fmadd_ps(c1y, py, _mm512_fmadd_ps(c2y, pz, ty)),
+    );
+    let oz = _mm512_fmadd_ps(
+        c0z,
+        px,
+        _mm512_fmadd_ps(c1z, py, _mm512_fmadd_ps(c2z, pz, tz)),
+    );
+    // Cofactor columns k0 = c1 x c2, k1 = c2 x c0, k2 = c0 x c1; normal k0 nx + k1 ny + k2 nz.
+    let k0 = cross(c1, c2);
+    let k1 = cross(c2, c0);
+    let k2 = cross(c0, c1);
+    let mx = _mm512_fmadd_ps(k0.0, nx, _mm512_fmadd_ps(k1.0, ny, _mm512_mul_ps(k2.0, nz)));
+    let my = _mm512_fmadd_ps(k0.1, nx, _mm512_fmadd_ps(k1.1, ny, _mm512_mul_ps(k2.1, nz)));
+    let mz = _mm512_fmadd_ps(k0.2, nx, _mm512_fmadd_ps(k1.2, ny, _mm512_mul_ps(k2.2, nz)));
+    // sign(det), det = c0 . k0: flip where negative (a mirroring blend).
+    let det = _mm512_fmadd_ps(
+        c0x,
+        k0.0,
+        _mm512_fmadd_ps(c0y, k0.1, _mm512_mul_ps(c0z, k0.2)),
+    );
+    let flip = _mm512_and_si512(_mm512_castps_si512(det), sign_bit);
+    let f = |m: __m512| _mm512_castsi512_ps(_mm512_xor_si512(_mm512_castps_si512(m), flip));
+    let (mx, my, mz) = normalize((f(mx), f(my), f(mz)), (nx, ny, nz));
+    store_vertices::<STREAM>(s, d, [ox, oy, oz, slot_v, mx, my, mz, mat]);
 }
 
 /// Linear blend skinning of `n` vertices, `n` a multiple of 16.
@@ -264,7 +323,6 @@ pub unsafe fn lbs<const STREAM: bool>(
     slot: u32,
 ) {
     let slot_v = _mm512_castsi512_ps(_mm512_set1_epi32(slot as i32));
-    let sign_bit = _mm512_set1_epi32(i32::MIN);
     let pal_bytes = pal as *const u8;
     let mut base = 0;
     // Software pipelining: the next block's joint offsets (two gathers, the head of a long
@@ -316,42 +374,7 @@ pub unsafe fn lbs<const STREAM: bool>(
             blend(14),
             blend(15),
         ];
-        let [c0x, c0y, c0z, c1x, c1y, c1z, c2x, c2y, c2z, tx, ty, tz] = transpose_matrices(&rows);
-        let [px, py, pz, mat, nx, ny, nz] = load_front(s);
-        let (c0, c1, c2) = ((c0x, c0y, c0z), (c1x, c1y, c1z), (c2x, c2y, c2z));
-        // Position: c0 px + c1 py + c2 pz + t.
-        let ox = _mm512_fmadd_ps(
-            c0x,
-            px,
-            _mm512_fmadd_ps(c1x, py, _mm512_fmadd_ps(c2x, pz, tx)),
-        );
-        let oy = _mm512_fmadd_ps(
-            c0y,
-            px,
-            _mm512_fmadd_ps(c1y, py, _mm512_fmadd_ps(c2y, pz, ty)),
-        );
-        let oz = _mm512_fmadd_ps(
-            c0z,
-            px,
-            _mm512_fmadd_ps(c1z, py, _mm512_fmadd_ps(c2z, pz, tz)),
-        );
-        // Cofactor columns k0 = c1 x c2, k1 = c2 x c0, k2 = c0 x c1; normal k0 nx + k1 ny + k2 nz.
-        let k0 = cross(c1, c2);
-        let k1 = cross(c2, c0);
-        let k2 = cross(c0, c1);
-        let mx = _mm512_fmadd_ps(k0.0, nx, _mm512_fmadd_ps(k1.0, ny, _mm512_mul_ps(k2.0, nz)));
-        let my = _mm512_fmadd_ps(k0.1, nx, _mm512_fmadd_ps(k1.1, ny, _mm512_mul_ps(k2.1, nz)));
-        let mz = _mm512_fmadd_ps(k0.2, nx, _mm512_fmadd_ps(k1.2, ny, _mm512_mul_ps(k2.2, nz)));
-        // sign(det), det = c0 . k0: flip where negative (a mirroring blend).
-        let det = _mm512_fmadd_ps(
-            c0x,
-            k0.0,
-            _mm512_fmadd_ps(c0y, k0.1, _mm512_mul_ps(c0z, k0.2)),
-        );
-        let flip = _mm512_and_si512(_mm512_castps_si512(det), sign_bit);
-        let f = |m: __m512| _mm512_castsi512_ps(_mm512_xor_si512(_mm512_castps_si512(m), flip));
-        let (mx, my, mz) = normalize((f(mx), f(my), f(mz)), (nx, ny, nz));
-        store_vertices::<STREAM>(s, d, [ox, oy, oz, slot_v, mx, my, mz, mat]);
+        blended_to_frame::<STREAM>(transpose_matrices(&rows), s, d, slot_v);
         base += 16;
     }
     if STREAM {
