@@ -2,20 +2,21 @@
 //! backends share.
 //!
 //! In a crowd seen from eye height most instances in the frustum are hidden behind the nearest few
-//! rows (in the default scene, 14,800 of 15,400 have no visible pixel). The frame therefore draws the
-//! depth of its *occluders* first (instances whose bounding sphere projects to at least
-//! [`OcclusionSettings::occluder_min_radius_px`] pixels, at the levels the policy chose for them),
-//! reduces that depth into a max pyramid ([`DepthPyramid`]) and drops every other instance whose
-//! bounding sphere lies behind the pyramid over the sphere's whole screen footprint
-//! ([`sphere_footprint`], [`occlusion_margin`]).
+//! rows (in the default scene, 14,800 of 15,400 have no visible pixel). A frame therefore draws a
+//! first set of instances (crowd-cpu: those the last frame saw; on a first frame those whose
+//! bounding sphere projects to at least [`OcclusionSettings::occluder_min_radius_px`] pixels), at
+//! the levels the policy chose for them, reduces that depth into a max pyramid ([`DepthPyramid`])
+//! and drops every other instance whose bounding sphere lies behind the pyramid over the sphere's
+//! whole screen footprint ([`sphere_footprint`], [`occlusion_margin`]).
 //!
 //! The test is exact for the image, not a heuristic: the sphere holds the skinned mesh in every
 //! baked frame (`anim::bake`'s animated bounds, padded by the bake error), the footprint holds every
-//! pixel centre the sphere can cover (its exact tangent-line bounds, padded by a pixel), and its depth
-//! is that of the sphere's nearest point, pulled slightly nearer. An instance dropped here would have
-//! failed the `Less` depth test at every pixel it covers against the occluders alone, and the final
-//! frame draws the same occluders at the same levels, so the image, the depth and the covered pixels
-//! are the same with and without occlusion culling (crowd-cpu's tests check exactly that).
+//! pixel whose centre the sphere's projection can cover (its exact tangent-line bounds, widened by
+//! a sixteenth of a pixel), and its depth is that of the sphere's nearest point, pulled slightly
+//! nearer. An instance dropped here would have failed the `Less` depth test at every pixel it
+//! covers against the first set alone, which the frame draws anyway, so the image, the depth and
+//! the covered pixels are the same with and without occlusion culling (crowd-cpu's tests check
+//! exactly that).
 //!
 //! Levels are chosen before occlusion, over every instance in the frustum, so that a budgeted
 //! policy's levels do not depend on the occluders; occlusion only removes instances.
@@ -77,6 +78,20 @@ pub struct SphereFootprint {
     pub depth: f32,
 }
 
+impl SphereFootprint {
+    /// The footprint of a sphere whose projection holds no pixel centre of the image: anything
+    /// hides it (its depth is infinite), so it is dropped even without occluders.
+    pub const EMPTY: SphereFootprint = SphereFootprint {
+        rect: PixelRect {
+            x0: 0,
+            y0: 0,
+            x1: 0,
+            y1: 0,
+        },
+        depth: f32::INFINITY,
+    };
+}
+
 /// The camera's quantities that a footprint needs, computed once per frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FootprintView {
@@ -117,16 +132,18 @@ impl FootprintView {
 const RADIUS_PAD_REL: f32 = 1e-4;
 /// Absolute growth of the sphere, metres: the same for spheres near the eye.
 const RADIUS_PAD_ABS: f32 = 1e-4;
-/// Pixels added on each side of the tangent bounds: sub-pixel vertex snapping (1/256 pixel) and
-/// rounding of the bounds.
-const RECT_PAD_PX: f32 = 1.0;
+/// Pixels the tangent bounds are widened by before finding the pixel centres inside them: far more
+/// than sub-pixel vertex snapping (1/256 pixel) and the rounding of the bounds (~1e-3 pixel), and a
+/// sixteenth of a pixel, so that tiny distant instances between pixel centres cover none.
+const CENTRE_PAD_PX: f32 = 1.0 / 16.0;
 /// Depth-buffer units the footprint's depth is pulled nearer: 16 f32 steps at 1.0, more than the
 /// rounding of a rasterized fragment's depth or of this formula.
 const DEPTH_PAD: f32 = 1e-6;
 
 /// The footprint of the camera-relative sphere (`center`, `radius`), or `None` when it cannot be
-/// tested: it reaches the near plane (or behind the eye), lies wholly off the image, or is not
-/// finite. Such an instance is kept.
+/// tested: it reaches the near plane (or behind the eye) or is not finite. Such an instance is
+/// kept. A sphere whose projection holds no pixel centre of the image (between two centres, or off
+/// the image) gets [`SphereFootprint::EMPTY`].
 ///
 /// Bounds: in view space (depth `z` along the view axis, `c` the centre's x or y), the two tangent
 /// lines from the eye touch the sphere at slopes `(c z -+ r sqrt(c^2 + z^2 - r^2)) / (z^2 - r^2)`,
@@ -149,18 +166,28 @@ pub fn sphere_footprint(v: &FootprintView, center: Vec3, radius: f32) -> Option<
     let (u0, u1) = slopes(c.x);
     let (s0, s1) = slopes(c.y);
     // NDC x right, NDC y up; pixel rows grow downwards.
-    let x_lo = (0.5 + 0.5 * v.x_scale * u0) * w - RECT_PAD_PX;
-    let x_hi = (0.5 + 0.5 * v.x_scale * u1) * w + RECT_PAD_PX;
-    let y_lo = (0.5 - 0.5 * v.y_scale * s1) * h - RECT_PAD_PX;
-    let y_hi = (0.5 - 0.5 * v.y_scale * s0) * h + RECT_PAD_PX;
-    if x_hi < 0.0 || y_hi < 0.0 || x_lo >= w || y_lo >= h || x_lo.is_nan() || y_lo.is_nan() {
-        return None;
+    // The first and last pixel columns (rows) whose centre `i + 0.5` lies within the bounds,
+    // widened by `CENTRE_PAD_PX`.
+    let x0 = ((0.5 + 0.5 * v.x_scale * u0) * w - 0.5 - CENTRE_PAD_PX).ceil();
+    let x1 = ((0.5 + 0.5 * v.x_scale * u1) * w - 0.5 + CENTRE_PAD_PX).floor();
+    let y0 = ((0.5 - 0.5 * v.y_scale * s1) * h - 0.5 - CENTRE_PAD_PX).ceil();
+    let y1 = ((0.5 - 0.5 * v.y_scale * s0) * h - 0.5 + CENTRE_PAD_PX).floor();
+    if !(x0 <= x1 && y0 <= y1) {
+        // No pixel centre (or NaN bounds): covered by nothing, or not testable.
+        return if x0.is_nan() || y0.is_nan() || x1.is_nan() || y1.is_nan() {
+            None
+        } else {
+            Some(SphereFootprint::EMPTY)
+        };
+    }
+    if x1 < 0.0 || y1 < 0.0 || x0 >= w || y0 >= h {
+        return Some(SphereFootprint::EMPTY);
     }
     let rect = PixelRect {
-        x0: x_lo.max(0.0) as u32,
-        y0: y_lo.max(0.0) as u32,
-        x1: (x_hi.min(w - 1.0)) as u32,
-        y1: (y_hi.min(h - 1.0)) as u32,
+        x0: x0.max(0.0) as u32,
+        y0: y0.max(0.0) as u32,
+        x1: x1.min(w - 1.0) as u32,
+        y1: y1.min(h - 1.0) as u32,
     };
     // wgpu depth of view distance d: far (d - near) / ((far - near) d), increasing in d.
     let depth = v.far * (nearest - v.near) / ((v.far - v.near) * nearest);
@@ -206,7 +233,45 @@ impl DepthPyramid {
     /// Rebuilds the pyramid over the `width` x `height` depth image `depth` (row-major), reusing
     /// its buffers. Returns `false`, leaving it empty, when the sizes disagree.
     pub fn rebuild(&mut self, width: u32, height: u32, depth: &[f32]) -> bool {
-        if width == 0 || height == 0 || depth.len() != width as usize * height as usize {
+        self.rebuild_with(width, height, depth.len(), |texels| {
+            texels.extend_from_slice(depth)
+        })
+    }
+
+    /// [`Self::rebuild`] over `depth` where the pixels whose id in `ids` (the image's id buffer) is
+    /// `exclude` count as the far plane (1.0): the ground, which must not decide what is culled.
+    pub fn rebuild_excluding(
+        &mut self,
+        width: u32,
+        height: u32,
+        depth: &[f32],
+        ids: &[u32],
+        exclude: u32,
+    ) -> bool {
+        if ids.len() != depth.len() {
+            self.levels.clear();
+            return false;
+        }
+        self.rebuild_with(width, height, depth.len(), |texels| {
+            texels.extend(
+                depth
+                    .iter()
+                    .zip(ids)
+                    .map(|(&d, &id)| if id == exclude { 1.0 } else { d }),
+            )
+        })
+    }
+
+    /// Sizes the levels for a `width` x `height` image of `len` pixels, lets `fill` push level 0's
+    /// texels, and reduces the rest.
+    fn rebuild_with(
+        &mut self,
+        width: u32,
+        height: u32,
+        len: usize,
+        fill: impl FnOnce(&mut Vec<f32>),
+    ) -> bool {
+        if width == 0 || height == 0 || len != width as usize * height as usize {
             self.levels.clear();
             return false;
         }
@@ -216,7 +281,7 @@ impl DepthPyramid {
         first.width = width;
         first.height = height;
         first.texels.clear();
-        first.texels.extend_from_slice(depth);
+        fill(&mut first.texels);
         for k in 1..count {
             let (below, rest) = self.levels.split_at_mut(k);
             reduce(&below[k - 1], &mut rest[0]);
@@ -354,19 +419,60 @@ mod tests {
                 let px = (x * 0.5 + 0.5) * cam.width as f32;
                 let py = (0.5 - 0.5 * y) * cam.height as f32;
                 assert!(d >= f.depth, "depth {d} nearer than {}", f.depth);
-                if px < 0.0 || py < 0.0 || px >= cam.width as f32 || py >= cam.height as f32 {
-                    continue;
-                }
-                seen += 1;
-                let (px, py) = (px as u32, py as u32);
-                assert!(
-                    (f.rect.x0..=f.rect.x1).contains(&px) && (f.rect.y0..=f.rect.y1).contains(&py),
-                    "{px},{py} outside {:?}",
-                    f.rect
-                );
+                let inside =
+                    (0.0..cam.width as f32).contains(&px) && (0.0..cam.height as f32).contains(&py);
+                seen += u32::from(inside);
             }
             assert!(seen > 0);
+            // Every pixel whose centre's ray meets the sphere is in the rectangle.
+            let inv = v.view.inverse();
+            let mut hit = 0;
+            for py in 0..cam.height {
+                for px in 0..cam.width {
+                    let x = ((px as f32 + 0.5) / cam.width as f32) * 2.0 - 1.0;
+                    let y = 1.0 - ((py as f32 + 0.5) / cam.height as f32) * 2.0;
+                    let dir = inv
+                        .transform_vector3(Vec3::new(x / v.x_scale, y / v.y_scale, -1.0))
+                        .normalize();
+                    let along = center.dot(dir);
+                    if along <= 0.0 || (center - dir * along).length() > r {
+                        continue;
+                    }
+                    hit += 1;
+                    assert!(
+                        (f.rect.x0..=f.rect.x1).contains(&px)
+                            && (f.rect.y0..=f.rect.y1).contains(&py),
+                        "{px},{py} outside {:?}",
+                        f.rect
+                    );
+                }
+            }
+            assert!(hit > 0);
         }
+    }
+
+    #[test]
+    fn a_sphere_between_pixel_centres_or_off_the_image_covers_nothing() {
+        let cam = camera();
+        let v = FootprintView::new(&cam);
+        // Wholly left of the image.
+        let f = sphere_footprint(&v, Vec3::new(-50.0, 0.0, -5.0), 1.0);
+        assert_eq!(f, Some(SphereFootprint::EMPTY));
+        // Far and tiny, centred on a pixel corner: no centre within a quarter pixel of it.
+        let k = cam.projection_scale();
+        let z = 100.0;
+        let f = sphere_footprint(&v, Vec3::new(0.0, 0.0, -z), 0.1 * z / k).unwrap();
+        assert_eq!(f, SphereFootprint::EMPTY);
+        // The same sphere centred on a pixel centre covers it.
+        let half_px = 0.5 * z / k;
+        let f = sphere_footprint(&v, Vec3::new(half_px, half_px, -z), 0.1 * z / k).unwrap();
+        assert_ne!(f, SphereFootprint::EMPTY);
+        assert_eq!(
+            (f.rect.x0, f.rect.x1, f.rect.y0, f.rect.y1),
+            (160, 160, 89, 89)
+        );
+        // Hidden by anything, even an empty pyramid.
+        assert!(occlusion_margin(&DepthPyramid::new(), &SphereFootprint::EMPTY) > 0.0);
     }
 
     #[test]
@@ -376,8 +482,6 @@ mod tests {
         assert!(sphere_footprint(&v, Vec3::new(0.0, 0.0, -0.5), 1.0).is_none());
         assert!(sphere_footprint(&v, Vec3::new(0.0, 0.0, 5.0), 1.0).is_none());
         assert!(sphere_footprint(&v, Vec3::new(f32::NAN, 0.0, -5.0), 1.0).is_none());
-        // Wholly left of the image.
-        assert!(sphere_footprint(&v, Vec3::new(-50.0, 0.0, -5.0), 1.0).is_none());
     }
 
     #[test]

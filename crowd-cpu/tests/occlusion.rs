@@ -120,9 +120,12 @@ fn check_same_image(
         })
         .count();
     assert_eq!(differ, 0, "{differ} pixels differ with occlusion culling");
-    // Every kept instance keeps its level; every removed one was counted as occluded.
+    // Every kept instance keeps its level; every removed one was counted as occluded. (With
+    // occlusion the plan lists the first phase, then the second, each in instance order.)
+    let mut kept = on.plan.instances.clone();
+    kept.sort_by_key(|e| e.id);
     let mut all = off.plan.instances.iter().peekable();
-    for e in &on.plan.instances {
+    for e in &kept {
         while all.peek().is_some_and(|a| a.id < e.id) {
             all.next();
         }
@@ -268,4 +271,112 @@ fn a_target_of_another_size_than_the_camera_is_refused_when_culling() {
         .render(&mut target, &RenderOptions::default())
         .unwrap_err();
     assert!(e.to_string().contains("culled for the camera"), "{e}");
+}
+
+/// An image's colour, depth bits and instance ids, for comparing frames.
+fn image_of(crowd: &CpuCrowd, target: &RenderTarget) -> (Vec<[u8; 4]>, Vec<u32>, Vec<u32>) {
+    let plan = crowd.plan();
+    let ids = target
+        .ids()
+        .iter()
+        .map(|&s| match s {
+            EMPTY_ID | GROUND_ID => s,
+            s => plan.instances[s as usize].id,
+        })
+        .collect();
+    let depth = target.depth().iter().map(|d| d.to_bits()).collect();
+    (target.color().to_vec(), depth, ids)
+}
+
+/// Frame after frame, with the crowd walking and the camera moving, the first phase comes from the
+/// last frame's visibility and the image stays exactly that of drawing every instance, including
+/// frames drawn again with other options than `update` drew them with.
+#[test]
+fn two_phase_occlusion_is_exact_frame_after_frame() {
+    let (scene, pool) = plaza();
+    let culled = CpuConfig {
+        occlusion: Some(OcclusionSettings::default()),
+        triangle_culling: true,
+        ..CpuConfig::default()
+    };
+    let mut on = CpuCrowd::new(pool.clone(), culled).unwrap();
+    let mut off = CpuCrowd::new(pool.clone(), CpuConfig::default()).unwrap();
+    let (mut a, mut b) = (
+        RenderTarget::new(scene.camera.width, scene.camera.height).unwrap(),
+        RenderTarget::new(scene.camera.width, scene.camera.height).unwrap(),
+    );
+    let mut remembered = 0;
+    for frame in 0..6 {
+        let mut cam = scene.camera;
+        // Walk the camera forward and turn it a little: instances appear and disappear.
+        let step = frame as f32;
+        cam.position += Vec3::new(0.3 * step, 0.0, -0.8 * step);
+        cam.target += Vec3::new(1.5 * step, 0.0, 0.0);
+        let time = 1.0 + 0.25 * step;
+        // Every other frame is drawn with other options than update's, so render draws it again.
+        let options = RenderOptions {
+            debug_lod: frame % 2 == 1,
+            ..RenderOptions::default()
+        };
+        on.update(&scene.instances, &cam, time).unwrap();
+        on.render(&mut a, &options).unwrap();
+        off.update(&scene.instances, &cam, time).unwrap();
+        off.render(&mut b, &options).unwrap();
+        let (x, y) = (image_of(&on, &a), image_of(&off, &b));
+        let differ = (0..x.0.len())
+            .filter(|&i| x.0[i] != y.0[i] || x.1[i] != y.1[i] || x.2[i] != y.2[i])
+            .count();
+        assert_eq!(differ, 0, "frame {frame}: {differ} pixels differ");
+        let s = on.occlusion_stats();
+        if frame > 0 {
+            assert!(s.remembered > 0, "frame {frame} has no history");
+            assert_eq!(s.occluders, s.remembered, "frame {frame}");
+        }
+        remembered += s.remembered;
+        assert_eq!(
+            s.occluders + s.second_phase,
+            on.plan().instances.len() as u32
+        );
+        // Tested and not hidden means drawn in phase 2 (with the untestable ones, near the eye).
+        assert!(s.tested - s.occluded <= s.second_phase, "{s:?}");
+    }
+    assert!(remembered > 0);
+}
+
+/// The plan of a two-phase frame is well formed: offsets are the prefix sums of the counts in its
+/// order, every index points into its own slot's vertex range, and each instance appears once.
+#[test]
+fn a_two_phase_plan_is_laid_out_in_its_order() {
+    let (scene, pool) = plaza();
+    let config = CpuConfig {
+        occlusion: Some(OcclusionSettings::default()),
+        ..CpuConfig::default()
+    };
+    let mut crowd = CpuCrowd::new(pool.clone(), config).unwrap();
+    for time in [1.0, 1.1] {
+        crowd.update(&scene.instances, &scene.camera, time).unwrap();
+    }
+    let plan = crowd.plan();
+    let (mut v, mut t) = (0u64, 0u64);
+    let mut ids: Vec<u32> = Vec::new();
+    for (slot, e) in plan.instances.iter().enumerate() {
+        assert_eq!((e.vertex_offset as u64, e.index_offset as u64), (v, 3 * t));
+        let range = e.vertex_offset..e.vertex_offset + e.n;
+        let idx = &crowd.indices()[e.index_offset as usize..][..3 * e.t as usize];
+        assert!(idx.iter().all(|i| range.contains(i)), "slot {slot}");
+        let verts = &crowd.vertices()[range.start as usize..range.end as usize];
+        assert!(verts.iter().all(|x| x.slot == slot as u32), "slot {slot}");
+        v += e.n as u64;
+        t += e.t as u64;
+        ids.push(e.id);
+    }
+    assert_eq!((plan.vertices, plan.triangles), (v, t));
+    assert_eq!(crowd.indices().len() as u64, 3 * t);
+    assert_eq!(crowd.vertices().len() as u64, v);
+    let n = ids.len();
+    ids.sort_unstable();
+    ids.dedup();
+    assert_eq!(ids.len(), n, "an instance planned twice");
+    let s = crowd.occlusion_stats();
+    assert!(s.remembered > 0 && s.occluded > 0, "{s:?}");
 }

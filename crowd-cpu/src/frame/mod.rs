@@ -18,6 +18,7 @@ pub mod occlusion;
 pub mod prepare;
 pub mod split;
 pub mod stages;
+mod two_phase;
 
 use crate::raster::{
     FrameInput, Ground, GroundMesh, Lighting, RasterError, RasterStats, Rasterizer, RenderTarget,
@@ -202,6 +203,17 @@ pub struct CpuCrowd {
     draw_indices: Vec<u32>,
     triangle_stats: TriangleCullStats,
     timings: StageTimings,
+    /// With occlusion on: the plan before occlusion (every instance in the frustum).
+    full_plan: FramePlan,
+    /// With occlusion on: the image the two phases drew, and the options it was drawn with
+    /// (`None` once handed over or when stale).
+    image: Option<RenderTarget>,
+    image_ready: Option<RenderOptions>,
+    image_stats: RasterStats,
+    /// The options the two phases draw with (see [`CpuCrowd::set_render_options`]).
+    render_options: RenderOptions,
+    /// One phase's draw list (triangle culling with occlusion).
+    part_indices: Vec<u32>,
 }
 
 impl CpuCrowd {
@@ -235,6 +247,12 @@ impl CpuCrowd {
             draw_indices: Vec::new(),
             triangle_stats: TriangleCullStats::default(),
             timings: StageTimings::default(),
+            full_plan: FramePlan::default(),
+            image: None,
+            image_ready: None,
+            image_stats: RasterStats::default(),
+            render_options: RenderOptions::default(),
+            part_indices: Vec::new(),
         })
     }
 
@@ -243,6 +261,13 @@ impl CpuCrowd {
         self.config.policy = policy;
         self.config.budget = budget;
         self.policy = policy.build(budget);
+    }
+
+    /// How the next frames will be drawn. With occlusion on, [`Self::update`] draws the frame (it
+    /// needs the first phase's depth) with these options, and [`Self::render`] with the same options
+    /// hands that image over; with other options it draws the frame again.
+    pub fn set_render_options(&mut self, options: RenderOptions) {
+        self.render_options = options;
     }
 
     /// Runs steps 2 to 5 for `instances` seen by `camera` at scene time `time`: the frame plan and
@@ -318,24 +343,7 @@ impl CpuCrowd {
             self.timings.select = ms(t);
         }
 
-        let t = Instant::now();
-        if let Some(settings) = &self.config.occlusion {
-            let occ = occlusion::OcclusionInput {
-                pool: &self.pool,
-                dqs: self.dqs.as_ref(),
-                skin: self.config.skin,
-                instances,
-                select: &input,
-                camera,
-                time,
-                max_vertices: self.config.max_vertices,
-            };
-            if let Err(e) = self.occlusion.run(&occ, settings, &mut self.levels) {
-                self.plan = FramePlan::default();
-                return Err(e);
-            }
-        }
-        self.timings.occlusion = ms(t);
+        self.timings.occlusion = 0.0;
 
         let t = Instant::now();
         if !fused {
@@ -349,6 +357,17 @@ impl CpuCrowd {
             self.timings.allocate = ms(t);
             alloc?;
         }
+
+        if let Some(settings) = self.config.occlusion {
+            // Generation, skinning and the draw happen in two phases (frame/two_phase.rs).
+            if let Err(e) = self.update_two_phase(instances, camera, time, &settings) {
+                self.plan = FramePlan::default();
+                return Err(e);
+            }
+            self.timings.total = ms(t_all);
+            return Ok(&self.plan);
+        }
+        self.image_ready = None;
 
         let t = Instant::now();
         stages::generate(
@@ -391,8 +410,8 @@ impl CpuCrowd {
                 &self.tints,
                 camera.view_proj_relative(),
             );
-            // `None` when occlusion is off: the pass never ran.
-            let occluders = self.occlusion.pyramid();
+            // Occlusion is off on this path: no occluders.
+            let occluders = None;
             let culled = self.culler.run(
                 camera.width,
                 camera.height,
@@ -436,20 +455,17 @@ impl CpuCrowd {
                 cam.height
             )));
         }
+        if self.image_ready.as_ref() == Some(options) {
+            // The two phases drew this frame with these options: hand the image over (the old
+            // target's buffers are reused for the next frame).
+            if let Some(image) = self.image.as_mut() {
+                std::mem::swap(target, image);
+                self.image_ready = None;
+                return Ok(self.image_stats);
+            }
+        }
+        self.refresh_debug_tints(options);
         let tints = if options.debug_lod {
-            self.debug_tints.clear();
-            let pool = &self.pool;
-            self.debug_tints
-                .extend(
-                    self.plan
-                        .instances
-                        .iter()
-                        .zip(&self.slot_chars)
-                        .map(|(e, &c)| {
-                            let v = pool.characters[c as usize].vertex_count.max(1);
-                            lod_color(e.n as f32 / v as f32)
-                        }),
-                );
             &self.debug_tints
         } else {
             &self.tints

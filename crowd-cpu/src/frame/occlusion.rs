@@ -1,203 +1,240 @@
-//! The occlusion stage of a CPU frame (see [`crowd_core::occlusion`] for the rule and why it leaves
-//! the image unchanged): between selection and allocation, the occluders' depth is drawn at their
-//! chosen levels, reduced into a max pyramid, and every other visible instance whose bounding sphere
-//! lies behind it is given level 0, which allocation counts as culled.
+//! Two-phase occlusion culling of a CPU frame (see [`crowd_core::occlusion`] for the test and why
+//! it leaves the image unchanged).
+//!
+//! The frame's plan (every instance in the frustum, at the level the policy chose) is split in two:
+//! - phase 1: the instances that had a visible pixel in the last frame (on a first frame, or for a
+//!   new crowd, those whose bounding sphere projects to at least `occluder_min_radius_px`). They
+//!   are generated, skinned and drawn into the frame's image first;
+//! - phase 2: every other instance is tested against a max pyramid of the phase-1 depth (the
+//!   ground left out, so that the plan does not depend on whether it is drawn); only those not
+//!   hidden are generated, skinned and drawn, into the same image.
+//!
+//! Nothing is drawn twice: the phase-1 depth is the frame's own. The last frame's visibility only
+//! decides what is drawn first; an instance that becomes visible is found by the phase-2 test, so
+//! the image is exactly that of drawing every instance (crowd-cpu/tests/occlusion.rs checks it,
+//! frame after frame). This is the two-pass "hierarchical-Z from the previous frame's visible set"
+//! of GPU-driven renderers (Haar and Aaltonen 2015), done exactly.
 
-use super::stages::{self, clip_bounds, LevelCache};
-use crate::raster::{FrameInput, RasterError, Rasterizer, RenderTarget};
-use crate::skin::{DqsTable, SkinMethod};
-use crowd_core::frame::{FramePlan, FrameVertex, InstanceRecord};
+use crowd_core::frame::{FramePlan, InstanceRecord, PlannedInstance};
 use crowd_core::occlusion::{
     occlusion_margin, sphere_footprint, DepthPyramid, FootprintView, OcclusionSettings,
 };
-use crowd_core::policy::SelectInput;
 use crowd_core::pool::CharacterPool;
 use crowd_core::scene::instance::sphere_relative;
 use crowd_core::scene::Camera;
+use crowd_core::shading::{EMPTY_ID, GROUND_ID};
 use rayon::prelude::*;
 use serde::Serialize;
+
+use super::stages::clip_bounds;
 
 /// What the occlusion stage did in the last frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct OcclusionStats {
-    /// Visible instances drawn as occluders.
+    /// Instances drawn in phase 1 (seen in the last frame, or large on screen).
     pub occluders: u32,
-    /// Vertices of the occluder pass.
+    /// Of those, the ones drawn first because the last frame saw them.
+    pub remembered: u32,
+    /// Vertices of phase 1.
     pub occluder_vertices: u64,
-    /// Triangles of the occluder pass.
+    /// Triangles of phase 1.
     pub occluder_triangles: u64,
-    /// Instances tested against the pyramid (in the frustum, not occluders, footprint testable).
+    /// Instances tested against the phase-1 depth (in the frustum, not in phase 1).
     pub tested: u32,
     /// Tested instances found hidden and removed from the frame.
     pub occluded: u32,
+    /// Tested instances not hidden: drawn in phase 2.
+    pub second_phase: u32,
 }
 
-/// The buffers of the occlusion stage, reused from frame to frame.
+/// The occlusion stage's state, kept from frame to frame: the last frame's visibility and the
+/// buffers of the split and the test.
 #[derive(Debug, Default)]
 pub struct OcclusionPass {
-    levels: Vec<u32>,
-    plan: FramePlan,
-    indices: Vec<u32>,
-    vertices: Vec<FrameVertex>,
-    tints: Vec<[f32; 4]>,
-    levels_cache: LevelCache,
-    target: Option<RenderTarget>,
-    rasterizer: Rasterizer,
+    /// Per instance: it had a visible pixel in the last frame.
+    seen: Vec<bool>,
+    /// Whether `seen` holds a frame's visibility.
+    remembered: bool,
     pyramid: DepthPyramid,
+    /// Per entry of the full plan: its occlusion margin (NaN where untested).
     tested: Vec<f32>,
+    /// Per entry of the full plan: it is drawn in phase 1.
+    in_first: Vec<bool>,
+    /// Per instance, the last frame's margin (NaN where untested).
     margins: Vec<f32>,
     stats: OcclusionStats,
 }
 
-/// The frame state the occlusion stage reads.
-pub struct OcclusionInput<'a> {
-    /// The pool.
-    pub pool: &'a CharacterPool,
-    /// The dual-quaternion tables, when skinning with DQS.
-    pub dqs: Option<&'a DqsTable>,
-    /// The skinning method.
-    pub skin: SkinMethod,
-    /// The frame's instances.
-    pub instances: &'a [InstanceRecord],
-    /// The candidates (frustum-visible instances) and the policy's view.
-    pub select: &'a SelectInput<'a>,
-    /// The camera.
-    pub camera: &'a Camera,
-    /// Scene time.
-    pub time: f32,
-    /// Most vertices a frame may hold.
-    pub max_vertices: u64,
+/// Takes `entries` (a plan's, in its order) into `plan`, with offsets laid out from `vertices`
+/// and `triangles` on: the prefix sums of their counts.
+fn lay_out(
+    entries: impl Iterator<Item = PlannedInstance>,
+    mut vertices: u64,
+    mut triangles: u64,
+    plan: &mut FramePlan,
+) {
+    for e in entries {
+        plan.instances.push(PlannedInstance {
+            vertex_offset: vertices as u32,
+            index_offset: (3 * triangles) as u32,
+            ..e
+        });
+        vertices += e.n as u64;
+        triangles += e.t as u64;
+    }
+    plan.vertices = vertices;
+    plan.triangles = triangles;
 }
 
 impl OcclusionPass {
-    /// Buffers for a first frame.
+    /// A pass with no history (its first frame draws only the large instances first).
     pub fn new() -> Self {
         Self::default()
     }
 
-    /// Sets `levels[k]` (the policy's level of candidate `k`) to 0 for every candidate that the
-    /// occluders hide. Fails only when the occluders alone exceed the frame's vertex limit or the
-    /// rasterizer refuses them.
-    pub fn run(
+    /// Phase 1 of `full` (every instance in the frustum, planned): into `first` the entries seen in
+    /// the last frame or large on screen, laid out from offset 0; `first.culled` is left to the
+    /// caller. Offsets fit because `full`'s did.
+    #[allow(clippy::too_many_arguments)]
+    pub fn first_phase(
         &mut self,
-        input: &OcclusionInput<'_>,
+        pool: &CharacterPool,
+        instances: &[InstanceRecord],
+        camera: &Camera,
+        time: f32,
         settings: &OcclusionSettings,
-        levels: &mut [u32],
-    ) -> Result<(), super::FrameError> {
-        let cam = input.camera;
-        let candidates = input.select.candidates;
-        let k = cam.projection_scale();
-        let occluder = |c: &crowd_core::policy::Candidate| {
-            settings.is_occluder(c.radius, c.distance, k, cam.near)
-        };
+        full: &FramePlan,
+        first: &mut FramePlan,
+    ) {
         self.stats = OcclusionStats::default();
-        self.margins.clear();
-        self.margins.resize(input.instances.len(), f32::NAN);
-        self.levels.clear();
-        self.levels
-            .extend(
-                candidates
-                    .iter()
-                    .zip(levels.iter())
-                    .map(|(c, &n)| if occluder(c) { n } else { 0 }),
-            );
-        crowd_core::plan::allocate(
-            input.select,
-            &self.levels,
-            input.instances.len(),
-            input.max_vertices,
-            &mut self.plan,
-        )?;
-        self.stats.occluders = self.plan.instances.len() as u32;
-        self.stats.occluder_vertices = self.plan.vertices;
-        self.stats.occluder_triangles = self.plan.triangles;
-        self.pyramid.levels.clear();
-        if self.plan.instances.is_empty() {
-            return Ok(());
+        if self.seen.len() != instances.len() {
+            // Another crowd (or the first frame): no history.
+            self.seen.clear();
+            self.seen.resize(instances.len(), false);
+            self.remembered = false;
         }
-        self.draw_occluders(input)?;
-        let (w, h) = (cam.width, cam.height);
-        let depth = self.target.as_ref().map_or(&[][..], |t| t.depth());
-        if !self.pyramid.rebuild(w, h, depth) {
-            return Ok(());
-        }
+        // With a history, a large instance the last frame did not see is left to the test (it
+        // is most likely still hidden); without one, the large instances are the occluders.
+        let history = self.remembered;
+        let (k, near, eye) = (camera.projection_scale(), camera.near, camera.position);
+        let seen = &self.seen;
+        let large = |e: &PlannedInstance| {
+            let inst = &instances[e.id as usize];
+            clip_bounds(pool, inst).is_some_and(|b| {
+                let s = sphere_relative(inst, b, eye, time);
+                settings.is_occluder(s.radius, s.center.length(), k, near)
+            })
+        };
+        first.instances.clear();
+        let mut remembered = 0;
+        let chosen = full.instances.iter().filter(|e| {
+            let r = seen[e.id as usize];
+            remembered += u32::from(r);
+            r || (!history && large(e))
+        });
+        lay_out(chosen.copied(), 0, 0, first);
+        self.stats.remembered = remembered;
+        self.stats.occluders = first.instances.len() as u32;
+        self.stats.occluder_vertices = first.vertices;
+        self.stats.occluder_triangles = first.triangles;
+    }
 
-        let view = FootprintView::new(cam);
-        let eye = cam.position;
-        let (pool, instances, time) = (input.pool, input.instances, input.time);
+    /// Phase 2: the entries of `full` not in `first` whose bounding sphere is not hidden behind
+    /// `depth` (the image after phase 1, `ids` its instance ids: ground pixels count as far),
+    /// appended to `first` with offsets after its own. Returns the index of the first phase-2
+    /// entry in `first`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn second_phase(
+        &mut self,
+        pool: &CharacterPool,
+        instances: &[InstanceRecord],
+        camera: &Camera,
+        time: f32,
+        full: &FramePlan,
+        depth: &[f32],
+        ids: &[u32],
+        first: &mut FramePlan,
+    ) -> usize {
+        let start = first.instances.len();
+        self.margins.clear();
+        self.margins.resize(instances.len(), f32::NAN);
+        let built =
+            self.pyramid
+                .rebuild_excluding(camera.width, camera.height, depth, ids, GROUND_ID);
+        let view = FootprintView::new(camera);
+        let eye = camera.position;
         let pyramid = &self.pyramid;
-        // Per candidate, NaN where untested; the buffer is kept from frame to frame.
+        // Phase 1 is a subsequence of `full` (both in plan order): mark its entries by one walk.
+        let mut ones = first.instances.iter().map(|e| e.id).peekable();
+        self.in_first.clear();
+        self.in_first.extend(full.instances.iter().map(|e| {
+            let hit = ones.peek() == Some(&e.id);
+            if hit {
+                ones.next();
+            }
+            hit
+        }));
         self.tested.clear();
-        self.tested.resize(candidates.len(), f32::NAN);
-        candidates
+        self.tested.resize(full.instances.len(), f32::NAN);
+        let firsts = &self.in_first;
+        full.instances
             .par_iter()
-            .zip(levels.par_iter_mut())
             .zip(self.tested.par_iter_mut())
-            .for_each(|((c, n), m)| {
-                if *n == 0 || occluder(c) {
+            .zip(firsts.par_iter())
+            .for_each(|((e, m), &f)| {
+                if f || !built {
                     return;
                 }
-                let inst = &instances[c.id as usize];
+                let inst = &instances[e.id as usize];
                 let Some(bounds) = clip_bounds(pool, inst) else {
                     return;
                 };
                 let s = sphere_relative(inst, bounds, eye, time);
-                let Some(f) = sphere_footprint(&view, s.center, s.radius) else {
-                    return;
-                };
-                *m = occlusion_margin(pyramid, &f);
-                if *m > 0.0 {
-                    *n = 0;
+                if let Some(fp) = sphere_footprint(&view, s.center, s.radius) {
+                    *m = occlusion_margin(pyramid, &fp);
                 }
             });
-        for (c, &m) in candidates.iter().zip(&self.tested) {
+        let kept = full
+            .instances
+            .iter()
+            .zip(&self.tested)
+            .zip(firsts.iter())
+            .filter(|((_, &m), &f)| !f && (m.is_nan() || m <= 0.0))
+            .map(|((e, _), _)| *e);
+        let (v, t) = (first.vertices, first.triangles);
+        lay_out(kept, v, t, first);
+        for (e, &m) in full.instances.iter().zip(&self.tested) {
             if !m.is_nan() {
-                self.margins[c.id as usize] = m;
+                self.margins[e.id as usize] = m;
                 self.stats.tested += 1;
                 self.stats.occluded += u32::from(m > 0.0);
             }
         }
-        Ok(())
+        self.stats.second_phase = (first.instances.len() - start) as u32;
+        start
     }
 
-    /// Generates, skins and rasterizes (depth only) the occluders of `self.plan`.
-    fn draw_occluders(&mut self, input: &OcclusionInput<'_>) -> Result<(), RasterError> {
-        let cam = input.camera;
-        stages::generate(
-            input.pool,
-            input.instances,
-            &self.plan,
-            &mut self.levels_cache,
-            &mut self.indices,
-        );
-        stages::skin(
-            input.pool,
-            input.dqs,
-            input.skin,
-            input.instances,
-            &self.plan,
-            cam.position,
-            input.time,
-            &mut self.vertices,
-        );
-        self.tints.clear();
-        self.tints.resize(self.plan.instances.len(), [1.0; 4]);
-        let target = match &mut self.target {
-            Some(t) if t.width() == cam.width && t.height() == cam.height => t,
-            slot => slot.insert(RenderTarget::new(cam.width, cam.height)?),
-        };
-        let mut frame = FrameInput::new(
-            &self.vertices,
-            &self.indices,
-            &input.pool.materials,
-            &input.pool.textures,
-            &self.tints,
-            cam.view_proj_relative(),
-        );
-        frame.depth_only = true;
-        target.clear([0.0; 4]);
-        self.rasterizer.draw(target, &frame)?;
-        Ok(())
+    /// Remembers which instances of `plan` have a pixel in `ids` (the finished image), for the
+    /// next frame's phase 1; returns the pixels covered by a character and by the ground.
+    pub fn remember(&mut self, ids: &[u32], plan: &FramePlan, instance_count: usize) -> (u64, u64) {
+        self.seen.clear();
+        self.seen.resize(instance_count, false);
+        self.remembered = true;
+        let (mut covered, mut ground) = (0, 0);
+        for &s in ids {
+            if s == EMPTY_ID {
+                continue;
+            }
+            if s == GROUND_ID {
+                ground += 1;
+                continue;
+            }
+            covered += 1;
+            if let Some(e) = plan.instances.get(s as usize) {
+                self.seen[e.id as usize] = true;
+            }
+        }
+        (covered, ground)
     }
 
     /// What the last frame's stage did.
@@ -211,7 +248,7 @@ impl OcclusionPass {
         &self.margins
     }
 
-    /// The occluders' depth pyramid of the last frame, `None` when it had no occluders.
+    /// The phase-1 depth pyramid of the last frame (ground left out), `None` before a frame.
     pub fn pyramid(&self) -> Option<&DepthPyramid> {
         (!self.pyramid.levels.is_empty()).then_some(&self.pyramid)
     }

@@ -499,7 +499,8 @@ impl Rasterizer {
 }
 
 impl RasterStats {
-    fn add(&mut self, s: &RasterStats) {
+    /// Adds another draw's counts (a frame drawn in several draws).
+    pub fn add(&mut self, s: &RasterStats) {
         self.triangles += s.triangles;
         self.rejected += s.rejected;
         self.clipped += s.clipped;
@@ -507,6 +508,7 @@ impl RasterStats {
         self.degenerate += s.degenerate;
         self.offscreen += s.offscreen;
         self.drawn += s.drawn;
+        self.fragments += s.fragments;
     }
 }
 

@@ -41,7 +41,8 @@ pub struct TriangleCullStats {
 }
 
 impl TriangleCullStats {
-    fn add(&mut self, o: &TriangleCullStats) {
+    /// Adds another draw's counts (the two phases of an occlusion-culled frame).
+    pub fn add(&mut self, o: &TriangleCullStats) {
         self.triangles += o.triangles;
         self.back_faces += o.back_faces;
         self.no_pixels += o.no_pixels;

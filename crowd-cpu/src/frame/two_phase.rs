@@ -1,0 +1,303 @@
+//! The CPU frame with occlusion on ([`super::occlusion`] says why it is exact): the frame is made
+//! and drawn in two phases into the crowd's own image, which [`CpuCrowd::render`] then hands over.
+//!
+//! 1. Phase 1 (what the last frame saw, and the large instances): generate, skin, draw (after the
+//!    ground, in its own draw, so that the primitive order is the ground's, then the crowd's).
+//! 2. Phase 2: the rest of the plan tested against the phase-1 depth; the survivors are generated
+//!    and skinned into the frame buffers after phase 1 and drawn into the same image.
+//!
+//! The plan lists phase 1, then phase 2, each in instance order (with occlusion off it is instance
+//! order, as DESIGN.md says); offsets are the prefix sums of the counts in that order.
+
+use super::stages::{self, write_indices, LEAF};
+use super::{ms, CpuCrowd, FrameError, RenderOptions};
+use crate::raster::{FrameInput, GroundMesh, RasterStats, RenderTarget, TintMode};
+use crate::skin::PaletteScratch;
+use crowd_core::frame::{FrameVertex, InstanceRecord, PlannedInstance};
+use crowd_core::occlusion::OcclusionSettings;
+use crowd_core::scene::Camera;
+use crowd_core::shading::Ground;
+use std::cell::RefCell;
+use std::time::Instant;
+
+thread_local! {
+    static SCRATCH: RefCell<PaletteScratch> = RefCell::new(PaletteScratch::default());
+}
+
+impl CpuCrowd {
+    /// Steps 3 to 5 with occlusion on, from `self.plan` (every instance in the frustum, planned):
+    /// leaves the final plan and buffers, and the finished image in `self.image`.
+    pub(super) fn update_two_phase(
+        &mut self,
+        instances: &[InstanceRecord],
+        camera: &Camera,
+        time: f32,
+        settings: &OcclusionSettings,
+    ) -> Result<(), FrameError> {
+        let options = self.render_options;
+        self.image_ready = None;
+        std::mem::swap(&mut self.plan, &mut self.full_plan);
+        self.triangle_stats = Default::default();
+        self.draw_indices.clear();
+        self.timings.raster = 0.0;
+        self.timings.triangles = 0.0;
+
+        let t = Instant::now();
+        self.occlusion.first_phase(
+            &self.pool,
+            instances,
+            camera,
+            time,
+            settings,
+            &self.full_plan,
+            &mut self.plan,
+        );
+        self.timings.occlusion = ms(t);
+
+        let t = Instant::now();
+        stages::generate(
+            &self.pool,
+            instances,
+            &self.plan,
+            &mut self.levels_cache,
+            &mut self.indices,
+        );
+        self.timings.generate = ms(t);
+        let t = Instant::now();
+        stages::skin(
+            &self.pool,
+            self.dqs.as_ref(),
+            self.config.skin,
+            instances,
+            &self.plan,
+            camera.position,
+            time,
+            &mut self.vertices,
+        );
+        self.tints.clear();
+        self.slot_chars.clear();
+        self.push_tints(instances, 0);
+        self.timings.skin = ms(t);
+
+        let t = Instant::now();
+        let (w, h) = (camera.width, camera.height);
+        let image = match self.image.take() {
+            Some(i) if i.width() == w && i.height() == h => i,
+            _ => RenderTarget::new(w, h)?,
+        };
+        let mut image = image;
+        image.clear_to(&options.lighting);
+        let mut stats = RasterStats::default();
+        if options.ground {
+            let g = Ground {
+                half_extent: camera.far,
+                ..Ground::default()
+            };
+            self.ground = GroundMesh::around_camera(camera.position, &g);
+            let mut input = FrameInput::new(
+                &[],
+                &[],
+                &self.pool.materials,
+                &self.pool.textures,
+                &[],
+                camera.view_proj_relative(),
+            );
+            input.lighting = options.lighting;
+            input.ground = Some(&self.ground);
+            stats.add(&self.rasterizer.draw(&mut image, &input)?);
+        }
+        self.timings.raster += ms(t);
+        let first = Counts {
+            vertices: self.plan.vertices,
+            triangles: self.plan.triangles,
+        };
+        stats.add(&self.draw_part(&mut image, camera, &options, Counts::default(), false)?);
+
+        let t = Instant::now();
+        let start = self.occlusion.second_phase(
+            &self.pool,
+            instances,
+            camera,
+            time,
+            &self.full_plan,
+            image.depth(),
+            image.ids(),
+            &mut self.plan,
+        );
+        self.plan.culled = (instances.len() - self.plan.instances.len()) as u32;
+        self.timings.occlusion += ms(t);
+
+        let t = Instant::now();
+        self.generate_from(instances, start, first);
+        self.timings.generate += ms(t);
+        let t = Instant::now();
+        self.skin_from(instances, camera, time, start, first);
+        self.push_tints(instances, start);
+        self.timings.skin += ms(t);
+
+        stats.add(&self.draw_part(&mut image, camera, &options, first, true)?);
+        // Phase 2's indices were relative to its first vertex, for its own draw.
+        let base = first.vertices as u32;
+        for i in &mut self.indices[3 * first.triangles as usize..] {
+            *i += base;
+        }
+        let t = Instant::now();
+        let (covered, ground) = self
+            .occlusion
+            .remember(image.ids(), &self.plan, instances.len());
+        self.timings.occlusion += ms(t);
+        stats.covered_pixels = covered;
+        stats.ground_pixels = ground;
+        self.image_stats = stats;
+        self.image = Some(image);
+        self.image_ready = Some(options);
+        Ok(())
+    }
+
+    /// Appends the tints and characters of plan slots `from..`.
+    fn push_tints(&mut self, instances: &[InstanceRecord], from: usize) {
+        for e in &self.plan.instances[from..] {
+            let i = &instances[e.id as usize];
+            self.tints.push(i.tint);
+            self.slot_chars.push(i.character);
+        }
+    }
+
+    /// Indices of plan entries `start..` (phase 2) after `first`'s, relative to phase 2's first
+    /// vertex.
+    fn generate_from(&mut self, instances: &[InstanceRecord], start: usize, first: Counts) {
+        let p = &self.plan.instances[start..];
+        let total = 3 * self.plan.triangles as usize;
+        self.indices.resize(total, 0);
+        let pool = &self.pool;
+        let index_start = |g: usize| p.get(g).map_or(total, |e| e.index_offset as usize);
+        let base = first.vertices as u32;
+        let out = &mut self.indices[3 * first.triangles as usize..];
+        super::split::for_each_group(out, 0..p.len(), LEAF, &index_start, &|g, out| {
+            let e = PlannedInstance {
+                vertex_offset: p[g].vertex_offset - base,
+                ..p[g]
+            };
+            write_indices(pool, instances[e.id as usize].character as usize, &e, out);
+        });
+    }
+
+    /// Skins plan entries `start..` (phase 2) into the vertex buffer after `first`'s.
+    fn skin_from(
+        &mut self,
+        instances: &[InstanceRecord],
+        camera: &Camera,
+        time: f32,
+        start: usize,
+        first: Counts,
+    ) {
+        let p = &self.plan.instances[start..];
+        let total = self.plan.vertices as usize;
+        self.vertices.resize(total, FrameVertex::default());
+        let vertex_start = |g: usize| p.get(g).map_or(total, |e| e.vertex_offset as usize);
+        let (pool, dqs, method) = (&self.pool, self.dqs.as_ref(), self.config.skin);
+        let out = &mut self.vertices[first.vertices as usize..];
+        super::split::for_each_group(out, 0..p.len(), LEAF, &vertex_start, &|g, out| {
+            SCRATCH.with(|s| {
+                let e = &p[g];
+                stages::skin_instance(
+                    pool,
+                    dqs,
+                    method,
+                    &instances[e.id as usize],
+                    e,
+                    (start + g) as u32,
+                    camera.position,
+                    time,
+                    &mut s.borrow_mut(),
+                    out,
+                );
+            })
+        });
+    }
+
+    /// Draws the frame buffers from `from` on (vertices and triangles; the indices relative to the
+    /// first of those vertices) into `image`, through triangle culling when it is on (against the
+    /// phase-1 pyramid when `occluded`).
+    fn draw_part(
+        &mut self,
+        image: &mut RenderTarget,
+        camera: &Camera,
+        options: &RenderOptions,
+        from: Counts,
+        occluded: bool,
+    ) -> Result<RasterStats, FrameError> {
+        self.refresh_debug_tints(options);
+        let tints = if options.debug_lod {
+            &self.debug_tints
+        } else {
+            &self.tints
+        };
+        let vertices = &self.vertices[from.vertices as usize..];
+        let indices = &self.indices[3 * from.triangles as usize..];
+        let mut input = FrameInput::new(
+            vertices,
+            indices,
+            &self.pool.materials,
+            &self.pool.textures,
+            tints,
+            camera.view_proj_relative(),
+        );
+        input.lighting = options.lighting;
+        input.tint_mode = if options.debug_lod {
+            TintMode::Replace
+        } else {
+            TintMode::Multiply
+        };
+        let (w, h) = (camera.width, camera.height);
+        let mut part = std::mem::take(&mut self.part_indices);
+        if self.config.triangle_culling {
+            let t = Instant::now();
+            let pyramid = if occluded {
+                self.occlusion.pyramid()
+            } else {
+                None
+            };
+            let s = self.culler.run(w, h, &input, pyramid, &mut part);
+            self.timings.triangles += ms(t);
+            self.triangle_stats.add(&s?);
+            input.indices = &part;
+            input.projection = self.culler.projection(&input, w, h);
+        }
+        let t = Instant::now();
+        let stats = self.rasterizer.draw(image, &input);
+        self.timings.raster += ms(t);
+        if self.config.triangle_culling {
+            let base = from.vertices as u32;
+            self.draw_indices.extend(part.iter().map(|&i| i + base));
+        }
+        self.part_indices = part;
+        Ok(stats?)
+    }
+
+    /// With `--debug lod`, the per-slot level colours of the plan's slots.
+    pub(super) fn refresh_debug_tints(&mut self, options: &RenderOptions) {
+        if !options.debug_lod {
+            return;
+        }
+        self.debug_tints.clear();
+        let pool = &self.pool;
+        self.debug_tints.extend(
+            self.plan
+                .instances
+                .iter()
+                .zip(&self.slot_chars)
+                .map(|(e, &c)| {
+                    let v = pool.characters[c as usize].vertex_count.max(1);
+                    super::lod_color(e.n as f32 / v as f32)
+                }),
+        );
+    }
+}
+
+/// Where a phase's share of the frame buffers starts: vertices and triangles before it.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Counts {
+    pub vertices: u64,
+    pub triangles: u64,
+}
