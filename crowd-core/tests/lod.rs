@@ -642,13 +642,23 @@ fn a_character_is_cached_with_its_poses() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Prints a digest of each fixture's collapse order (qem), so that a speed change can show that the
-/// order is unchanged: `cargo test -p crowd-core --test lod order_digests -- --ignored --nocapture`.
+/// Prints a digest of each fixture's collapse order (qem) and checks it against the digest of the
+/// order this builder is known to make, so that a speed change can show that the order is unchanged:
+/// `cargo test -p crowd-core --test lod order_digests -- --ignored --nocapture`. A change that means
+/// to change the order updates the table here (and `lod::cache::BUILDER_VERSION`, and LOD.md's
+/// accuracy table, which was measured on the order of these digests).
 #[test]
 #[ignore]
 fn order_digests() {
     use crowd_core::lod::{builder, cost, topology::Welded};
-    for name in ["stanford-bunny.obj", "CesiumMan.glb", "Fox.glb", "spot.obj"] {
+    const EXPECTED: [(&str, u64); 4] = [
+        ("stanford-bunny.obj", 0x85dd_8a31_d9ff_e5a6),
+        ("CesiumMan.glb", 0xd5a5_e8d0_7d69_c6e3),
+        ("Fox.glb", 0x4dd3_408f_5f45_1c99),
+        ("spot.obj", 0x3acd_95ee_38cf_52ab),
+    ];
+    let mut wrong = Vec::new();
+    for (name, expected) in EXPECTED {
         let Some(path) = crowd_core::assets::fixture_for_test(name) else {
             continue;
         };
@@ -684,5 +694,9 @@ fn order_digests() {
             order.stop,
             t0.elapsed().as_secs_f64() * 1e3
         );
+        if h != expected {
+            wrong.push(name);
+        }
     }
+    assert!(wrong.is_empty(), "collapse order changed for {wrong:?}");
 }

@@ -145,3 +145,75 @@ fn debug_bunny_bound() {
     println!("{r:?}");
     let _ = l;
 }
+
+/// Where the measured error of one level is: the worst samples of both directions, and the welded
+/// points nearest to the worst one (the diagnosis of a ratio where we lose to meshoptimizer).
+/// `LOD_MESHES=stanford-bunny.obj LOD_RATIO=0.1 cargo test --release -p crowd-core --test lod_quality
+/// worst_samples -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn worst_samples() {
+    use crowd_core::lod::geom::Bvh;
+    let name = std::env::var("LOD_MESHES").unwrap_or("stanford-bunny.obj".into());
+    let ratio: f32 = std::env::var("LOD_RATIO")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0.1);
+    let Some(path) = crowd_core::assets::fixture_for_test(&name) else {
+        return;
+    };
+    let c = crowd_core::import::load(&path).unwrap();
+    let m = &c.mesh;
+    let w = Welded::new(m, &name).unwrap();
+    let full = measure::Surface {
+        positions: &m.positions,
+        triangles: &m.triangles,
+    };
+    let diag = measure::diagonal(full);
+    let (l, r) = lod::build_with_report(m, &LodOptions::default(), &name).unwrap();
+    println!("{r:?}");
+    let n = level_at_most(&l, (ratio * w.faces.len() as f32) as usize);
+    let mut out = Vec::new();
+    l.extract(n, &mut out);
+    let re: Vec<Vec3> = l
+        .vertex_order
+        .iter()
+        .map(|&i| m.positions[i as usize])
+        .collect();
+    let simplified = measure::Surface {
+        positions: &re,
+        triangles: &out,
+    };
+    let worst = |from: Vec<Vec3>, to: &Bvh| {
+        let mut d: Vec<(f32, Vec3)> = from.iter().map(|&p| (to.nearest(p) / diag, p)).collect();
+        d.sort_by(|a, b| b.0.total_cmp(&a.0));
+        d.truncate(8);
+        d
+    };
+    let to_full = worst(
+        measure::sample(simplified, 30_000, 2),
+        &Bvh::new(&m.positions, &m.triangles),
+    );
+    let to_simplified = worst(measure::sample(full, 30_000, 1), &Bvh::new(&re, &out));
+    println!("level {n}, {} triangles", out.len());
+    println!("full to simplified, worst: {to_simplified:?}");
+    println!("simplified to full, worst: {to_full:?}");
+    let p = to_simplified[0].1;
+    let mut near: Vec<(f32, usize)> = w
+        .positions
+        .iter()
+        .enumerate()
+        .map(|(g, q)| ((*q - p).length() / diag, g))
+        .collect();
+    near.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for &(d, g) in &near[..6] {
+        let alive = l.vertex_order[..n as usize]
+            .iter()
+            .any(|&i| w.group_of[i as usize] == g as u32);
+        println!(
+            "  point {g} at {d:.5}: {:?}, {} faces, alive: {alive}",
+            w.kinds[g],
+            w.group_faces.row(g as u32).len()
+        );
+    }
+}

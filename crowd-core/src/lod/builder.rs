@@ -129,6 +129,12 @@ const SEAM_FACTOR: f64 = 8.0;
 /// collapses first" order cost CesiumMan three times meshoptimizer's error at 5% of its triangles).
 const SEAM_FLOOR: f64 = 0.25;
 
+/// A collapse is rejected when it turns a face's normal by more than about 75 degrees (cosine 0.25,
+/// meshoptimizer's cutoff), not only when it flips it: a series of collapses each just under 90
+/// degrees folds the surface, and with the plain flip test the bunny's measured error at 10% of its
+/// triangles was 1.7 times meshoptimizer's (1.0 with this and the quadrics of `cost.rs`).
+const FLIP_COS: f32 = 0.25;
+
 /// Orders the collapses of `w` (welded from `mesh`) with `cost`.
 pub fn order(
     mesh: &SourceMesh,
@@ -219,22 +225,7 @@ pub fn order(
             b.refresh(g);
             continue;
         };
-        let step = out.steps.len() as u32;
-        b.move_members(g, v, &members.0);
-        b.live.collapse(g, v, &mut dead, &mut changed);
-        for &f in &dead {
-            out.face_death[f as usize] = step;
-        }
-        b.cost.collapsed(&b.live, g, v);
-        out.weight_limit_broken += usize::from(best.weight_broken);
-        out.seam_breaks += usize::from(best.seam_break);
-        out.steps.push(Step {
-            group: g,
-            onto: v,
-            members: members.0,
-        });
-        b.best[g as usize] = None;
-        b.live.tidy(v);
+        b.apply(g, v, best, members.0, &mut out, &mut dead, &mut changed);
         b.live.neighbours(v, &mut nbrs);
         b.refresh(v);
         let pairwise = b.cost.pairwise();
@@ -289,6 +280,36 @@ fn weight_difference(ja: &[u16; 4], wa: &[f32; 4], jb: &[u16; 4], wb: &[f32; 4])
 }
 
 impl Builder<'_> {
+    /// Makes the collapse of `g` onto `v` and records it as the next step.
+    #[allow(clippy::too_many_arguments)]
+    fn apply(
+        &mut self,
+        g: u32,
+        v: u32,
+        best: Best,
+        members: Vec<(u32, u32)>,
+        out: &mut Order,
+        dead: &mut Vec<u32>,
+        changed: &mut Vec<u32>,
+    ) {
+        let step = out.steps.len() as u32;
+        self.move_members(g, v, &members);
+        self.live.collapse(g, v, dead, changed);
+        for &f in dead.iter() {
+            out.face_death[f as usize] = step;
+        }
+        self.cost.collapsed(&self.live, g, v);
+        out.weight_limit_broken += usize::from(best.weight_broken);
+        out.seam_breaks += usize::from(best.seam_break);
+        out.steps.push(Step {
+            group: g,
+            onto: v,
+            members,
+        });
+        self.best[g as usize] = None;
+        self.live.tidy(v);
+    }
+
     /// Re-evaluates `g`'s best collapse and pushes it (the old entry goes stale).
     fn refresh(&mut self, g: u32) {
         self.version[g as usize] = self.version[g as usize].wrapping_add(1);
@@ -457,8 +478,8 @@ impl Builder<'_> {
                 continue;
             }
             let la = after.length();
-            // A flip, or a face squashed to nothing (its normal no longer defined).
-            if la <= 1e-6 * lb || before.dot(after) <= 0.0 {
+            // A flip (or a turn of more than about 75 degrees), or a face squashed to nothing.
+            if la <= 1e-6 * lb || before.dot(after) <= FLIP_COS * la * lb {
                 return Reject::Flip;
             }
         }

@@ -88,18 +88,22 @@ impl Quadric {
     }
 }
 
-/// Per-group quadrics of the faces (area-weighted planes) and border edges of `w` at `positions`.
+/// Per-group quadrics of the faces and border edges of `w` at `positions`, weighted as meshoptimizer
+/// weights them: each face's plane by the square root of its area (so that the averaged error scales
+/// linearly with size; area weights let big flat faces drown the small faces of a crease, and cost the
+/// bunny 1.3 to 1.7 times meshoptimizer's measured error at 25% and 10% of its triangles), each border
+/// edge's perpendicular plane by [`BORDER_WEIGHT`] times its length.
 pub fn group_quadrics(w: &Welded, positions: &[Vec3]) -> Vec<Quadric> {
     let mut q = vec![Quadric::default(); w.group_count()];
-    let mut edge_faces: std::collections::HashMap<(u32, u32), (u32, u32)> =
-        std::collections::HashMap::with_capacity(w.faces.len() * 2);
+    let mut edge_faces: super::topology::FastMap<(u32, u32), (u32, u32)> =
+        super::topology::FastMap::with_capacity_and_hasher(w.faces.len() * 2, Default::default());
     for (f, face) in w.faces.iter().enumerate() {
         let p = face.map(|g| positions[g as usize].as_dvec3());
         let n2 = (p[1] - p[0]).cross(p[2] - p[0]);
         let len = n2.length();
         if len > 0.0 {
             let n = n2 / len;
-            let plane = Quadric::plane(n, -n.dot(p[0]), 0.5 * len);
+            let plane = Quadric::plane(n, -n.dot(p[0]), len.sqrt());
             for &g in face {
                 q[g as usize].add(&plane);
             }
@@ -112,8 +116,19 @@ pub fn group_quadrics(w: &Welded, positions: &[Vec3]) -> Vec<Quadric> {
                 .or_insert((f as u32, 1));
         }
     }
-    for (&(a, b), &(f, count)) in &edge_faces {
-        if count != 1 {
+    // Border edges in face order (not the map's order), so that the sums, and so the order of the
+    // collapses, are the same at every run.
+    let border = w
+        .faces
+        .iter()
+        .enumerate()
+        .flat_map(|(f, face)| (0..3).map(move |k| (f as u32, face[k], face[(k + 1) % 3])));
+    for (f, a, b) in border {
+        if edge_faces
+            .get(&super::topology::edge_key(a, b))
+            .map(|e| e.1)
+            != Some(1)
+        {
             continue;
         }
         let face = w.faces[f as usize];
@@ -128,7 +143,16 @@ pub fn group_quadrics(w: &Welded, positions: &[Vec3]) -> Vec<Quadric> {
         let len = side.length();
         if len > 0.0 {
             let s = side / len;
-            let plane = Quadric::plane(s, -s.dot(pa), BORDER_WEIGHT * e.length_squared());
+            let mut plane = Quadric::plane(s, -s.dot(pa), BORDER_WEIGHT * e.length());
+            // The face's own plane, as heavy, so that the border point also stays on the surface
+            // when it slides (added to the error, not to the weight that averages it).
+            let nl = n.length();
+            if nl > 0.0 {
+                let nn = n / nl;
+                let mut face = Quadric::plane(nn, -nn.dot(pa), BORDER_WEIGHT * nl.sqrt());
+                face.w = 0.0;
+                plane.add(&face);
+            }
             q[a as usize].add(&plane);
             q[b as usize].add(&plane);
         }
