@@ -18,8 +18,8 @@ use criterion::{criterion_group, Criterion, Throughput};
 use crowd_core::frame::FrameVertex;
 use crowd_core::pool::PoolVertex;
 use crowd_cpu::skin::{
-    blend_dq_palette, skin_frame, skin_frame_stores, skin_range_with, DqJoint, Kernel, Palette,
-    Placement, SkinJob, Stores,
+    blend_dq_palette, skin_frame, skin_frame_stores, skin_range_stores, skin_range_with, DqJoint,
+    Kernel, Palette, Placement, SkinJob, Stores,
 };
 use glam::{Affine3A, Quat, Vec3};
 use rayon::prelude::*;
@@ -181,6 +181,73 @@ fn best_of(runs: usize, work: &mut [(&str, &mut dyn FnMut())]) -> Vec<f64> {
     best
 }
 
+/// The core's clock while this runs, in GHz: a chain of dependent 64-bit multiplies (3 cycles
+/// each on every x86-64 since 2006) timed by the wall clock, the fastest of 200 runs of 2 ms. This guest has no cycle counter
+/// (`perf stat -e cycles` reports it unsupported), and its TSC runs at a fixed rate, not the core's.
+/// Not x86-64: none.
+fn core_ghz() -> Option<f64> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        const STEPS: u64 = 1_000_000;
+        // Many short runs, the fastest kept: on a busy box most runs are interrupted.
+        let mut best = f64::MAX;
+        for _ in 0..200 {
+            let t = Instant::now();
+            let mut x: u64 = 3;
+            // SAFETY: register-only arithmetic.
+            unsafe {
+                std::arch::asm!(
+                    "2:",
+                    "imul {x}, {x}",
+                    "imul {x}, {x}",
+                    "sub {i}, 1",
+                    "jnz 2b",
+                    x = inout(reg) x,
+                    i = inout(reg) STEPS => _,
+                    options(nomem, nostack),
+                );
+            }
+            black_box(x);
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+        Some((STEPS * 2 * 3) as f64 / best / 1e9)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    None
+}
+
+/// The load average (Linux), for the record next to the figures.
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "unknown".to_string())
+}
+
+/// A frame of `jobs` skinned with a chosen kernel and stores: `skin_frame_stores`'s loop (rayon
+/// over jobs, then chunks of `CHUNK`), for peers that `skin_frame` (always the best kernel) does
+/// not reach. The jobs are the bench's: contiguous, `PER_JOB` vertices each.
+fn frame_with(
+    pool: &rayon::ThreadPool,
+    jobs: &[SkinJob<'_>],
+    out: &mut [FrameVertex],
+    kernel: Kernel,
+    stores: Stores,
+) {
+    let chunk = crowd_cpu::skin::CHUNK;
+    pool.install(|| {
+        jobs.par_iter()
+            .zip(out.par_chunks_mut(PER_JOB))
+            .for_each(|(job, dst)| {
+                job.vertices
+                    .par_chunks(chunk)
+                    .zip(dst.par_chunks_mut(chunk))
+                    .for_each(|(s, d)| {
+                        skin_range_stores(kernel, stores, s, d, job.palette, job.slot)
+                    })
+            })
+    })
+}
+
 fn table() {
     let (lin, dq, u) = palettes();
     let lin_p = Palette::Linear(&lin);
@@ -188,28 +255,40 @@ fn table() {
         joints: &dq,
         uniform_scale: u,
     };
-    println!("best-of table (kernel {:?})", Kernel::best());
+    let ghz = core_ghz();
     println!(
-        "| case | workload | best run | M vertices/s | GB/s moved | vs copy | vs streaming copy |"
+        "best-of table (kernel {:?}; load average {}; core clock {})",
+        Kernel::best(),
+        load_average(),
+        ghz.map_or("unknown".to_string(), |g| format!("{g:.2} GHz"))
     );
-    println!("| --- | --- | ---: | ---: | ---: | ---: | ---: |");
+    println!(
+        "| case | workload | best run | M vertices/s | cycles/vertex | GB/s moved | vs copy | vs streaming copy |"
+    );
+    println!("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |");
     let bytes = (std::mem::size_of::<PoolVertex>() + std::mem::size_of::<FrameVertex>()) as f64;
     // `best[0]` is the plain copy; `stream`, where measured, the index of the streaming copy.
-    let print = |case: &str, names: &[&str], n: usize, best: &[f64], stream: Option<usize>| {
-        for (name, t) in names.iter().zip(best) {
-            let vs_stream =
-                stream.map_or("-".to_string(), |k| format!("{:.0}%", 100.0 * best[k] / t));
-            println!(
-                "| {case} | {name} | {:.3} ms | {:.1} | {:.2} | {:.0}% | {vs_stream} |",
+    // Cycles per vertex at the core clock measured above, per core doing the work.
+    let print =
+        |case: &str, names: &[&str], n: usize, cores: f64, best: &[f64], stream: Option<usize>| {
+            for (name, t) in names.iter().zip(best) {
+                let vs_stream =
+                    stream.map_or("-".to_string(), |k| format!("{:.0}%", 100.0 * best[k] / t));
+                let cycles = ghz.map_or("-".to_string(), |g| {
+                    format!("{:.1}", t * g * 1e9 * cores / n as f64)
+                });
+                println!(
+                "| {case} | {name} | {:.3} ms | {:.1} | {cycles} | {:.2} | {:.0}% | {vs_stream} |",
                 t * 1e3,
                 n as f64 / t / 1e6,
                 n as f64 * bytes / t / 1e9,
                 100.0 * best[0] / t
             );
-        }
-    };
+            }
+        };
+    let has = |k: Kernel| Kernel::best() != k && k.available();
     // One core: 100k vertices (the case: 11 MB, in this box's L3 but not its L2) and
-    // 4,000 (in L1/L2: the kernels' own speed).
+    // 4,000 (in L1/L2: the kernels' own speed). Peers: the kernels `Kernel::best()` replaced.
     for (n, runs, case) in [(SMALL, 200, "100k, 1 core"), (4000, 3000, "4k, 1 core")] {
         let src = vertices(n);
         let mut out = vec![FrameVertex::default(); n];
@@ -218,17 +297,25 @@ fn table() {
         let mut c = || copy(&src, &mut out.borrow_mut());
         let mut l = || run(Kernel::best(), lin_p);
         let mut d = || run(Kernel::best(), dq_p);
+        let mut lg = || run(Kernel::Avx512Gather, lin_p);
         let mut l2 = || run(Kernel::Avx2, lin_p);
+        let mut d2 = || run(Kernel::Avx2, dq_p);
         let mut lp = || run(Kernel::Portable, lin_p);
         let mut w: Vec<(&str, &mut dyn FnMut())> = vec![("copy", &mut c), ("lbs", &mut l)];
-        if Kernel::best() != Kernel::Avx2 && Kernel::Avx2.available() {
+        if has(Kernel::Avx512Gather) {
+            w.push(("lbs, AVX-512 gather kernel", &mut lg));
+        }
+        if has(Kernel::Avx2) {
             w.push(("lbs, AVX2 kernel", &mut l2));
         }
         w.push(("dqs", &mut d));
+        if has(Kernel::Avx2) {
+            w.push(("dqs, AVX2 kernel", &mut d2));
+        }
         w.push(("lbs, portable kernel", &mut lp));
         let names: Vec<&str> = w.iter().map(|x| x.0).collect();
         let best = best_of(runs, &mut w);
-        print(case, &names, n, &best, None);
+        print(case, &names, n, 1.0, &best, None);
     }
     {
         let base = vertices(PER_JOB);
@@ -253,6 +340,11 @@ fn table() {
         };
         let mut lc = || cached(&lj);
         let mut dc = || cached(&dj);
+        let with = |jobs: &[SkinJob<'_>], k: Kernel| {
+            frame_with(&pool, jobs, &mut out.borrow_mut(), k, Stores::Streaming)
+        };
+        let mut lg = || with(&lj, Kernel::Avx512Gather);
+        let mut d2 = || with(&dj, Kernel::Avx2);
         let mut w: Vec<(&str, &mut dyn FnMut())> = vec![
             ("copy", &mut c),
             ("copy, streaming stores", &mut cs),
@@ -261,10 +353,17 @@ fn table() {
             ("lbs, cached stores", &mut lc),
             ("dqs, cached stores", &mut dc),
         ];
+        if has(Kernel::Avx512Gather) {
+            w.push(("lbs, AVX-512 gather kernel, streaming", &mut lg));
+        }
+        if has(Kernel::Avx2) {
+            w.push(("dqs, AVX2 kernel, streaming", &mut d2));
+        }
         let names: Vec<&str> = w.iter().map(|x| x.0).collect();
         let best = best_of(30, &mut w);
-        print("2M, 2 cores", &names, LARGE, &best, Some(1));
+        print("2M, 2 cores", &names, LARGE, 2.0, &best, Some(1));
     }
+    println!("load average after: {}", load_average());
 }
 
 fn one_core(c: &mut Criterion) {

@@ -258,55 +258,56 @@ pub(super) unsafe fn normalize(v: V3, fallback: V3) -> V3 {
     )
 }
 
-/// The rest of LBS for sixteen vertices once their matrices are blended, `m` = `[c0x, c0y, c0z,
-/// c1x, c1y, c1z, c2x, c2y, c2z, tx, ty, tz]` 16-wide (both kernels end here): position, cofactor
-/// normal with the determinant's sign, normalization, and the sixteen frame vertices written.
-#[inline]
-#[target_feature(enable = "avx512f,avx2,fma")]
-pub(super) unsafe fn blended_to_frame<const STREAM: bool>(
-    m: [__m512; 12],
-    s: *const PoolVertex,
-    d: *mut FrameVertex,
-    slot_v: __m512,
-) {
-    let sign_bit = _mm512_set1_epi32(i32::MIN);
-    let [c0x, c0y, c0z, c1x, c1y, c1z, c2x, c2y, c2z, tx, ty, tz] = m;
-    let [px, py, pz, mat, nx, ny, nz] = load_front(s);
-    let (c0, c1, c2) = ((c0x, c0y, c0z), (c1x, c1y, c1z), (c2x, c2y, c2z));
-    // Position: c0 px + c1 py + c2 pz + t.
-    let ox = _mm512_fmadd_ps(
-        c0x,
-        px,
-        _mm512_fmadd_ps(c1x, py, _mm512_fmadd_ps(c2x, pz, tx)),
-    );
-    let oy = _mm512_fmadd_ps(
-        c0y,
-        px,
-        _mm512_fmadd_ps(c1y, py, _mm512_fmadd_ps(c2y, pz, ty)),
-    );
-    let oz = _mm512_fmadd_ps(
-        c0z,
-        px,
-        _mm512_fmadd_ps(c1z, py, _mm512_fmadd_ps(c2z, pz, tz)),
-    );
-    // Cofactor columns k0 = c1 x c2, k1 = c2 x c0, k2 = c0 x c1; normal k0 nx + k1 ny + k2 nz.
-    let k0 = cross(c1, c2);
-    let k1 = cross(c2, c0);
-    let k2 = cross(c0, c1);
-    let mx = _mm512_fmadd_ps(k0.0, nx, _mm512_fmadd_ps(k1.0, ny, _mm512_mul_ps(k2.0, nz)));
-    let my = _mm512_fmadd_ps(k0.1, nx, _mm512_fmadd_ps(k1.1, ny, _mm512_mul_ps(k2.1, nz)));
-    let mz = _mm512_fmadd_ps(k0.2, nx, _mm512_fmadd_ps(k1.2, ny, _mm512_mul_ps(k2.2, nz)));
-    // sign(det), det = c0 . k0: flip where negative (a mirroring blend).
-    let det = _mm512_fmadd_ps(
-        c0x,
-        k0.0,
-        _mm512_fmadd_ps(c0y, k0.1, _mm512_mul_ps(c0z, k0.2)),
-    );
-    let flip = _mm512_and_si512(_mm512_castps_si512(det), sign_bit);
-    let f = |m: __m512| _mm512_castsi512_ps(_mm512_xor_si512(_mm512_castps_si512(m), flip));
-    let (mx, my, mz) = normalize((f(mx), f(my), f(mz)), (nx, ny, nz));
-    store_vertices::<STREAM>(s, d, [ox, oy, oz, slot_v, mx, my, mz, mat]);
+/// The rest of LBS for sixteen vertices once their matrices are blended, `$m` = `[c0x, c0y, c0z,
+/// c1x, c1y, c1z, c2x, c2y, c2z, tx, ty, tz]` 16-wide (both LBS kernels end here): position,
+/// cofactor normal with the determinant's sign, normalization, and the sixteen frame vertices
+/// written from `$s` to `$d`. A macro, not a function: `#[inline]` on a `target_feature` function
+/// is only a hint, and LLVM kept this one out of line in the table kernel (twelve registers passed
+/// through memory); `#[inline(always)]` is not allowed there.
+macro_rules! blended_to_frame {
+    ($stream:ident, $m:expr, $s:expr, $d:expr, $slot_v:expr) => {{
+        let (m, s, d, slot_v): ([__m512; 12], *const PoolVertex, *mut FrameVertex, __m512) =
+            ($m, $s, $d, $slot_v);
+        let sign_bit = _mm512_set1_epi32(i32::MIN);
+        let [c0x, c0y, c0z, c1x, c1y, c1z, c2x, c2y, c2z, tx, ty, tz] = m;
+        let [px, py, pz, mat, nx, ny, nz] = load_front(s);
+        let (c0, c1, c2) = ((c0x, c0y, c0z), (c1x, c1y, c1z), (c2x, c2y, c2z));
+        // Position: c0 px + c1 py + c2 pz + t.
+        let ox = _mm512_fmadd_ps(
+            c0x,
+            px,
+            _mm512_fmadd_ps(c1x, py, _mm512_fmadd_ps(c2x, pz, tx)),
+        );
+        let oy = _mm512_fmadd_ps(
+            c0y,
+            px,
+            _mm512_fmadd_ps(c1y, py, _mm512_fmadd_ps(c2y, pz, ty)),
+        );
+        let oz = _mm512_fmadd_ps(
+            c0z,
+            px,
+            _mm512_fmadd_ps(c1z, py, _mm512_fmadd_ps(c2z, pz, tz)),
+        );
+        // Cofactor columns k0 = c1 x c2, k1 = c2 x c0, k2 = c0 x c1; normal k0 nx + k1 ny + k2 nz.
+        let k0 = cross(c1, c2);
+        let k1 = cross(c2, c0);
+        let k2 = cross(c0, c1);
+        let mx = _mm512_fmadd_ps(k0.0, nx, _mm512_fmadd_ps(k1.0, ny, _mm512_mul_ps(k2.0, nz)));
+        let my = _mm512_fmadd_ps(k0.1, nx, _mm512_fmadd_ps(k1.1, ny, _mm512_mul_ps(k2.1, nz)));
+        let mz = _mm512_fmadd_ps(k0.2, nx, _mm512_fmadd_ps(k1.2, ny, _mm512_mul_ps(k2.2, nz)));
+        // sign(det), det = c0 . k0: flip where negative (a mirroring blend).
+        let det = _mm512_fmadd_ps(
+            c0x,
+            k0.0,
+            _mm512_fmadd_ps(c0y, k0.1, _mm512_mul_ps(c0z, k0.2)),
+        );
+        let flip = _mm512_and_si512(_mm512_castps_si512(det), sign_bit);
+        let f = |m: __m512| _mm512_castsi512_ps(_mm512_xor_si512(_mm512_castps_si512(m), flip));
+        let (mx, my, mz) = normalize((f(mx), f(my), f(mz)), (nx, ny, nz));
+        store_vertices::<$stream>(s, d, [ox, oy, oz, slot_v, mx, my, mz, mat]);
+    }};
 }
+pub(super) use blended_to_frame;
 
 /// Linear blend skinning of `n` vertices, `n` a multiple of 16.
 ///
@@ -374,7 +375,7 @@ pub unsafe fn lbs<const STREAM: bool>(
             blend(14),
             blend(15),
         ];
-        blended_to_frame::<STREAM>(transpose_matrices(&rows), s, d, slot_v);
+        blended_to_frame!(STREAM, transpose_matrices(&rows), s, d, slot_v);
         base += 16;
     }
     if STREAM {

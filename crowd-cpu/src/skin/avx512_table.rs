@@ -133,7 +133,7 @@ unsafe fn lbs_loop<const STREAM: bool, const WIDE: bool>(
         let (idx, w) = influences(s, last);
         // Column-wise blend: component c of the 16 blended matrices.
         let m: [__m512; 12] = std::array::from_fn(|c| blend4(&w, idx.map(|i| t.at::<WIDE>(c, i))));
-        blended_to_frame::<STREAM>(m, s, dst.add(base), slot_v);
+        blended_to_frame!(STREAM, m, s, dst.add(base), slot_v);
         base += 16;
     }
     if STREAM {
