@@ -16,10 +16,12 @@
 
 use criterion::{criterion_group, Criterion, Throughput};
 use crowd_core::frame::FrameVertex;
+use crowd_core::pool::PaletteMatrix;
 use crowd_core::pool::PoolVertex;
 use crowd_cpu::skin::{
-    blend_dq_palette, skin_frame, skin_frame_stores, skin_range_stores, skin_range_with, DqJoint,
-    Kernel, Palette, Placement, SkinJob, Stores,
+    blend_dq_palette, blend_linear_palette, blend_linear_palette_portable, skin_frame,
+    skin_frame_stores, skin_range_stores, skin_range_with, DqJoint, Kernel, Palette, Placement,
+    SkinJob, Stores,
 };
 use glam::{Affine3A, Quat, Vec3};
 use rayon::prelude::*;
@@ -363,7 +365,66 @@ fn table() {
         let best = best_of(30, &mut w);
         print("2M, 2 cores", &names, LARGE, 2.0, &best, Some(1));
     }
+    palette_table();
     println!("load average after: {}", load_average());
+}
+
+/// Palette posing (`blend_linear_palette`, per instance and frame, what `pose_palette` calls for
+/// LBS): 2,000 instances of 24 joints (the fox's count), two frames blended and placed, against the
+/// portable glam path (same bits), interleaved, best of 200.
+fn palette_table() {
+    const INSTANCES: usize = 2000;
+    const JOINTS: usize = 24;
+    let mut g = Lcg(5);
+    let frames: Vec<PaletteMatrix> = (0..2 * JOINTS)
+        .map(|_| {
+            let m = glam::Mat4::from_scale_rotation_translation(
+                Vec3::splat(1.0 + g.f()),
+                Quat::from_scaled_axis(Vec3::new(g.f(), g.f(), g.f())),
+                Vec3::new(g.f(), g.f(), g.f()),
+            );
+            PaletteMatrix::from_mat4(&m)
+        })
+        .collect();
+    let (a, b) = frames.split_at(JOINTS);
+    let places: Vec<(f32, Placement)> = (0..INSTANCES)
+        .map(|i| {
+            let p = Placement::new(
+                glam::DVec3::new(i as f64, 0.0, 2.0 * i as f64),
+                g.f() * 6.0,
+                1.0,
+                glam::DVec3::new(3.0, 1.7, -4.0),
+            );
+            (g.f(), p)
+        })
+        .collect();
+    let mut out = Vec::with_capacity(JOINTS);
+    let out = std::cell::RefCell::new(&mut out);
+    let mut fast = || {
+        for (w, p) in &places {
+            blend_linear_palette(a, b, *w, p, &mut out.borrow_mut());
+            black_box(&out);
+        }
+    };
+    let mut portable = || {
+        for (w, p) in &places {
+            blend_linear_palette_portable(a, b, *w, p, &mut out.borrow_mut());
+            black_box(&out);
+        }
+    };
+    let mut w: Vec<(&str, &mut dyn FnMut())> = vec![
+        ("portable", &mut portable),
+        ("blend_linear_palette", &mut fast),
+    ];
+    let best = best_of(200, &mut w);
+    for ((name, _), t) in w.iter().zip(&best) {
+        println!(
+            "| palette, {INSTANCES} instances x {JOINTS} joints, 1 core | {name} | {:.3} ms | {:.1} ns/joint | {:.0}% of portable's time |",
+            t * 1e3,
+            t * 1e9 / (INSTANCES * JOINTS) as f64,
+            100.0 * t / best[0]
+        );
+    }
 }
 
 fn one_core(c: &mut Criterion) {

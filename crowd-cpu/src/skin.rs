@@ -172,8 +172,29 @@ fn palette_affine(m: &PaletteMatrix) -> Affine3A {
 
 /// The LBS palette of an instance: `placement * ((1 - w) * a + w * b)` joint by joint, into `out`.
 /// The product with the placement is formed in `f64` (the camera-relative translation may be large
-/// against the joint's).
+/// against the joint's). On x86-64 with AVX2 (detected at run time) four `f64` lanes at a time,
+/// with the same operations in the same order as [`blend_linear_palette_portable`]: the same bits.
 pub fn blend_linear_palette(
+    a: &[PaletteMatrix],
+    b: &[PaletteMatrix],
+    w: f32,
+    placement: &Placement,
+    out: &mut Vec<Affine3A>,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if palette_avx2::available() {
+        let p = placement.daffine();
+        let p = (p != DAffine3::IDENTITY).then_some(&p);
+        // SAFETY: the CPU has AVX2 (checked just above).
+        unsafe { palette_avx2::blend_linear_palette(a, b, w, p, out) };
+        return;
+    }
+    blend_linear_palette_portable(a, b, w, placement, out)
+}
+
+/// [`blend_linear_palette`] on glam's scalar `f64` types, on any CPU: the reference the AVX2 path
+/// gives the same bits as (tests), and its benchmark peer.
+pub fn blend_linear_palette_portable(
     a: &[PaletteMatrix],
     b: &[PaletteMatrix],
     w: f32,
@@ -530,6 +551,8 @@ fn skin_chunk_soa(
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+#[cfg(target_arch = "x86_64")]
+mod palette_avx2;
 
 // Compiled only by Rust 1.89 or later (`crowd_avx512`, see `build.rs`), whatever the MSRV says.
 #[cfg(all(target_arch = "x86_64", crowd_avx512))]

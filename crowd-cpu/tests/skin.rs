@@ -4,11 +4,12 @@
 use crowd_core::anim::{bake_all, BakeOptions, Poser, SkinMethod};
 use crowd_core::frame::FrameVertex;
 use crowd_core::lod::LodMesh;
-use crowd_core::pool::{CharacterPool, PoolEntry, PoolVertex};
+use crowd_core::pool::{CharacterPool, PaletteMatrix, PoolEntry, PoolVertex};
 use crowd_cpu::skin::{
-    blend_dq_palette, blend_linear_palette, pose_palette, skin_frame, skin_frame_soa,
-    skin_frame_stores, skin_range, skin_range_stores, skin_range_with, skin_reference, DqJoint,
-    DqsTable, Kernel, Palette, PaletteScratch, Placement, SkinError, SkinJob, Stores,
+    blend_dq_palette, blend_linear_palette, blend_linear_palette_portable, pose_palette,
+    skin_frame, skin_frame_soa, skin_frame_stores, skin_range, skin_range_stores, skin_range_with,
+    skin_reference, DqJoint, DqsTable, Kernel, Palette, PaletteScratch, Placement, SkinError,
+    SkinJob, Stores,
 };
 use glam::{Affine3A, DVec3, Mat3, Mat4, Quat, Vec3};
 use proptest::prelude::*;
@@ -363,6 +364,52 @@ proptest! {
         skin_range_with(Kernel::Avx512, &verts, &mut a, Palette::Linear(&lin), 1);
         skin_range_with(Kernel::Avx512Gather, &verts, &mut b, Palette::Linear(&lin), 1);
         prop_assert_eq!(a, b);
+    }
+}
+
+/// One palette entry's float: ordinary values, signed zeros, large and tiny ones.
+fn palette_float() -> impl Strategy<Value = f32> {
+    prop_oneof![
+        6 => -3.0f32..3.0,
+        1 => Just(-0.0f32),
+        1 => Just(0.0f32),
+        1 => -1e6f32..1e6,
+        1 => -1e-30f32..1e-30,
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// `blend_linear_palette` (four f64 lanes where the CPU has AVX2) gives the same bits as the
+    /// portable glam path, for any blend weight and placement (the identity included).
+    #[test]
+    fn linear_palette_blend_same_bits_as_portable(
+        rows in proptest::collection::vec(prop::array::uniform12(palette_float()), 2..40),
+        w in prop_oneof![Just(0.0f32), Just(1.0f32), 0.0f32..1.0],
+        angle in -4.0f32..4.0,
+        scale in prop_oneof![Just(1.0f32), 0.01f32..100.0],
+        t in prop::array::uniform3(prop_oneof![Just(0.0f32), -5000.0f32..5000.0]),
+        identity in any::<bool>(),
+    ) {
+        let m: Vec<PaletteMatrix> = rows
+            .iter()
+            .map(|r| PaletteMatrix { rows: [[r[0], r[1], r[2], r[3]], [r[4], r[5], r[6], r[7]], [r[8], r[9], r[10], r[11]]] })
+            .collect();
+        let (a, b) = m.split_at(m.len() / 2);
+        let place = if identity {
+            Placement::IDENTITY
+        } else {
+            Placement { rotation: Quat::from_rotation_y(angle), scale, translation: Vec3::from(t) }
+        };
+        let (mut fast, mut portable) = (vec![], vec![]);
+        blend_linear_palette(a, b, w, &place, &mut fast);
+        blend_linear_palette_portable(a, b, w, &place, &mut portable);
+        prop_assert_eq!(fast.len(), portable.len());
+        for (j, (f, p)) in fast.iter().zip(&portable).enumerate() {
+            let bits = |m: &Affine3A| m.to_cols_array().map(f32::to_bits);
+            prop_assert_eq!(bits(f), bits(p), "joint {}", j);
+        }
     }
 }
 
