@@ -652,10 +652,10 @@ fn a_character_is_cached_with_its_poses() {
 fn order_digests() {
     use crowd_core::lod::{builder, cost, topology::Welded};
     const EXPECTED: [(&str, u64); 4] = [
-        ("stanford-bunny.obj", 0x85dd_8a31_d9ff_e5a6),
-        ("CesiumMan.glb", 0xd5a5_e8d0_7d69_c6e3),
-        ("Fox.glb", 0x4dd3_408f_5f45_1c99),
-        ("spot.obj", 0x3acd_95ee_38cf_52ab),
+        ("stanford-bunny.obj", 0xd23a_c287_cb83_978c),
+        ("CesiumMan.glb", 0xceb0_024b_483c_d457),
+        ("Fox.glb", 0x71e8_ad03_69a4_72dd),
+        ("spot.obj", 0xa513_68ce_c295_61f4),
     ];
     let mut wrong = Vec::new();
     for (name, expected) in EXPECTED {

@@ -217,3 +217,57 @@ fn worst_samples() {
         );
     }
 }
+
+/// A quick look at the collapse order's speed against one `meshopt::simplify` to 2% (the criterion
+/// bench, `benches/lod.rs`, gives the figures quoted): best of `LOD_RUNS` runs each, interleaved.
+#[test]
+#[ignore]
+fn order_speed() {
+    use crowd_core::lod::{builder, cost};
+    let runs: usize = std::env::var("LOD_RUNS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(5);
+    let names = std::env::var("LOD_MESHES")
+        .unwrap_or("stanford-bunny.obj,CesiumMan.glb,Fox.glb,spot.obj".into());
+    for name in names.split(',') {
+        let Some(path) = crowd_core::assets::fixture_for_test(name) else {
+            continue;
+        };
+        let m = crowd_core::import::load(&path).unwrap().mesh;
+        let w = Welded::new(&m, name).unwrap();
+        let flat: Vec<u32> = w.faces.iter().flatten().copied().collect();
+        let bytes: &[u8] = bytemuck::cast_slice(&w.positions);
+        let adapter = meshopt::VertexDataAdapter::new(bytes, 12, 0).unwrap();
+        let (mut ours, mut theirs) = (f64::MAX, f64::MAX);
+        for _ in 0..runs {
+            let t = std::time::Instant::now();
+            let w = Welded::new(&m, name).unwrap();
+            let o = builder::order(
+                &m,
+                &w,
+                Box::new(cost::QuadricCost::new(&w)),
+                &LodOptions::default(),
+            );
+            std::hint::black_box(o);
+            ours = ours.min(t.elapsed().as_secs_f64());
+            let t = std::time::Instant::now();
+            let r = meshopt::simplify(
+                &flat,
+                &adapter,
+                flat.len() / 50,
+                1.0,
+                meshopt::SimplifyOptions::empty(),
+                None,
+            );
+            std::hint::black_box(r);
+            theirs = theirs.min(t.elapsed().as_secs_f64());
+        }
+        println!(
+            "{name}: order {:.2} ms, meshopt {:.2} ms, ratio {:.1}",
+            ours * 1e3,
+            theirs * 1e3,
+            ours / theirs
+        );
+    }
+}

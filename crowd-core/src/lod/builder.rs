@@ -104,6 +104,8 @@ struct Builder<'a> {
     version: Vec<u32>,
     /// The point's neighbourhood changed since its entry was made: re-evaluate it when it is popped.
     dirty: Vec<bool>,
+    /// The point's entry was checked legal when it was made (see [`Builder::refresh`]).
+    checked: Vec<bool>,
     heap: BinaryHeap<Entry>,
     scratch_u: Vec<u32>,
     scratch_c: Vec<(u8, f64, u32, bool, bool)>,
@@ -163,6 +165,7 @@ pub fn order(
         reject: vec![Reject::None; groups],
         version: vec![0; groups],
         dirty: vec![false; groups],
+        checked: vec![false; groups],
         heap: BinaryHeap::with_capacity(groups),
         scratch_u: Vec::new(),
         scratch_c: Vec::new(),
@@ -200,7 +203,7 @@ pub fn order(
         },
     };
     for g in 0..groups as u32 {
-        b.refresh(g);
+        b.refresh(g, false);
     }
     let mut out = Order {
         face_death: vec![u32::MAX; w.faces.len()],
@@ -213,21 +216,33 @@ pub fn order(
             continue;
         }
         if std::mem::take(&mut b.dirty[g as usize]) {
-            b.refresh(g);
+            b.refresh(g, false);
             continue;
         }
         let Some(best) = b.best[g as usize] else {
             continue;
         };
         let v = best.onto;
+        if !b.checked[g as usize] {
+            // The cheapest collapse by cost, its legality not checked yet (most entries go stale
+            // before they come up, so checking them all when they are made was two thirds of the
+            // checks): check it now; if it is illegal, find the cheapest legal one.
+            let mut nu = std::mem::take(&mut b.scratch_u);
+            b.stamp_neighbours(g, &mut nu);
+            b.scratch_u = nu;
+            if b.legal(g, v) != Reject::None {
+                b.refresh(g, true);
+                continue;
+            }
+        }
         let Some(members) = b.member_targets(g, v) else {
-            // Cannot happen (evaluate checked it); re-evaluate rather than trust a stale entry.
-            b.refresh(g);
+            // Cannot happen (legal checked it); re-evaluate rather than trust a stale entry.
+            b.refresh(g, true);
             continue;
         };
         b.apply(g, v, best, members.0, &mut out, &mut dead, &mut changed);
         b.live.neighbours(v, &mut nbrs);
-        b.refresh(v);
+        b.refresh(v, false);
         let pairwise = b.cost.pairwise();
         for &n in &nbrs {
             b.live.tidy(n);
@@ -236,7 +251,7 @@ pub fn order(
             // and those with no collapse at all (one may have become legal), are re-evaluated now.
             match b.best[n as usize] {
                 Some(best) if pairwise && best.onto != g => b.dirty[n as usize] = true,
-                _ => b.refresh(n),
+                _ => b.refresh(n, false),
             }
         }
     }
@@ -310,12 +325,14 @@ impl Builder<'_> {
         self.live.tidy(v);
     }
 
-    /// Re-evaluates `g`'s best collapse and pushes it (the old entry goes stale).
-    fn refresh(&mut self, g: u32) {
+    /// Re-evaluates `g`'s best collapse and pushes it (the old entry goes stale); `check`: the best
+    /// legal collapse, else the cheapest by cost, checked when it comes up.
+    fn refresh(&mut self, g: u32, check: bool) {
         self.version[g as usize] = self.version[g as usize].wrapping_add(1);
         self.dirty[g as usize] = false;
-        let best = self.evaluate(g);
+        let best = self.evaluate(g, check);
         self.best[g as usize] = best;
+        self.checked[g as usize] = check;
         if let Some(b) = best {
             self.heap.push(Entry {
                 tier: b.tier,
@@ -326,8 +343,9 @@ impl Builder<'_> {
         }
     }
 
-    /// The cheapest legal collapse of `u`, or `None` (recording why in `reject`).
-    fn evaluate(&mut self, u: u32) -> Option<Best> {
+    /// The cheapest legal collapse of `u` (with `check`; without, the cheapest that slides a border
+    /// point along its border, legal or not), or `None` (recording why in `reject`).
+    fn evaluate(&mut self, u: u32, check: bool) -> Option<Best> {
         if !self.live.group_alive[u as usize] {
             return None;
         }
@@ -376,7 +394,11 @@ impl Builder<'_> {
         cands.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
         let mut found = None;
         for &(tier, cost, v, weight_broken, seam_break) in &cands {
-            match self.legal(u, v) {
+            match if check {
+                self.legal(u, v)
+            } else {
+                Reject::None
+            } {
                 Reject::None => {}
                 r => {
                     reject = r;
