@@ -312,12 +312,9 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
     // Cull, select and allocate in one pass (crowd_cpu::frame::fused), as CpuCrowd::update runs
     // them for screen, fixed and full; it must give the same plan and margins.
     let rule = policy.per_instance().unwrap();
-    let mut fused_scratch = (
-        stages::CullScratch::default(),
-        fused::FusedScratch::default(),
-    );
+    let mut fused_scratch = fused::FusedScratch::default();
     let (mut fused_margins, mut fused_plan) = (Vec::new(), FramePlan::default());
-    let mut run_fused = |m: &mut Vec<f32>, p: &mut FramePlan| {
+    let run_fused = |s: &mut fused::FusedScratch, m: &mut Vec<f32>, p: &mut FramePlan| {
         let input = SelectInput::new(pool, view, &[]);
         fused::cull_select_allocate(
             pool,
@@ -330,29 +327,45 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
             None,
             u64::MAX,
             m,
-            &mut fused_scratch.0,
-            &mut fused_scratch.1,
+            s,
             p,
         )
         .unwrap()
     };
-    assert_eq!(
-        run_fused(&mut fused_margins, &mut fused_plan),
-        fused::Fused::Planned
-    );
-    assert!(
-        fused_plan == plan,
-        "the fused plan differs from the stages'"
-    );
-    assert!(
-        fused_margins
-            .iter()
-            .zip(&margins)
-            .all(|(a, b)| a.to_bits() == b.to_bits()),
-        "fused margins differ"
-    );
+    for simd in [false, true] {
+        fused_scratch.set_simd(simd);
+        assert_eq!(
+            run_fused(&mut fused_scratch, &mut fused_margins, &mut fused_plan),
+            fused::Fused::Planned
+        );
+        assert!(
+            fused_plan == plan,
+            "the fused plan differs from the stages'"
+        );
+        assert!(
+            fused_margins
+                .iter()
+                .zip(&margins)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+            "fused margins differ"
+        );
+    }
     g.run("cull+select+allocate-fused", || {
-        run_fused(&mut fused_margins, &mut fused_plan);
+        run_fused(&mut fused_scratch, &mut fused_margins, &mut fused_plan);
+    });
+    // Every heading changed since the last frame (every sin_cos computed).
+    g.run_with_setup(
+        "cull+select+allocate-fused-new-headings",
+        &mut fused_scratch,
+        |s| s.forget_headings(),
+        |s| {
+            run_fused(s, &mut fused_margins, &mut fused_plan);
+        },
+    );
+    // The same pass without its SIMD kernel (the plain loop it falls back to).
+    fused_scratch.set_simd(false);
+    g.run("cull+select+allocate-fused-plain", || {
+        run_fused(&mut fused_scratch, &mut fused_margins, &mut fused_plan);
     });
     let mut cache = stages::LevelCache::default();
     g.run("generate", || {

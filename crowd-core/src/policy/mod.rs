@@ -19,7 +19,7 @@ pub mod screen;
 pub mod search;
 pub mod spec;
 
-pub use search::ErrorSearch;
+pub use search::{ErrorSearch, SearchParts};
 pub use spec::{PolicyParseError, PolicySpec};
 
 use crate::pool::CharacterPool;

@@ -51,6 +51,27 @@ pub struct ErrorSearch {
     bucket: Vec<u32>,
 }
 
+/// The tables of a qualifying [`ErrorSearch`] (see [`ErrorSearch::parts`]).
+#[derive(Clone, Copy, Debug)]
+pub struct SearchParts<'a> {
+    /// Bits of the largest error: thresholds at or above it take run 0.
+    pub hi: u32,
+    /// Bits of the smallest positive error: thresholds below it take run `positive`.
+    pub lo: u32,
+    /// Bucket of bits `u` is `(u >> shift) - base`.
+    pub shift: u32,
+    /// `lo >> shift`.
+    pub base: u32,
+    /// Runs with a positive value.
+    pub positive: u32,
+    /// Per bucket, the run to start scanning from.
+    pub bucket: &'a [u32],
+    /// Values of the run starts, strictly decreasing, then `-inf`.
+    pub x: &'a [f32],
+    /// The level of each run.
+    pub level: &'a [u32],
+}
+
 impl ErrorSearch {
     /// Prepares `error` (non-increasing, one entry per level) with its `level_up` table.
     pub fn new(error: &[f32], level_up: &[u32]) -> Self {
@@ -104,6 +125,24 @@ impl ErrorSearch {
                 .collect();
         }
         s
+    }
+
+    /// The prepared tables, for a backend that runs [`Self::level`]'s steps itself (a SIMD
+    /// kernel): `None` when the table did not qualify (every threshold then takes
+    /// [`levels::level_for_error`]). For a non-negative, non-NaN threshold of bits `u`, the run
+    /// is `0` when `u >= hi`, `positive` when `u < lo`, else `bucket[(u >> shift) - base]`; the
+    /// scan then moves on while `x[run] > e`, and the level is `level[run]`.
+    pub fn parts(&self) -> Option<SearchParts<'_>> {
+        self.fast.then_some(SearchParts {
+            hi: self.hi,
+            lo: self.lo,
+            shift: self.shift,
+            base: self.base,
+            positive: self.positive,
+            bucket: &self.bucket,
+            x: &self.x,
+            level: &self.level,
+        })
     }
 
     /// Whether this was built from exactly `error` and `level_up` (the same slices of the same

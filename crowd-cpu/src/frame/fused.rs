@@ -18,7 +18,7 @@
 //! [`LodPolicy::per_instance`]: crowd_core::policy::LodPolicy::per_instance
 
 use super::split::for_each_group;
-use super::stages::{clip_bounds, CullScratch, Heading, CULL_CHUNK};
+use super::stages::{clip_bounds, CULL_CHUNK};
 use crowd_core::cull::{CullLanes, CullResult, Frustum, LANES};
 use crowd_core::frame::{FramePlan, InstanceRecord, PlannedInstance};
 use crowd_core::policy::{Candidate, ErrorSearch, PerInstance, SelectInput};
@@ -36,6 +36,219 @@ pub struct FusedScratch {
     chunks: Vec<ChunkTotals>,
     /// Per character, its level when the rule ignores the instance (`fixed`, `full`).
     char_levels: Vec<u32>,
+    /// Per instance, the last heading seen and its `sin_cos` (as `stages::CullScratch` keeps
+    /// them, one array per quantity so that a SIMD kernel loads eight at once).
+    headings: Headings,
+    /// The pool's tables laid out for the SIMD kernel, rebuilt every frame.
+    tables: Tables,
+    /// Whether to use the SIMD kernel where the CPU has it (on by default).
+    no_simd: bool,
+}
+
+impl FusedScratch {
+    /// Turns the SIMD kernel off (`false`) or back on, for comparing it with the plain loop: both
+    /// give the same bits.
+    pub fn set_simd(&mut self, on: bool) {
+        self.no_simd = !on;
+    }
+
+    /// Forgets the headings (as if every instance had turned), so that the next pass computes
+    /// every `sin_cos` (as `stages::CullScratch::forget_headings`).
+    pub fn forget_headings(&mut self) {
+        let nan = f32::from_bits(u32::MAX);
+        let (s, c) = nan.sin_cos();
+        self.headings.bits.fill(nan.to_bits());
+        self.headings.sin.fill(s);
+        self.headings.cos.fill(c);
+    }
+}
+
+/// Headings and their `f32::sin_cos`, one entry per instance: an entry whose bits match the
+/// heading gives exactly what computing `sin_cos` again would.
+#[derive(Clone, Debug, Default)]
+struct Headings {
+    bits: Vec<u32>,
+    sin: Vec<f32>,
+    cos: Vec<f32>,
+}
+
+impl Headings {
+    /// Sized to `n` instances; new entries hold heading 0 (bits 0, `sin_cos` (0, 1)).
+    fn resize(&mut self, n: usize) {
+        self.bits.resize(n, 0);
+        self.sin.resize(n, 0.0);
+        self.cos.resize(n, 1.0);
+    }
+}
+
+/// One chunk's slices of [`Headings`].
+struct HeadingsMut<'a> {
+    bits: &'a mut [u32],
+    sin: &'a mut [f32],
+    cos: &'a mut [f32],
+}
+
+impl HeadingsMut<'_> {
+    /// `h.sin_cos()` through entry `k` (computed and stored when the bits differ).
+    #[inline(always)]
+    fn sin_cos(&mut self, k: usize, h: f32) -> (f32, f32) {
+        if self.bits[k] != h.to_bits() {
+            let (s, c) = h.sin_cos();
+            (self.bits[k], self.sin[k], self.cos[k]) = (h.to_bits(), s, c);
+        }
+        (self.sin[k], self.cos[k])
+    }
+}
+
+/// The pool's tables as the SIMD kernel reads them (see `fused_avx2.rs`), rebuilt every frame
+/// (a few kilobytes per character, some microseconds).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Tables {
+    /// `pool.clips[k].bounds`, 16 bytes apart (at least one entry).
+    pub bounds: Vec<[f32; 4]>,
+    /// Whether the level tables below were built (they are not for a corrupt pool).
+    pub ready: bool,
+    /// Per character: its search parameters for `screen`.
+    pub chars: Vec<CharSearch>,
+    /// Per character: `(n, t)` of every instance for `fixed` and `full`.
+    pub fixed: Vec<[u32; 2]>,
+    /// Every character's buckets, back to back: `(n, t)` of the bucket's run when no run
+    /// starts inside the bucket, else `(IMPURE | run, 0)` (the run to scan from).
+    pub bucket: Vec<[u32; 2]>,
+    /// Every character's run values (strictly decreasing, then `-inf`), back to back.
+    pub x: Vec<f32>,
+    /// `(n, t)` of every run of `x`: `n = max(level, min_level)`, `t = tri_count[min(n, last)]`.
+    pub nt: Vec<[u32; 2]>,
+}
+
+/// Marks a bucket of [`Tables::bucket`] whose thresholds do not all select the same run.
+const IMPURE: u32 = 1 << 31;
+
+/// One character's [`crowd_core::policy::SearchParts`] for [`Tables::screen`], its tables'
+/// offsets made global.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct CharSearch {
+    /// Whether the character's search qualified (else the reference answers).
+    pub fast: bool,
+    /// Threshold bits at or above: `nt_hi`.
+    pub hi: u32,
+    /// Threshold bits below: `nt_lo`.
+    pub lo: u32,
+    /// Bucket of bits `u`: `bucket_at + (u >> shift) - base`.
+    pub shift: u32,
+    /// See `shift`.
+    pub base: u32,
+    /// See `shift`.
+    pub bucket_at: u32,
+    /// Where the character's runs start in `x` and `nt`.
+    pub run_at: u32,
+    /// `(n, t)` of run 0.
+    pub nt_hi: [u32; 2],
+    /// `(n, t)` of run `positive`.
+    pub nt_lo: [u32; 2],
+}
+
+/// `(n, t)` of a level: `n` as given, `t = tri_count[min(n, vertex_count)]` (as allocation).
+fn with_tris(lod: &crowd_core::policy::CharLod<'_>, n: u32) -> [u32; 2] {
+    [n, lod.tri_count[(n as usize).min(lod.tri_count.len() - 1)]]
+}
+
+impl Tables {
+    /// Rebuilds the tables for `pool`, `input` and the rule's per-character levels.
+    fn rebuild(&mut self, pool: &CharacterPool, input: &SelectInput<'_>, char_levels: &[u32]) {
+        self.bounds.clear();
+        self.bounds.extend(pool.clips.iter().map(|c| c.bounds));
+        if self.bounds.is_empty() {
+            self.bounds.push([0.0; 4]);
+        }
+        self.chars.clear();
+        self.fixed.clear();
+        self.bucket.clear();
+        self.x.clear();
+        self.nt.clear();
+        let chars = &input.chars;
+        // A pool whose tables are empty or absurd keeps the plain functions.
+        self.ready = chars.iter().all(|c| {
+            !c.tri_count.is_empty() && c.vertex_count < IMPURE && c.level_up.len() < IMPURE as usize
+        });
+        if !self.ready {
+            return;
+        }
+        self.fixed.extend(
+            chars
+                .iter()
+                .zip(char_levels)
+                .map(|(lod, &n)| with_tris(lod, n)),
+        );
+        let searches = input.searches();
+        for (c, lod) in chars.iter().enumerate() {
+            let parts = searches.and_then(|s| s[c].parts());
+            let Some(p) = parts else {
+                self.chars.push(CharSearch::default());
+                continue;
+            };
+            let run_at = self.x.len() as u32;
+            let bucket_at = self.bucket.len() as u32;
+            let nt_of = |run: usize| with_tris(lod, p.level[run].max(lod.min_level));
+            self.x.extend_from_slice(p.x);
+            self.nt.extend((0..p.level.len()).map(nt_of));
+            // A bucket covers bits [max(bottom, lo), min(top, hi - 1)]; its stored run is that
+            // of its top. It is pure when its bottom selects the same run.
+            for (b, &run) in p.bucket.iter().enumerate() {
+                let bottom = (((b as u64 + p.base as u64) << p.shift) as u32).max(p.lo);
+                let at_bottom = p.x.partition_point(|&v| v > f32::from_bits(bottom)) as u32;
+                self.bucket.push(if at_bottom == run {
+                    nt_of(run as usize)
+                } else {
+                    [IMPURE | run, 0]
+                });
+            }
+            self.chars.push(CharSearch {
+                fast: true,
+                hi: p.hi,
+                lo: p.lo,
+                shift: p.shift,
+                base: p.base,
+                bucket_at,
+                run_at,
+                nt_hi: nt_of(0),
+                nt_lo: nt_of(p.positive as usize),
+            });
+        }
+        if self.x.len() >= IMPURE as usize || self.bucket.len() >= IMPURE as usize {
+            self.ready = false;
+        }
+    }
+
+    /// `(n, t)` of a kept instance of character `ch` whose `screen` threshold is `e`, as
+    /// `ErrorSearch::level` then `max(min_level)` then allocation's triangle count give them;
+    /// `None` where the reference must answer (a negative or NaN threshold, a table that did
+    /// not qualify).
+    #[inline(always)]
+    pub fn screen(&self, ch: usize, e: f32) -> Option<[u32; 2]> {
+        let p = &self.chars[ch];
+        let u = e.to_bits();
+        if !p.fast || u > 0x7f80_0000 {
+            return None;
+        }
+        Some(if u >= p.hi {
+            p.nt_hi
+        } else if u < p.lo {
+            p.nt_lo
+        } else {
+            let b = self.bucket[(p.bucket_at + (u >> p.shift) - p.base) as usize];
+            if b[0] & IMPURE == 0 {
+                b
+            } else {
+                // The scan of ErrorSearch::level, ended by the character's -inf sentinel.
+                let mut r = (p.run_at + (b[0] & !IMPURE)) as usize;
+                while self.x[r] > e {
+                    r += 1;
+                }
+                self.nt[r]
+            }
+        })
+    }
 }
 
 /// One chunk's sums, then (after the prefix sums) where its block goes.
@@ -75,6 +288,9 @@ struct Ctx<'a> {
     search: Option<&'a [ErrorSearch]>,
     /// Per character, its level under a rule that ignores the instance; empty for `screen`.
     char_levels: &'a [u32],
+    /// The tables of the SIMD kernel, and whether to run it.
+    tables: &'a Tables,
+    simd: bool,
 }
 
 /// Culls every instance, selects the kept ones' levels by `rule` and allocates them into `plan`,
@@ -94,7 +310,6 @@ pub fn cull_select_allocate(
     budget: Option<u64>,
     max_vertices: u64,
     margins: &mut Vec<f32>,
-    cull: &mut CullScratch,
     scratch: &mut FusedScratch,
     plan: &mut FramePlan,
 ) -> Result<Fused, CoreError> {
@@ -105,6 +320,11 @@ pub fn cull_select_allocate(
     scratch.chunks.clear();
     scratch.chunks.resize(chunks, ChunkTotals::default());
     rule.character_levels(input, &mut scratch.char_levels);
+    let simd = !scratch.no_simd && avx2::available();
+    if simd {
+        scratch.tables.rebuild(pool, input, &scratch.char_levels);
+    }
+    scratch.headings.resize(n);
     let ctx = Ctx {
         pool,
         frustum,
@@ -114,16 +334,21 @@ pub fn cull_select_allocate(
         rule,
         search: input.searches(),
         char_levels: &scratch.char_levels,
+        tables: &scratch.tables,
+        simd,
     };
-    let headings = cull.headings_for(n);
+    let h = &mut scratch.headings;
     margins
         .par_chunks_mut(CULL_CHUNK)
         .zip(instances.par_chunks(CULL_CHUNK))
         .zip(scratch.blocks.par_chunks_mut(CULL_CHUNK))
-        .zip(headings.par_chunks_mut(CULL_CHUNK))
+        .zip(h.bits.par_chunks_mut(CULL_CHUNK))
+        .zip(h.sin.par_chunks_mut(CULL_CHUNK))
+        .zip(h.cos.par_chunks_mut(CULL_CHUNK))
         .zip(scratch.chunks.par_iter_mut())
         .enumerate()
-        .for_each(|(k, ((((m, inst), out), hs), totals))| {
+        .for_each(|(k, ((((((m, inst), out), bits), sin), cos), totals))| {
+            let hs = HeadingsMut { bits, sin, cos };
             *totals = chunk(&ctx, k * CULL_CHUNK, inst, hs, m, out);
         });
 
@@ -178,12 +403,91 @@ pub fn cull_select_allocate(
     Ok(Fused::Planned)
 }
 
-/// Batches of [`LANES`] staged together by [`chunk`] (256 instances, about 13 KB of lanes).
+/// Batches of [`LANES`] staged together by [`chunk_scalar`] (256 instances, about 13 KB of lanes).
 const GROUP: usize = 32;
 
 /// One chunk: instances `inst` (the first being instance `first`, with their heading entries
 /// `hs`) into their margins `m` and their planned entries at the front of `out`, offsets counted
-/// from the chunk's start.
+/// from the chunk's start. The SIMD kernel takes the whole batches of eight where it runs, the
+/// plain loop the rest.
+#[inline(never)]
+fn chunk(
+    ctx: &Ctx<'_>,
+    first: usize,
+    inst: &[InstanceRecord],
+    mut hs: HeadingsMut<'_>,
+    m: &mut [f32],
+    out: &mut [PlannedInstance],
+) -> ChunkTotals {
+    let mut totals = ChunkTotals::default();
+    let done = if ctx.simd {
+        // SAFETY: `ctx.simd` is set only where `avx2::available()`.
+        unsafe { avx2::chunk(ctx, first, inst, &mut hs, m, out, &mut totals) }
+    } else {
+        0
+    };
+    let rest = HeadingsMut {
+        bits: &mut hs.bits[done..],
+        sin: &mut hs.sin[done..],
+        cos: &mut hs.cos[done..],
+    };
+    chunk_scalar(
+        ctx,
+        first + done,
+        &inst[done..],
+        rest,
+        &mut m[done..],
+        out,
+        &mut totals,
+    );
+    totals
+}
+
+/// Appends a planned entry for kept instance `id` (of character `ch`) at level `n` to `out`
+/// (at `totals.kept`), as `plan::allocate` does: level 0 is left out (counted as culled).
+#[inline(always)]
+fn plan_one(
+    ctx: &Ctx<'_>,
+    id: u32,
+    ch: u32,
+    n: u32,
+    out: &mut [PlannedInstance],
+    totals: &mut ChunkTotals,
+) {
+    if n == 0 {
+        return;
+    }
+    let lod = &ctx.input.chars[ch as usize];
+    let tris = lod.tri_count[(n as usize).min(lod.tri_count.len() - 1)];
+    push(id, n, tris, out, totals);
+}
+
+/// Appends `(id, n, t)` at the chunk's running offsets.
+#[inline(always)]
+fn push(id: u32, n: u32, t: u32, out: &mut [PlannedInstance], totals: &mut ChunkTotals) {
+    out[totals.kept as usize] = PlannedInstance {
+        id,
+        n,
+        t,
+        // Local to the chunk; wrapped like the totals, which are checked before use.
+        vertex_offset: totals.vertices as u32,
+        index_offset: (3 * totals.triangles) as u32,
+    };
+    totals.kept += 1;
+    totals.vertices += n as u64;
+    totals.triangles += t as u64;
+}
+
+/// The level of kept candidate `c` by the frame's rule.
+#[inline(always)]
+fn level_of(ctx: &Ctx<'_>, c: &Candidate) -> u32 {
+    match ctx.char_levels.get(c.character as usize) {
+        Some(&n) => n,
+        None => ctx.rule.level(ctx.input, ctx.search, c),
+    }
+}
+
+/// The plain loop of [`chunk`] (all of it where the SIMD kernel does not run).
 ///
 /// The instances go [`GROUP`] batches at a time through three loops: the records are copied into
 /// lanes, every batch of lanes is culled, then the kept instances get their levels. Why not one
@@ -191,20 +495,17 @@ const GROUP: usize = 32;
 /// load right after the scalar stores it reads cannot take their values from the store buffer
 /// (it waits for them to reach the cache); by the time a group's first batch is culled its
 /// stores have long landed.
-#[inline(never)]
-fn chunk(
+fn chunk_scalar(
     ctx: &Ctx<'_>,
     first: usize,
     inst: &[InstanceRecord],
-    hs: &mut [Heading],
+    mut hs: HeadingsMut<'_>,
     m: &mut [f32],
     out: &mut [PlannedInstance],
-) -> ChunkTotals {
-    let mut totals = ChunkTotals::default();
-    let mut kept = 0usize;
+    totals: &mut ChunkTotals,
+) {
     let mut lanes = [CullLanes::default(); GROUP];
     let mut culled = [CullResult::default(); GROUP];
-    let chars = &ctx.input.chars;
     for (g, group) in inst.chunks(GROUP * LANES).enumerate() {
         let gfirst = g * GROUP * LANES;
         let batches = group.len().div_ceil(LANES);
@@ -216,7 +517,7 @@ fn chunk(
                 invalid[b] |= (bounds.is_none() as u8) << j;
                 // An invalid lane computes on zeros (and a short batch's last lanes on stale
                 // values); their margins are replaced or unused below.
-                let sc = hs[gfirst + b * LANES + j].sin_cos(i.heading);
+                let sc = hs.sin_cos(gfirst + b * LANES + j, i.heading);
                 lanes[b].set(j, i, bounds.unwrap_or_default(), sc);
             }
         }
@@ -244,31 +545,33 @@ fn chunk(
                     radius: r.radius[j],
                     scale: i.scale,
                 };
-                let n = match ctx.char_levels.get(i.character as usize) {
-                    Some(&n) => n,
-                    None => ctx.rule.level(ctx.input, ctx.search, &c),
-                };
-                if n == 0 {
-                    // Counted as culled, as `plan::allocate` does.
-                    continue;
-                }
-                let lod = &chars[i.character as usize];
-                let tris = lod.tri_count[(n as usize).min(lod.tri_count.len() - 1)];
-                out[kept] = PlannedInstance {
-                    id: c.id,
-                    n,
-                    t: tris,
-                    vertex_offset: totals.vertices as u32,
-                    index_offset: (3 * totals.triangles) as u32,
-                };
-                kept += 1;
-                totals.vertices += n as u64;
-                totals.triangles += tris as u64;
+                plan_one(ctx, c.id, c.character, level_of(ctx, &c), out, totals);
             }
         }
     }
-    totals.kept = kept as u32;
-    totals
+}
+
+#[cfg(target_arch = "x86_64")]
+#[path = "fused_avx2.rs"]
+mod avx2;
+
+/// No SIMD kernel off x86-64: the plain loop does everything.
+#[cfg(not(target_arch = "x86_64"))]
+mod avx2 {
+    pub(super) fn available() -> bool {
+        false
+    }
+    pub(super) unsafe fn chunk(
+        _: &super::Ctx<'_>,
+        _: usize,
+        _: &[super::InstanceRecord],
+        _: &mut super::HeadingsMut<'_>,
+        _: &mut [f32],
+        _: &mut [super::PlannedInstance],
+        _: &mut super::ChunkTotals,
+    ) -> usize {
+        0
+    }
 }
 
 impl super::CpuCrowd {
@@ -302,7 +605,6 @@ impl super::CpuCrowd {
             self.policy.budget(),
             self.config.max_vertices,
             &mut self.margins,
-            &mut self.scratch,
             &mut self.fused,
             &mut self.plan,
         );
@@ -416,7 +718,7 @@ mod tests {
     ) -> (Result<FramePlan, String>, Vec<f32>) {
         let f = Frustum::from_view_proj(&cam.view_proj_relative());
         let (mut margins, mut counts, mut cands) = (Vec::new(), Vec::new(), Vec::new());
-        let mut scratch = CullScratch::default();
+        let mut scratch = stages::CullScratch::default();
         let bad = stages::cull(
             pool,
             inst,
@@ -443,7 +745,7 @@ mod tests {
         cam: &Camera,
         policy: &dyn crowd_core::policy::LodPolicy,
         max_vertices: u64,
-        scratch: &mut (CullScratch, FusedScratch),
+        scratch: &mut FusedScratch,
     ) -> (Result<(Fused, FramePlan), String>, Vec<f32>) {
         let f = Frustum::from_view_proj(&cam.view_proj_relative());
         let input = SelectInput::new(pool, view(cam), &[]);
@@ -459,8 +761,7 @@ mod tests {
             policy.budget(),
             max_vertices,
             &mut margins,
-            &mut scratch.0,
-            &mut scratch.1,
+            scratch,
             &mut plan,
         );
         (r.map(|o| (o, plan)).map_err(|e| e.to_string()), margins)
@@ -543,5 +844,91 @@ mod tests {
         let (got, m) = fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut scratch);
         assert_eq!(got.unwrap().0, Fused::BadInstance(CULL_CHUNK + 7));
         assert!(m[CULL_CHUNK + 7].is_nan() && m[2 * CULL_CHUNK + 9].is_nan());
+    }
+
+    /// Instances made of awkward values: zeros of both signs (on the eye, so that centres and
+    /// margins come out as zeros), NaN, infinities, denormals, huge values.
+    fn awkward(n: usize, eye: Vec3) -> Vec<InstanceRecord> {
+        let odd = [
+            0.0,
+            -0.0,
+            f32::NAN,
+            f32::INFINITY,
+            -f32::INFINITY,
+            1e-40,
+            -3.5,
+            1e30,
+            1.0,
+        ];
+        (0..n)
+            .map(|k| {
+                let v = |a: usize| odd[(k / 3 + a * (k % 7 + 1)) % odd.len()];
+                let on_eye = k % 5 == 0;
+                InstanceRecord {
+                    position: if on_eye {
+                        eye.to_array()
+                    } else {
+                        [v(0) * 10.0, v(1), v(2) * 20.0]
+                    },
+                    heading: v(3),
+                    scale: if k % 4 == 0 { 1.0 } else { v(4) },
+                    walk_speed: if k % 3 == 0 { 0.0 } else { v(5) },
+                    character: (k % 3) as u32,
+                    clip: (k / 3 % 2) as u32,
+                    ..Default::default()
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_simd_kernel_gives_the_plain_loops_bits() {
+        let pool = pool();
+        let cam = Camera::default();
+        let f = Frustum::from_view_proj(&cam.view_proj_relative());
+        let mut plain = FusedScratch::default();
+        plain.set_simd(false);
+        let mut simd = FusedScratch::default();
+        for inst in [
+            awkward(CULL_CHUNK + 61, cam.position),
+            instances(2 * CULL_CHUNK + 5),
+        ] {
+            for spec in [
+                PolicySpec::Screen { pixels: 1.0 },
+                PolicySpec::Screen { pixels: 0.0 },
+                PolicySpec::Fixed { ratio: 0.5 },
+                PolicySpec::Full,
+            ] {
+                let policy = spec.build(None);
+                // Twice: headings computed, then from the cache; then every heading forgotten.
+                for round in 0..3 {
+                    if round == 2 {
+                        simd.forget_headings();
+                    }
+                    let (want, want_m) = fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut plain);
+                    let (got, got_m) = fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut simd);
+                    assert_eq!(got.unwrap(), want.unwrap(), "{spec}, round {round}");
+                    assert_eq!(bits(&got_m), bits(&want_m), "margins, {spec}");
+                }
+            }
+            // The margins are cull_instance's, bit for bit.
+            let (_, m) = fused(
+                &pool,
+                &inst,
+                &cam,
+                &*PolicySpec::Full.build(None),
+                u64::MAX,
+                &mut simd,
+            );
+            for (k, i) in inst.iter().enumerate() {
+                let b = clip_bounds(&pool, i).unwrap();
+                let (_, want) = crowd_core::cull::cull_instance(&f, i, b, cam.position, 1.5);
+                assert_eq!(
+                    m[k].to_bits(),
+                    want.to_bits(),
+                    "margin of instance {k}: {i:?}"
+                );
+            }
+        }
     }
 }

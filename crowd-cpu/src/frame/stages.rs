@@ -28,13 +28,19 @@ const BAD_CHUNK: u32 = u32::MAX;
 /// The clip bounds of `inst`, or `None` when it names a character or clip the pool lacks.
 #[inline]
 pub fn clip_bounds(pool: &CharacterPool, inst: &InstanceRecord) -> Option<[f32; 4]> {
+    clip_index(pool, inst).map(|k| pool.clips[k].bounds)
+}
+
+/// The index in `pool.clips` of `inst`'s clip, or `None` when it names a character or clip the
+/// pool lacks.
+#[inline]
+pub fn clip_index(pool: &CharacterPool, inst: &InstanceRecord) -> Option<usize> {
     let rec = pool.characters.get(inst.character as usize)?;
     if inst.clip >= rec.clip_count {
         return None;
     }
-    pool.clips
-        .get((rec.clip_offset + inst.clip) as usize)
-        .map(|c| c.bounds)
+    let k = rec.clip_offset.checked_add(inst.clip)? as usize;
+    (k < pool.clips.len()).then_some(k)
 }
 
 /// The cull stage's buffers kept from frame to frame: the candidate blocks and the headings'
@@ -51,7 +57,7 @@ pub struct CullScratch {
 /// matching entry gives exactly what computing it again would. Instances keep their heading from
 /// frame to frame (they walk straight on), and `sin_cos` was a third of the cull pass.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(super) struct Heading {
+struct Heading {
     bits: u32,
     sin: f32,
     cos: f32,
@@ -70,7 +76,7 @@ impl Heading {
 
     /// `h.sin_cos()`, from this entry when it holds `h`'s bits (else computed and stored).
     #[inline(always)]
-    pub(super) fn sin_cos(&mut self, h: f32) -> (f32, f32) {
+    fn sin_cos(&mut self, h: f32) -> (f32, f32) {
         if self.bits != h.to_bits() {
             *self = Heading::of(h);
         }
@@ -82,13 +88,6 @@ impl CullScratch {
     /// Instances whose heading's `(sin, cos)` is held (the instance count of the last frame).
     pub fn headings(&self) -> usize {
         self.headings.len()
-    }
-
-    /// The heading entries of `n` instances (kept, or made, for the next frame): shared by
-    /// [`cull`] and the fused pass of [`super::fused`], so that switching passes keeps them.
-    pub(super) fn headings_for(&mut self, n: usize) -> &mut [Heading] {
-        self.headings.resize(n, Heading::of(0.0));
-        &mut self.headings
     }
 
     /// Forgets the headings (as if every instance had turned), so that the next [`cull`]
