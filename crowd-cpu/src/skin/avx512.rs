@@ -160,16 +160,11 @@ pub(super) unsafe fn load_front(src: *const PoolVertex) -> [__m512; 7] {
     [px, py, pz, mat, nx, ny, nz]
 }
 
-/// Writes sixteen frame vertices from 16-wide columns `[px, py, pz, slot, nx, ny, nz, material]`
-/// (the inverse of [`load_front`]), then their UVs and zeroed padding from the source; with
-/// `STREAM`, by 16-byte non-temporal stores (`dst` 16-byte aligned).
+/// The frame vertices' first 32 bytes from 16-wide columns `[px, py, pz, slot, nx, ny, nz,
+/// material]` (the inverse of [`load_front`]): row `i` holds vertex `i`'s, then vertex `i + 8`'s.
 #[inline]
 #[target_feature(enable = "avx512f,avx2,fma")]
-pub(super) unsafe fn store_vertices<const STREAM: bool>(
-    src: *const PoolVertex,
-    dst: *mut FrameVertex,
-    c: [__m512; 8],
-) {
+pub(super) unsafe fn vertex_rows(c: [__m512; 8]) -> [__m512; 8] {
     let s = pair_blocks(&c);
     // Row i: vertex i's first 32 bytes, then vertex i + 8's.
     let mut rows = [_mm512_setzero_ps(); 8];
@@ -184,42 +179,77 @@ pub(super) unsafe fn store_vertices<const STREAM: bool>(
         rows[4 * g + 2] = _mm512_shuffle_ps::<0x44>(t1, t3);
         rows[4 * g + 3] = _mm512_shuffle_ps::<0xEE>(t1, t3);
     }
-    let uv = |i: usize| _mm_loadl_epi64((src.add(i) as *const u8).add(32) as *const __m128i);
+    rows
+}
+
+/// Writes sixteen frame vertices from 16-wide columns `[px, py, pz, slot, nx, ny, nz, material]`
+/// at `$d` ([`vertex_rows`]), then their UVs and zeroed padding from the source `$s`; with
+/// `$stream` true, by 16-byte non-temporal stores (`$d` 16-byte aligned). A macro for the reason
+/// [`blended_to_frame`] is one: as a function, LLVM kept it out of line in the table kernels.
+macro_rules! store_vertices {
+    ($stream:ident, $s:expr, $d:expr, $c:expr) => {{
+        let (src, dst, rows): (*const PoolVertex, *mut FrameVertex, [__m512; 8]) =
+            ($s, $d, vertex_rows($c));
+        // Vertex after vertex, spelled out (as a loop, LLVM kept it rolled in some kernels, the rows
+        // going through the stack): with `STREAM` each output line is then written whole in a short
+        // span (the write-combining buffers are few; a line flushed half-written costs a read of it);
+        // ordinary stores (and the reads for ownership they cause) walk the output in order, as the
+        // hardware prefetchers expect.
+        put_vertex::<$stream, false>(src, dst, 0, rows[0]);
+        put_vertex::<$stream, false>(src, dst, 1, rows[1]);
+        put_vertex::<$stream, false>(src, dst, 2, rows[2]);
+        put_vertex::<$stream, false>(src, dst, 3, rows[3]);
+        put_vertex::<$stream, false>(src, dst, 4, rows[4]);
+        put_vertex::<$stream, false>(src, dst, 5, rows[5]);
+        put_vertex::<$stream, false>(src, dst, 6, rows[6]);
+        put_vertex::<$stream, false>(src, dst, 7, rows[7]);
+        put_vertex::<$stream, true>(src, dst, 8, rows[0]);
+        put_vertex::<$stream, true>(src, dst, 9, rows[1]);
+        put_vertex::<$stream, true>(src, dst, 10, rows[2]);
+        put_vertex::<$stream, true>(src, dst, 11, rows[3]);
+        put_vertex::<$stream, true>(src, dst, 12, rows[4]);
+        put_vertex::<$stream, true>(src, dst, 13, rows[5]);
+        put_vertex::<$stream, true>(src, dst, 14, rows[6]);
+        put_vertex::<$stream, true>(src, dst, 15, rows[7]);
+    }};
+}
+pub(super) use store_vertices;
+
+/// Frame vertex `i`: its first 32 bytes from the low (`HIGH` false) or high half of `row`, then
+/// its UV and zeroed padding from the source; with `STREAM`, by 16-byte non-temporal stores.
+#[inline]
+#[target_feature(enable = "avx512f,avx2,fma")]
+pub(super) unsafe fn put_vertex<const STREAM: bool, const HIGH: bool>(
+    src: *const PoolVertex,
+    dst: *mut FrameVertex,
+    i: usize,
+    row: __m512,
+) {
+    let uv = _mm_loadl_epi64((src.add(i) as *const u8).add(32) as *const __m128i);
+    let p = dst.add(i) as *mut f32;
     if STREAM {
-        // Vertex after vertex, so that each output line is written whole in a short span (the
-        // write-combining buffers are few; a line flushed half-written costs a read of it).
-        for i in 0..16 {
-            let (row, first) = (rows[i % 8], i < 8);
-            let (a, b) = if first {
-                (
-                    _mm512_castps512_ps128(row),
-                    _mm512_extractf32x4_ps::<1>(row),
-                )
-            } else {
-                (
-                    _mm512_extractf32x4_ps::<2>(row),
-                    _mm512_extractf32x4_ps::<3>(row),
-                )
-            };
-            let p = dst.add(i) as *mut f32;
-            _mm_stream_ps(p, a);
-            _mm_stream_ps(p.add(4), b);
-            _mm_stream_si128(p.add(8) as *mut __m128i, uv(i));
-        }
+        let (a, b) = if HIGH {
+            (
+                _mm512_extractf32x4_ps::<2>(row),
+                _mm512_extractf32x4_ps::<3>(row),
+            )
+        } else {
+            (
+                _mm512_castps512_ps128(row),
+                _mm512_extractf32x4_ps::<1>(row),
+            )
+        };
+        _mm_stream_ps(p, a);
+        _mm_stream_ps(p.add(4), b);
+        _mm_stream_si128(p.add(8) as *mut __m128i, uv);
     } else {
-        // Also vertex after vertex: the stores (and the reads for ownership they cause) then
-        // walk the output in order, as the hardware prefetchers expect.
-        for i in 0..16 {
-            let row = rows[i % 8];
-            let p = dst.add(i) as *mut f32;
-            if i < 8 {
-                _mm256_storeu_ps(p, _mm512_castps512_ps256(row));
-            } else {
-                let high = _mm512_extractf64x4_pd::<1>(_mm512_castps_pd(row));
-                _mm256_storeu_pd(p as *mut f64, high);
-            }
-            _mm_storeu_si128(p.add(8) as *mut __m128i, uv(i));
+        if HIGH {
+            let high = _mm512_extractf64x4_pd::<1>(_mm512_castps_pd(row));
+            _mm256_storeu_pd(p as *mut f64, high);
+        } else {
+            _mm256_storeu_ps(p, _mm512_castps512_ps256(row));
         }
+        _mm_storeu_si128(p.add(8) as *mut __m128i, uv);
     }
 }
 
@@ -304,7 +334,7 @@ macro_rules! blended_to_frame {
         let flip = _mm512_and_si512(_mm512_castps_si512(det), sign_bit);
         let f = |m: __m512| _mm512_castsi512_ps(_mm512_xor_si512(_mm512_castps_si512(m), flip));
         let (mx, my, mz) = normalize((f(mx), f(my), f(mz)), (nx, ny, nz));
-        store_vertices::<$stream>(s, d, [ox, oy, oz, slot_v, mx, my, mz, mat]);
+        store_vertices!($stream, s, d, [ox, oy, oz, slot_v, mx, my, mz, mat]);
     }};
 }
 pub(super) use blended_to_frame;

@@ -16,7 +16,10 @@
 #![allow(unsafe_op_in_unsafe_fn)]
 
 use super::avx512::PREFETCH;
-use super::avx512::{blended_to_frame, cross, load_front, load_half, normalize, store_vertices};
+use super::avx512::{
+    blended_to_frame, cross, load_front, load_half, normalize, put_vertex, store_vertices,
+    vertex_rows,
+};
 use super::DqJoint;
 use crowd_core::frame::FrameVertex;
 use crowd_core::pool::PoolVertex;
@@ -263,7 +266,12 @@ unsafe fn dqs_loop<const STREAM: bool, const WIDE: bool>(
             _mm512_fmadd_ps(k, e.2, nz),
         );
         let (mx, my, mz) = normalize(m, (nx, ny, nz));
-        store_vertices::<STREAM>(s, dst.add(base), [ox, oy, oz, slot_v, mx, my, mz, mat]);
+        store_vertices!(
+            STREAM,
+            s,
+            dst.add(base),
+            [ox, oy, oz, slot_v, mx, my, mz, mat]
+        );
         base += 16;
     }
     if STREAM {
