@@ -166,34 +166,90 @@ pub fn sphere_footprint(v: &FootprintView, center: Vec3, radius: f32) -> Option<
     let (u0, u1) = slopes(c.x);
     let (s0, s1) = slopes(c.y);
     // NDC x right, NDC y up; pixel rows grow downwards.
-    // The first and last pixel columns (rows) whose centre `i + 0.5` lies within the bounds,
-    // widened by `CENTRE_PAD_PX`.
-    let x0 = ((0.5 + 0.5 * v.x_scale * u0) * w - 0.5 - CENTRE_PAD_PX).ceil();
-    let x1 = ((0.5 + 0.5 * v.x_scale * u1) * w - 0.5 + CENTRE_PAD_PX).floor();
-    let y0 = ((0.5 - 0.5 * v.y_scale * s1) * h - 0.5 - CENTRE_PAD_PX).ceil();
-    let y1 = ((0.5 - 0.5 * v.y_scale * s0) * h - 0.5 + CENTRE_PAD_PX).floor();
-    if !(x0 <= x1 && y0 <= y1) {
-        // No pixel centre (or NaN bounds): covered by nothing, or not testable.
-        return if x0.is_nan() || y0.is_nan() || x1.is_nan() || y1.is_nan() {
-            None
-        } else {
-            Some(SphereFootprint::EMPTY)
-        };
+    let x_lo = (0.5 + 0.5 * v.x_scale * u0) * w;
+    let x_hi = (0.5 + 0.5 * v.x_scale * u1) * w;
+    let y_lo = (0.5 - 0.5 * v.y_scale * s1) * h;
+    let y_hi = (0.5 - 0.5 * v.y_scale * s0) * h;
+    if [x_lo, x_hi, y_lo, y_hi].iter().any(|b| b.is_nan()) {
+        return None;
     }
-    if x1 < 0.0 || y1 < 0.0 || x0 >= w || y0 >= h {
+    let Some(rect) = centre_rect(v, x_lo, x_hi, y_lo, y_hi) else {
         return Some(SphereFootprint::EMPTY);
-    }
-    let rect = PixelRect {
-        x0: x0.max(0.0) as u32,
-        y0: y0.max(0.0) as u32,
-        x1: x1.min(w - 1.0) as u32,
-        y1: y1.min(h - 1.0) as u32,
     };
-    // wgpu depth of view distance d: far (d - near) / ((far - near) d), increasing in d.
-    let depth = v.far * (nearest - v.near) / ((v.far - v.near) * nearest);
     Some(SphereFootprint {
         rect,
-        depth: (depth - DEPTH_PAD).max(0.0),
+        depth: footprint_depth(v, nearest),
+    })
+}
+
+/// The pixels whose centre `i + 0.5` lies within `[x_lo, x_hi] x [y_lo, y_hi]` (pixels, rows
+/// down) widened by [`CENTRE_PAD_PX`], clamped to the image; `None` when there is none.
+fn centre_rect(v: &FootprintView, x_lo: f32, x_hi: f32, y_lo: f32, y_hi: f32) -> Option<PixelRect> {
+    let (w, h) = (v.width as f32, v.height as f32);
+    let x0 = (x_lo - 0.5 - CENTRE_PAD_PX).ceil().max(0.0);
+    let x1 = (x_hi - 0.5 + CENTRE_PAD_PX).floor().min(w - 1.0);
+    let y0 = (y_lo - 0.5 - CENTRE_PAD_PX).ceil().max(0.0);
+    let y1 = (y_hi - 0.5 + CENTRE_PAD_PX).floor().min(h - 1.0);
+    (x0 <= x1 && y0 <= y1).then_some(PixelRect {
+        x0: x0 as u32,
+        y0: y0 as u32,
+        x1: x1 as u32,
+        y1: y1 as u32,
+    })
+}
+
+/// The depth-buffer value of view distance `d` (wgpu's `far (d - near) / ((far - near) d)`,
+/// increasing in d), pulled nearer by [`DEPTH_PAD`].
+fn footprint_depth(v: &FootprintView, d: f32) -> f32 {
+    let depth = v.far * (d - v.near) / ((v.far - v.near) * d);
+    (depth - DEPTH_PAD).max(0.0)
+}
+
+/// The footprint of an instance's animated box (`crowd_core::anim::BakedClip::bounds_box`): the
+/// model-space box `lo..hi` scaled by `scale`, turned about +Y by `(sin, cos)` of its heading and
+/// moved to the camera-relative `origin`, as the instance's placement does; `None` when a corner
+/// reaches the near plane or is not finite (the instance is kept). The box is convex, so its
+/// projection lies within its corners' projections, and view depth, linear over it, is least at
+/// a corner. Tighter than the sphere for a standing character: about a third as wide.
+pub fn box_footprint(
+    v: &FootprintView,
+    origin: Vec3,
+    (sin, cos): (f32, f32),
+    scale: f32,
+    lo: Vec3,
+    hi: Vec3,
+) -> Option<SphereFootprint> {
+    // The sphere's paddings, in model units: rounding of the placement and the projection.
+    let pad = Vec3::splat((hi - lo).max_element() * RADIUS_PAD_REL + RADIUS_PAD_ABS / scale);
+    let (lo, hi) = (lo - pad, hi + pad);
+    let (mut x_lo, mut x_hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    let (mut y_lo, mut y_hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    let mut nearest = f32::INFINITY;
+    for k in 0..8 {
+        let m = Vec3::new(
+            if k & 1 == 0 { lo.x } else { hi.x },
+            if k & 2 == 0 { lo.y } else { hi.y },
+            if k & 4 == 0 { lo.z } else { hi.z },
+        ) * scale;
+        let p = origin + Vec3::new(cos * m.x + sin * m.z, m.y, -sin * m.x + cos * m.z);
+        let c = v.view.transform_vector3(p);
+        let z = -c.z;
+        // NaN fails the comparison: not finite means not testable.
+        if z.is_nan() || z <= v.near || !c.is_finite() {
+            return None;
+        }
+        let x = (0.5 + 0.5 * v.x_scale * c.x / z) * v.width as f32;
+        let y = (0.5 - 0.5 * v.y_scale * c.y / z) * v.height as f32;
+        (x_lo, x_hi) = (x_lo.min(x), x_hi.max(x));
+        (y_lo, y_hi) = (y_lo.min(y), y_hi.max(y));
+        nearest = nearest.min(z);
+    }
+    let Some(rect) = centre_rect(v, x_lo, x_hi, y_lo, y_hi) else {
+        return Some(SphereFootprint::EMPTY);
+    };
+    Some(SphereFootprint {
+        rect,
+        depth: footprint_depth(v, nearest),
     })
 }
 
@@ -449,6 +505,77 @@ mod tests {
             }
             assert!(hit > 0);
         }
+    }
+
+    #[test]
+    fn box_footprint_holds_every_pixel_centre_and_point_of_the_placed_box() {
+        let cam = camera();
+        let v = FootprintView::new(&cam);
+        let m = cam.view_proj_relative();
+        let inv = v.view.inverse();
+        let (lo, hi) = (Vec3::new(-0.3, 0.0, -0.2), Vec3::new(0.35, 1.8, 0.25));
+        for (origin, heading, scale) in [
+            (Vec3::new(0.0, -1.7, -10.0), 0.0f32, 1.0f32),
+            (Vec3::new(3.0, -1.7, -6.0), 0.8, 1.2),
+            (Vec3::new(-20.0, -1.0, -40.0), 2.5, 0.7),
+            (Vec3::new(0.5, -1.5, -2.5), -1.1, 1.0),
+        ] {
+            let (sin, cos) = heading.sin_cos();
+            let f = box_footprint(&v, origin, (sin, cos), scale, lo, hi).expect("testable");
+            let place = |p: Vec3| {
+                let q = p * scale;
+                origin + Vec3::new(cos * q.x + sin * q.z, q.y, -sin * q.x + cos * q.z)
+            };
+            // Points of the box (a grid through it): none nearer than the footprint's depth.
+            for i in 0..=10 {
+                for j in 0..=10 {
+                    for k in 0..=10 {
+                        let t = Vec3::new(i as f32, j as f32, k as f32) / 10.0;
+                        let c = m * place(lo + (hi - lo) * t).extend(1.0);
+                        assert!(c.z / c.w >= f.depth);
+                    }
+                }
+            }
+            // Every pixel whose centre's ray meets the placed box is in the rectangle.
+            let mut hit = 0;
+            for py in 0..cam.height {
+                for px in 0..cam.width {
+                    let x = ((px as f32 + 0.5) / cam.width as f32) * 2.0 - 1.0;
+                    let y = 1.0 - ((py as f32 + 0.5) / cam.height as f32) * 2.0;
+                    let dir = inv.transform_vector3(Vec3::new(x / v.x_scale, y / v.y_scale, -1.0));
+                    // The ray in the box's own frame (undo the placement), then the slab test.
+                    let unplace = |p: Vec3| {
+                        let q = Vec3::new(cos * p.x - sin * p.z, p.y, sin * p.x + cos * p.z);
+                        q / scale
+                    };
+                    let (o, d) = (unplace(-origin), unplace(dir));
+                    let (mut t0, mut t1) = (0.0f32, f32::INFINITY);
+                    for a in 0..3 {
+                        let (ta, tb) = ((lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]);
+                        t0 = t0.max(ta.min(tb));
+                        t1 = t1.min(ta.max(tb));
+                    }
+                    if t0 > t1 {
+                        continue;
+                    }
+                    hit += 1;
+                    assert!(
+                        (f.rect.x0..=f.rect.x1).contains(&px)
+                            && (f.rect.y0..=f.rect.y1).contains(&py),
+                        "{px},{py} outside {:?}",
+                        f.rect
+                    );
+                }
+            }
+            assert!(hit > 0);
+            // Narrower than the sphere around the same box.
+            let centre = place((lo + hi) * 0.5);
+            let s = sphere_footprint(&v, centre, 0.5 * (hi - lo).length() * scale).unwrap();
+            assert!(f.rect.x1 - f.rect.x0 <= s.rect.x1 - s.rect.x0);
+        }
+        // A corner behind the near plane: not testable.
+        let near = box_footprint(&v, Vec3::new(0.0, -1.0, -0.2), (0.0, 1.0), 1.0, lo, hi);
+        assert!(near.is_none());
     }
 
     #[test]

@@ -180,6 +180,10 @@ pub struct CharacterPool {
     pub level_up: Vec<u32>,
     /// Baked clips.
     pub clips: Vec<ClipRecord>,
+    /// Per clip (parallel to `clips`), the animated box: lowest corner xyz, highest corner xyz,
+    /// model space (`BakedClip::bounds_box`). CPU-side only (occlusion culling); empty in pools
+    /// made by hand, where the sphere alone is used.
+    pub clip_boxes: Vec<[f32; 6]>,
     /// Skinning matrices of every baked frame of every clip.
     pub palettes: Vec<PaletteMatrix>,
     /// Materials of every character.
@@ -292,6 +296,8 @@ impl CharacterPool {
                 ));
             }
             let b = baked.bounds;
+            let [lo, hi] = baked.bounds_box;
+            self.clip_boxes.push([lo.x, lo.y, lo.z, hi.x, hi.y, hi.z]);
             self.clips.push(ClipRecord {
                 palette_offset: to_u32(name, "palette size", self.palettes.len())?,
                 frame_count: baked.frame_count,

@@ -867,41 +867,61 @@ fn every_skinned_fixture_plays_inside_its_bounds() {
             continue;
         };
         let c = crowd_core::import::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
-        let opts = BakeOptions::default();
-        let baked = bake_all(&c, &opts);
-        assert_eq!(baked.len(), c.clips.len().max(1));
-        let mut poser = Poser::new(&c.skeleton);
-        let mut m = vec![];
-        for (clip, b) in c.clips.iter().zip(&baked) {
-            // The rule at work: the first rate tried and its error, then what was kept.
-            let first = opts.initial_rate(clip);
-            let first_error = bake_at_rate(&c, clip, first).max_error;
-            println!(
-                "| {name} | {} | {:.1} | {:.2}% | {} | {:.1} | {:.3e} | {:.3}% | {:.4} |",
-                clip.name,
-                first,
-                100.0 * first_error / c.height(),
-                b.frame_count,
-                b.rate_hz,
-                b.max_error,
-                100.0 * b.max_error / c.height(),
-                b.bounds.radius
-            );
-            assert!(b.max_error <= opts.error_bound(&c) || b.rate_hz >= opts.max_rate_hz * 0.99);
-            for i in 0..10 {
-                let t = clip.duration * i as f32 / 9.0 + 0.013 * i as f32;
-                poser.skinning(Some(clip), t, &mut m);
-                for method in [SkinMethod::Linear, SkinMethod::DualQuat] {
-                    let (mut p, mut n) = (vec![], vec![]);
-                    skin_mesh(&c.mesh, &m, method, &mut p, &mut n);
-                    for (v, q) in p.iter().enumerate() {
-                        assert!(
-                            b.bounds.contains(*q, 1e-6),
-                            "{name} {} t={t} {method:?} vertex {v} at {q} outside {:?}",
-                            clip.name,
-                            b.bounds
-                        );
-                    }
+        plays_inside_its_bounds(name, &c);
+    }
+}
+
+#[test]
+fn every_procedural_character_plays_inside_its_bounds() {
+    // The default scene's characters, as it builds them.
+    for (kind, detail) in crowd_core::scene::default::DEFAULT_CHARACTERS {
+        let c = crowd_core::procedural::generate(kind, detail).unwrap();
+        plays_inside_its_bounds(&format!("{kind:?}"), &c);
+    }
+}
+
+/// Every clip of `c` sampled at 10 times, LBS and DQS: every vertex inside the clip's sphere and box.
+fn plays_inside_its_bounds(name: &str, c: &crowd_core::Character) {
+    let opts = BakeOptions::default();
+    let baked = bake_all(c, &opts);
+    assert_eq!(baked.len(), c.clips.len().max(1));
+    let mut poser = Poser::new(&c.skeleton);
+    let mut m = vec![];
+    for (clip, b) in c.clips.iter().zip(&baked) {
+        // The rule at work: the first rate tried and its error, then what was kept.
+        let first = opts.initial_rate(clip);
+        let first_error = bake_at_rate(c, clip, first).max_error;
+        println!(
+            "| {name} | {} | {:.1} | {:.2}% | {} | {:.1} | {:.3e} | {:.3}% | {:.4} |",
+            clip.name,
+            first,
+            100.0 * first_error / c.height(),
+            b.frame_count,
+            b.rate_hz,
+            b.max_error,
+            100.0 * b.max_error / c.height(),
+            b.bounds.radius
+        );
+        assert!(b.max_error <= opts.error_bound(c) || b.rate_hz >= opts.max_rate_hz * 0.99);
+        for i in 0..10 {
+            let t = clip.duration * i as f32 / 9.0 + 0.013 * i as f32;
+            poser.skinning(Some(clip), t, &mut m);
+            for method in [SkinMethod::Linear, SkinMethod::DualQuat] {
+                let (mut p, mut n) = (vec![], vec![]);
+                skin_mesh(&c.mesh, &m, method, &mut p, &mut n);
+                for (v, q) in p.iter().enumerate() {
+                    assert!(
+                        b.bounds.contains(*q, 1e-6),
+                        "{name} {} t={t} {method:?} vertex {v} at {q} outside {:?}",
+                        clip.name,
+                        b.bounds
+                    );
+                    let [lo, hi] = b.bounds_box;
+                    assert!(
+                        q.cmpge(lo).all() && q.cmple(hi).all(),
+                        "{name} {} t={t} {method:?} vertex {v} at {q} outside the box {lo}..{hi}",
+                        clip.name
+                    );
                 }
             }
         }

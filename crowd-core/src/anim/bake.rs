@@ -206,7 +206,7 @@ pub fn bake_clip_adaptive(character: &Character, clip: &Clip, options: &BakeOpti
             options.samples_per_interval,
         );
         if fixed || error <= bound || rate >= max_rate || frames >= options.max_frames {
-            let bounds = animated_bounds(
+            let (bounds, bounds_box) = animated_bounds(
                 &mut poser,
                 character,
                 clip,
@@ -222,6 +222,7 @@ pub fn bake_clip_adaptive(character: &Character, clip: &Clip, options: &BakeOpti
                 matrices,
                 max_error: error,
                 bounds,
+                bounds_box,
             };
         }
         rate = (rate * 2.0).min(max_rate);
@@ -386,9 +387,9 @@ fn animated_bounds(
     frames: u32,
     samples: u32,
     error: f32,
-) -> Sphere {
+) -> (Sphere, [Vec3; 2]) {
     if character.mesh.positions.is_empty() {
-        return Sphere::default();
+        return (Sphere::default(), [Vec3::ZERO; 2]);
     }
     // Centre: middle of the box around every baked frame; radius: farthest vertex of any frame or
     // measurement time from it.
@@ -409,10 +410,12 @@ fn animated_bounds(
         },
     );
     if lo.x > hi.x {
-        return Sphere::default();
+        return (Sphere::default(), [Vec3::ZERO; 2]);
     }
     let center = (lo + hi) * 0.5;
     let mut radius = 0.0f32;
+    // The box over the frames and the times between them (the sphere's first pass saw the frames).
+    let (mut blo, mut bhi) = (lo, hi);
     for_each_posed_mesh(
         poser,
         character,
@@ -424,14 +427,20 @@ fn animated_bounds(
         |ps| {
             for p in ps.iter().filter(|p| p.is_finite()) {
                 radius = radius.max(p.distance(center));
+                blo = blo.min(*p);
+                bhi = bhi.max(*p);
             }
         },
     );
     let pad = if error.is_finite() { error } else { 0.0 };
-    Sphere {
-        center,
-        radius: radius + pad + radius * 1e-4,
-    }
+    let box_pad = Vec3::splat(pad + (bhi - blo).max_element() * 1e-4);
+    (
+        Sphere {
+            center,
+            radius: radius + pad + radius * 1e-4,
+        },
+        [blo - box_pad, bhi + box_pad],
+    )
 }
 
 /// Skinning matrices of a bake blended at `time` and applied to one vertex with LBS (for tests).

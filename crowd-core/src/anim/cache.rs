@@ -8,8 +8,8 @@
 //! representation that round-trips each float), the mesh's positions, joints and weights (the error
 //! and the bounds are measured on it), the options and [`BAKE_VERSION`]. Format (little-endian):
 //! magic `CRWDBAKE`, format version, the key, rate (f32), frame and joint counts (u32), max error
-//! (f32), bounds (4 x f32), the matrices (16 f32 each, column-major), and a 64-bit checksum of all
-//! before it. A file that is unreadable, truncated, of another version or key, or whose numbers are
+//! (f32), bounds (4 x f32), the bounding box (6 x f32), the matrices (16 f32 each, column-major),
+//! and a 64-bit checksum of all before it. A file that is unreadable, truncated, of another version or key, or whose numbers are
 //! not finite is rebaked with a warning; never a panic.
 
 use super::bake::{bake_clip, BakeOptions};
@@ -22,8 +22,8 @@ use std::hash::{Hash, Hasher};
 use std::path::Path;
 
 /// Version of the bake's output: bump it whenever the same input would bake to other numbers.
-pub const BAKE_VERSION: u32 = 1;
-const FORMAT_VERSION: u32 = 1;
+pub const BAKE_VERSION: u32 = 2;
+const FORMAT_VERSION: u32 = 2;
 const MAGIC: &[u8; 8] = b"CRWDBAKE";
 
 /// The content key of baking clip `clip_index` of `character` with `options`. (The standard
@@ -97,6 +97,12 @@ pub fn encode(baked: &BakedClip, k: [u64; 2]) -> Vec<u8> {
         s.center.y.to_bits(),
         s.center.z.to_bits(),
         s.radius.to_bits(),
+        baked.bounds_box[0].x.to_bits(),
+        baked.bounds_box[0].y.to_bits(),
+        baked.bounds_box[0].z.to_bits(),
+        baked.bounds_box[1].x.to_bits(),
+        baked.bounds_box[1].y.to_bits(),
+        baked.bounds_box[1].z.to_bits(),
     ];
     let floats = baked.matrices.iter().flat_map(|m| m.to_cols_array());
     for x in head.into_iter().chain(floats.map(f32::to_bits)) {
@@ -109,7 +115,7 @@ pub fn encode(baked: &BakedClip, k: [u64; 2]) -> Vec<u8> {
 /// Reads a file's bytes back for a skeleton of `joints` joints, checking everything; the error says
 /// what is wrong.
 pub fn decode(b: &[u8], k: [u64; 2], joints: usize) -> Result<BakedClip, String> {
-    const HEAD: usize = 8 + 4 + 16 + 8 * 4;
+    const HEAD: usize = 8 + 4 + 16 + 14 * 4;
     if b.len() < HEAD + 8 || &b[..8] != MAGIC {
         return Err("not a bake cache file".into());
     }
@@ -152,7 +158,9 @@ pub fn decode(b: &[u8], k: [u64; 2], joints: usize) -> Result<BakedClip, String>
         center: Vec3::new(f(4), f(5), f(6)),
         radius: f(7),
     };
+    let bounds_box = [Vec3::new(f(8), f(9), f(10)), Vec3::new(f(11), f(12), f(13))];
     let finite = rate.is_finite()
+        && bounds_box.iter().all(|c| c.is_finite())
         && bounds.center.is_finite()
         && bounds.radius.is_finite()
         && m.iter().all(|m| m.is_finite());
@@ -166,6 +174,7 @@ pub fn decode(b: &[u8], k: [u64; 2], joints: usize) -> Result<BakedClip, String>
         matrices: m,
         max_error: error,
         bounds,
+        bounds_box,
     })
 }
 

@@ -20,7 +20,7 @@ pub use sample::{sample_local, sample_local_into};
 pub use skin::{dqs_vertex, lbs_vertex, skin_mesh, SkinMethod};
 
 use crate::math::Sphere;
-use glam::Mat4;
+use glam::{Mat4, Vec3};
 
 /// A clip baked into skinning matrices at a fixed rate.
 #[derive(Clone, Debug, PartialEq)]
@@ -38,4 +38,8 @@ pub struct BakedClip {
     pub max_error: f32,
     /// Holds the skinned mesh in every baked frame, in model space.
     pub bounds: Sphere,
+    /// The box (lowest and highest corner, model space) holding the skinned mesh, LBS and DQS,
+    /// in every baked frame and at every measured time between them, exact and bake-blended,
+    /// padded by `max_error`: tighter than the sphere for tall, thin characters (occlusion).
+    pub bounds_box: [Vec3; 2],
 }

@@ -196,6 +196,8 @@ pub struct CpuCrowd {
     tints: Vec<[f32; 4]>,
     debug_tints: Vec<[f32; 4]>,
     slot_chars: Vec<u32>,
+    /// Per plan slot, its instance id: the raster's order for exact depth ties.
+    slot_ids: Vec<u32>,
     rasterizer: Rasterizer,
     ground: GroundMesh,
     occlusion: occlusion::OcclusionPass,
@@ -214,6 +216,10 @@ pub struct CpuCrowd {
     render_options: RenderOptions,
     /// One phase's draw list (triangle culling with occlusion).
     part_indices: Vec<u32>,
+    /// Phase 2's plan, indices and level cache, relative to its first vertex.
+    phase_plan: FramePlan,
+    phase_indices: Vec<u32>,
+    phase_cache: stages::LevelCache,
 }
 
 impl CpuCrowd {
@@ -240,6 +246,7 @@ impl CpuCrowd {
             tints: Vec::new(),
             debug_tints: Vec::new(),
             slot_chars: Vec::new(),
+            slot_ids: Vec::new(),
             rasterizer: Rasterizer::new(),
             ground: GroundMesh::default(),
             occlusion: occlusion::OcclusionPass::new(),
@@ -253,6 +260,9 @@ impl CpuCrowd {
             image_stats: RasterStats::default(),
             render_options: RenderOptions::default(),
             part_indices: Vec::new(),
+            phase_plan: FramePlan::default(),
+            phase_indices: Vec::new(),
+            phase_cache: stages::LevelCache::default(),
         })
     }
 
@@ -392,7 +402,9 @@ impl CpuCrowd {
         );
         self.tints.clear();
         self.slot_chars.clear();
+        self.slot_ids.clear();
         for e in &self.plan.instances {
+            self.slot_ids.push(e.id);
             let i = &instances[e.id as usize];
             self.tints.push(i.tint);
             self.slot_chars.push(i.character);
@@ -484,6 +496,7 @@ impl CpuCrowd {
             cam.view_proj_relative(),
         );
         input.lighting = options.lighting;
+        input.slot_order = Some(&self.slot_ids);
         if self.config.triangle_culling {
             input.projection = self
                 .culler

@@ -17,16 +17,24 @@
 
 use crowd_core::frame::{FramePlan, InstanceRecord, PlannedInstance};
 use crowd_core::occlusion::{
-    occlusion_margin, sphere_footprint, DepthPyramid, FootprintView, OcclusionSettings,
+    box_footprint, occlusion_margin, sphere_footprint, DepthPyramid, FootprintView,
+    OcclusionSettings,
 };
 use crowd_core::pool::CharacterPool;
-use crowd_core::scene::instance::sphere_relative;
+use crowd_core::scene::instance::{heading_sin_cos, origin_relative, sphere_relative};
 use crowd_core::scene::Camera;
 use crowd_core::shading::{EMPTY_ID, GROUND_ID};
+use glam::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
 
 use super::stages::clip_bounds;
+
+/// The animated box of `inst`'s clip (`CharacterPool::clip_boxes`), when the pool has boxes.
+fn clip_box<'a>(pool: &'a CharacterPool, inst: &InstanceRecord) -> Option<&'a [f32; 6]> {
+    let rec = pool.characters.get(inst.character as usize)?;
+    pool.clip_boxes.get((rec.clip_offset + inst.clip) as usize)
+}
 
 /// What the occlusion stage did in the last frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -192,6 +200,20 @@ impl OcclusionPass {
                 let s = sphere_relative(inst, bounds, eye, time);
                 if let Some(fp) = sphere_footprint(&view, s.center, s.radius) {
                     *m = occlusion_margin(pyramid, &fp);
+                }
+                // The box, about a third of the sphere's width, hides more behind a crowd.
+                if *m > 0.0 {
+                    return;
+                }
+                let Some(b) = clip_box(pool, inst) else {
+                    return;
+                };
+                let (lo, hi) = (Vec3::from_slice(&b[..3]), Vec3::from_slice(&b[3..]));
+                let origin = origin_relative(inst, eye, time);
+                let sc = heading_sin_cos(inst);
+                if let Some(fp) = box_footprint(&view, origin, sc, inst.scale, lo, hi) {
+                    let bm = occlusion_margin(pyramid, &fp);
+                    *m = if m.is_nan() { bm } else { m.max(bm) };
                 }
             });
         let kept = full

@@ -9,7 +9,7 @@
 //! The plan lists phase 1, then phase 2, each in instance order (with occlusion off it is instance
 //! order, as DESIGN.md says); offsets are the prefix sums of the counts in that order.
 
-use super::stages::{self, write_indices, LEAF};
+use super::stages::{self, LEAF};
 use super::{ms, CpuCrowd, FrameError, RenderOptions};
 use crate::raster::{FrameInput, GroundMesh, RasterStats, RenderTarget, TintMode};
 use crate::skin::PaletteScratch;
@@ -76,6 +76,7 @@ impl CpuCrowd {
         );
         self.tints.clear();
         self.slot_chars.clear();
+        self.slot_ids.clear();
         self.push_tints(instances, 0);
         self.timings.skin = ms(t);
 
@@ -136,11 +137,11 @@ impl CpuCrowd {
         self.timings.skin += ms(t);
 
         stats.add(&self.draw_part(&mut image, camera, &options, first, true)?);
-        // Phase 2's indices were relative to its first vertex, for its own draw.
+        // Phase 2's indices are relative to its first vertex, for its own draw.
         let base = first.vertices as u32;
-        for i in &mut self.indices[3 * first.triangles as usize..] {
-            *i += base;
-        }
+        self.indices.truncate(3 * first.triangles as usize);
+        self.indices
+            .extend(self.phase_indices.iter().map(|&i| i + base));
         let t = Instant::now();
         let (covered, ground) = self
             .occlusion
@@ -160,26 +161,33 @@ impl CpuCrowd {
             let i = &instances[e.id as usize];
             self.tints.push(i.tint);
             self.slot_chars.push(i.character);
+            self.slot_ids.push(e.id);
         }
     }
 
-    /// Indices of plan entries `start..` (phase 2) after `first`'s, relative to phase 2's first
-    /// vertex.
+    /// Indices of plan entries `start..` (phase 2) into `self.phase_indices`, relative to phase
+    /// 2's first vertex (for its own draw), through the same per-level cache as phase 1.
     fn generate_from(&mut self, instances: &[InstanceRecord], start: usize, first: Counts) {
-        let p = &self.plan.instances[start..];
-        let total = 3 * self.plan.triangles as usize;
-        self.indices.resize(total, 0);
-        let pool = &self.pool;
-        let index_start = |g: usize| p.get(g).map_or(total, |e| e.index_offset as usize);
-        let base = first.vertices as u32;
-        let out = &mut self.indices[3 * first.triangles as usize..];
-        super::split::for_each_group(out, 0..p.len(), LEAF, &index_start, &|g, out| {
-            let e = PlannedInstance {
-                vertex_offset: p[g].vertex_offset - base,
-                ..p[g]
-            };
-            write_indices(pool, instances[e.id as usize].character as usize, &e, out);
-        });
+        let p = &mut self.phase_plan;
+        p.instances.clear();
+        p.instances.extend(
+            self.plan.instances[start..]
+                .iter()
+                .map(|e| PlannedInstance {
+                    vertex_offset: e.vertex_offset - first.vertices as u32,
+                    index_offset: e.index_offset - 3 * first.triangles as u32,
+                    ..*e
+                }),
+        );
+        p.vertices = self.plan.vertices - first.vertices;
+        p.triangles = self.plan.triangles - first.triangles;
+        stages::generate(
+            &self.pool,
+            instances,
+            p,
+            &mut self.phase_cache,
+            &mut self.phase_indices,
+        );
     }
 
     /// Skins plan entries `start..` (phase 2) into the vertex buffer after `first`'s.
@@ -216,16 +224,16 @@ impl CpuCrowd {
         });
     }
 
-    /// Draws the frame buffers from `from` on (vertices and triangles; the indices relative to the
-    /// first of those vertices) into `image`, through triangle culling when it is on (against the
-    /// phase-1 pyramid when `occluded`).
+    /// Draws a phase into `image`: phase 1 (`second` false) the frame buffers as they are, phase 2
+    /// the vertices from `from` on with its own indices; through triangle culling when it is on
+    /// (phase 2 against the phase-1 pyramid).
     fn draw_part(
         &mut self,
         image: &mut RenderTarget,
         camera: &Camera,
         options: &RenderOptions,
         from: Counts,
-        occluded: bool,
+        second: bool,
     ) -> Result<RasterStats, FrameError> {
         self.refresh_debug_tints(options);
         let tints = if options.debug_lod {
@@ -234,7 +242,12 @@ impl CpuCrowd {
             &self.tints
         };
         let vertices = &self.vertices[from.vertices as usize..];
-        let indices = &self.indices[3 * from.triangles as usize..];
+        // Phase 1 draws the frame's indices; phase 2 its own, relative to its first vertex.
+        let indices = if second {
+            &self.phase_indices[..]
+        } else {
+            &self.indices[..]
+        };
         let mut input = FrameInput::new(
             vertices,
             indices,
@@ -244,6 +257,9 @@ impl CpuCrowd {
             camera.view_proj_relative(),
         );
         input.lighting = options.lighting;
+        // Phase 2 draws after instances that may come later in instance order: ranks keep the
+        // image that of drawing in instance order.
+        input.slot_order = Some(&self.slot_ids);
         input.tint_mode = if options.debug_lod {
             TintMode::Replace
         } else {
@@ -253,7 +269,7 @@ impl CpuCrowd {
         let mut part = std::mem::take(&mut self.part_indices);
         if self.config.triangle_culling {
             let t = Instant::now();
-            let pyramid = if occluded {
+            let pyramid = if second {
                 self.occlusion.pyramid()
             } else {
                 None

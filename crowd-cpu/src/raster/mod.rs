@@ -100,8 +100,12 @@ pub struct FrameInput<'a> {
     pub view_proj: Mat4,
     /// The light.
     pub lighting: Lighting,
-    /// Write depth only: no colour, no ids, no shading (the occlusion pass's occluder depth).
+    /// Write depth only: no colour, no ids, no shading.
     pub depth_only: bool,
+    /// Per slot, the instance's place in instance order (its id): exact depth ties between
+    /// instances go to the one first in that order, whatever order the draws come in (see
+    /// `tiles::raster_triangle`). `None`: ties go to the first drawn (Less).
+    pub slot_order: Option<&'a [u32]>,
     /// These vertices already projected for this matrix and target size by triangle culling
     /// ([`TriangleCuller::projection`]); the draw then does not project them again. A projection
     /// of other vertices is ignored.
@@ -129,6 +133,7 @@ impl<'a> FrameInput<'a> {
             view_proj,
             lighting: Lighting::default(),
             depth_only: false,
+            slot_order: None,
             projection: None,
         }
     }
@@ -463,16 +468,32 @@ impl Rasterizer {
         let band = (TILE_ROWS * width) as usize;
         self.vis
             .resize(width as usize * height as usize, tiles::NO_TRIANGLE);
-        let (color, depth, ids) = target.buffers_mut();
+        let target::TargetBuffers {
+            color,
+            depth,
+            ids,
+            order,
+        } = target.buffers_mut();
+        let slot_order = input.slot_order;
+        let rank_of = |tri: &setup::SetupTri| {
+            if tri.slot == GROUND_ID {
+                tiles::ORDER_GROUND
+            } else {
+                slot_order
+                    .and_then(|o| o.get(tri.slot as usize))
+                    .map_or(tiles::ORDER_UNRANKED, |&id| tiles::order_of_instance(id))
+            }
+        };
         let chunks = &self.chunks;
         let depth_only = input.depth_only;
         let (fragments, crowd, ground) = color
             .par_chunks_mut(band)
             .zip(depth.par_chunks_mut(band))
             .zip(ids.par_chunks_mut(band))
+            .zip(order.par_chunks_mut(band))
             .zip(self.vis.par_chunks_mut(band))
             .enumerate()
-            .map(|(b, (((color, depth), ids), vis))| {
+            .map(|(b, ((((color, depth), ids), order), vis))| {
                 vis.fill(tiles::NO_TRIANGLE);
                 let y0 = b as u32 * TILE_ROWS;
                 let mut fragments = 0;
@@ -480,8 +501,16 @@ impl Rasterizer {
                     let base = (k as u32) << tiles::LOCAL_BITS;
                     for &t in chunk.tile(b) {
                         let tri = &chunk.tris[t as usize];
-                        fragments +=
-                            tiles::raster_triangle(tri, base | t as u32, y0, width, depth, vis);
+                        fragments += tiles::raster_triangle(
+                            tri,
+                            base | t as u32,
+                            rank_of(tri),
+                            y0,
+                            width,
+                            depth,
+                            order,
+                            vis,
+                        );
                     }
                 }
                 if depth_only {

@@ -9,6 +9,14 @@ use crowd_core::shading::{Lighting, EMPTY_ID, GROUND_ID};
 /// The largest width or height a target may have (wgpu's `max_texture_dimension_2d` on most GPUs).
 pub const MAX_TARGET_SIZE: u32 = 16384;
 
+/// A target's images, borrowed for a draw.
+pub(crate) struct TargetBuffers<'a> {
+    pub color: &'a mut [[u8; 4]],
+    pub depth: &'a mut [f32],
+    pub ids: &'a mut [u32],
+    pub order: &'a mut [u32],
+}
+
 /// Colour, depth and id images of one size.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderTarget {
@@ -17,6 +25,9 @@ pub struct RenderTarget {
     color: Vec<[u8; 4]>,
     depth: Vec<f32>,
     ids: Vec<u32>,
+    /// Per pixel, the draw-order rank of the fragment that holds it (see `tiles::ORDER_CLEAR`):
+    /// decides exact depth ties when instances are drawn out of order.
+    order: Vec<u32>,
 }
 
 impl RenderTarget {
@@ -33,6 +44,7 @@ impl RenderTarget {
             color: vec![[0, 0, 0, 255]; n],
             depth: vec![1.0; n],
             ids: vec![EMPTY_ID; n],
+            order: vec![super::tiles::ORDER_CLEAR; n],
         })
     }
 
@@ -43,6 +55,7 @@ impl RenderTarget {
         self.color.fill(c);
         self.depth.fill(1.0);
         self.ids.fill(EMPTY_ID);
+        self.order.fill(super::tiles::ORDER_CLEAR);
     }
 
     /// Clears to the lighting's clear colour (see [`RenderTarget::clear`]).
@@ -96,8 +109,13 @@ impl RenderTarget {
     }
 
     /// The three images as mutable slices (colour, depth, ids), for the rasterizer.
-    pub(crate) fn buffers_mut(&mut self) -> (&mut [[u8; 4]], &mut [f32], &mut [u32]) {
-        (&mut self.color, &mut self.depth, &mut self.ids)
+    pub(crate) fn buffers_mut(&mut self) -> TargetBuffers<'_> {
+        TargetBuffers {
+            color: &mut self.color,
+            depth: &mut self.depth,
+            ids: &mut self.ids,
+            order: &mut self.order,
+        }
     }
 
     /// The depth image for a person (see [`depth_rgba8`]).

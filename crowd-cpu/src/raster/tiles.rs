@@ -61,16 +61,39 @@ fn band_range(t: &SetupTri) -> (usize, usize) {
 /// functions instead of testing every pixel of their bounds.
 const SPAN_WIDTH: u32 = 8;
 
-/// Rasterizes triangle `index` into the band starting at row `band_y0` (`depth` and `vis` are the
-/// band's rows, `width` pixels each): every covered pixel centre whose depth is Less than the stored
-/// one takes the triangle's depth and index. Returns the number of covered samples (fragments).
+/// The draw-order rank of a cleared pixel: nothing at equal depth replaces it (as with Less).
+pub const ORDER_CLEAR: u32 = 0;
+/// The ground's rank: it is drawn first, so it keeps a tie against any instance.
+pub const ORDER_GROUND: u32 = 1;
+/// The rank of a fragment whose draw gave no ranks: it never wins a tie (plain Less).
+pub const ORDER_UNRANKED: u32 = u32::MAX;
+
+/// The rank of instance `id` (its place in instance order), after the ground's.
 #[inline]
+pub fn order_of_instance(id: u32) -> u32 {
+    id.saturating_add(2).min(ORDER_UNRANKED - 1)
+}
+
+/// Rasterizes triangle `index` into the band starting at row `band_y0` (`depth`, `order` and `vis`
+/// are the band's rows, `width` pixels each): every covered pixel centre whose depth is Less than
+/// the stored one, or equal with a lower `rank` than the stored fragment's, takes the triangle's
+/// depth, rank and index. Returns the number of covered samples (fragments).
+///
+/// Why ranks: the first of two fragments at equal depth keeps the pixel under Less, so the image
+/// depends on the order instances are drawn in. Drawn in instance order with ranks that grow with
+/// it (`order_of_instance`), a later fragment never has a lower rank and the rule is Less exactly;
+/// drawn in another order (occlusion's two phases), the ranks give the pixel to the fragment that
+/// instance order would have, so the image is the same.
+#[inline]
+#[allow(clippy::too_many_arguments)]
 pub fn raster_triangle(
     tri: &SetupTri,
     index: u32,
+    rank: u32,
     band_y0: u32,
     width: u32,
     depth: &mut [f32],
+    order: &mut [u32],
     vis: &mut [u32],
 ) -> u64 {
     let rows = (depth.len() / width as usize) as u32;
@@ -94,9 +117,10 @@ pub fn raster_triangle(
         let w2 = (e[2] - edges[2].bias) as f32;
         let z = (z0 + (w1 * dz1 + w2 * dz2) * inv_area).clamp(0.0, 1.0);
         let old = depth[i];
-        let pass = z < old;
+        let pass = z < old || (z == old && rank < order[i]);
         // Branch-free: overlapping depths make this branch unpredictable.
         depth[i] = if pass { z } else { old };
+        order[i] = if pass { rank } else { order[i] };
         vis[i] = if pass { index } else { vis[i] };
     };
     let wide = x1 - x0 >= SPAN_WIDTH;
