@@ -251,6 +251,9 @@ fn order_speed() {
             );
             std::hint::black_box(o);
             ours = ours.min(t.elapsed().as_secs_f64());
+            if std::env::var_os("LOD_NO_PEER").is_some() {
+                continue;
+            }
             let t = std::time::Instant::now();
             let r = meshopt::simplify(
                 &flat,

@@ -48,21 +48,23 @@ enum Reject {
     LastFace,
 }
 
-/// Heap entry: a point's best collapse when it was evaluated.
-#[derive(Clone, Copy, Debug)]
+/// Heap entry: a point's best collapse when it was evaluated. 16 bytes, one integer comparison: the
+/// heap was the builder's largest single cost.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct Entry {
-    tier: u8,
-    cost: f64,
+    /// [`heap_key`] of the collapse's tier and cost.
+    key: u64,
     group: u32,
     version: u32,
 }
 
-impl PartialEq for Entry {
-    fn eq(&self, o: &Self) -> bool {
-        self.cmp(o) == Ordering::Equal
-    }
+/// The tier in the top bit over the cost's bits: a non-negative float's bits order as the float, so
+/// this orders as (tier, cost).
+fn heap_key(tier: u8, cost: f64) -> u64 {
+    let cost = if cost > 0.0 { cost } else { 0.0 };
+    (u64::from(tier.min(1)) << 63) | cost.to_bits()
 }
-impl Eq for Entry {}
+
 impl PartialOrd for Entry {
     fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
         Some(self.cmp(o))
@@ -71,10 +73,7 @@ impl PartialOrd for Entry {
 impl Ord for Entry {
     /// Reversed, so that `BinaryHeap` pops the lowest (tier, cost) first; ties by point index.
     fn cmp(&self, o: &Self) -> Ordering {
-        o.tier
-            .cmp(&self.tier)
-            .then(o.cost.total_cmp(&self.cost))
-            .then(o.group.cmp(&self.group))
+        o.key.cmp(&self.key).then(o.group.cmp(&self.group))
     }
 }
 
@@ -335,8 +334,7 @@ impl Builder<'_> {
         self.checked[g as usize] = check;
         if let Some(b) = best {
             self.heap.push(Entry {
-                tier: b.tier,
-                cost: b.cost,
+                key: heap_key(b.tier, b.cost),
                 group: g,
                 version: self.version[g as usize],
             });
@@ -538,6 +536,17 @@ impl Builder<'_> {
         let m = self.mesh;
         let w = self.w;
         let vs = w.members.row(v);
+        if let ([a], [b]) = (w.members.row(u), vs) {
+            // One copy each (most points): the copy of v is the target if it shares a live triangle
+            // with u's copy (always, for neighbours), as the general rule below would find.
+            let shares = self.vertex_tris[*a as usize].iter().any(|&t| {
+                self.live.face_alive[w.triangle_face[t as usize] as usize]
+                    && self.corners[t as usize].contains(b)
+            });
+            if shares {
+                return Some((vec![(*a, *b)], false));
+            }
+        }
         let mut out = Vec::with_capacity(w.members.row(u).len());
         let mut seam = false;
         let mut votes: Vec<(u32, u32)> = Vec::new();
