@@ -362,6 +362,16 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
             run_fused(s, &mut fused_margins, &mut fused_plan);
         },
     );
+    // The same pass with every chunk's entries parked and placed after it (no look-back).
+    fused_scratch.set_park_every_chunk(true);
+    g.run("cull+select+allocate-fused-parked", || {
+        run_fused(&mut fused_scratch, &mut fused_margins, &mut fused_plan);
+    });
+    assert!(
+        fused_plan == plan,
+        "the parked plan differs from the stages'"
+    );
+    fused_scratch.set_park_every_chunk(false);
     // The same pass without its SIMD kernel (the plain loop it falls back to).
     fused_scratch.set_simd(false);
     g.run("cull+select+allocate-fused-plain", || {

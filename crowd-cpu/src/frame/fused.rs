@@ -17,7 +17,6 @@
 //!
 //! [`LodPolicy::per_instance`]: crowd_core::policy::LodPolicy::per_instance
 
-use super::split::for_each_group;
 use super::stages::{clip_bounds, CULL_CHUNK};
 use crowd_core::cull::{CullLanes, CullResult, Frustum, LANES};
 use crowd_core::frame::{FramePlan, InstanceRecord, PlannedInstance};
@@ -26,14 +25,16 @@ use crowd_core::pool::CharacterPool;
 use crowd_core::CoreError;
 use glam::Vec3;
 use rayon::prelude::*;
+use std::cell::RefCell;
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, AtomicUsize, Ordering};
 
 /// The fused pass's buffers, kept from frame to frame.
-#[derive(Clone, Debug, Default)]
+#[derive(Debug, Default)]
 pub struct FusedScratch {
-    /// One block of [`CULL_CHUNK`] planned instances per chunk (sized to the instance count).
+    /// Per chunk, its sums, published for the chunks after it.
+    published: Vec<Published>,
+    /// Per chunk, room for its planned entries when they cannot go straight to their place.
     blocks: Vec<PlannedInstance>,
-    /// Per chunk, what it kept; then its place in the plan.
-    chunks: Vec<ChunkTotals>,
     /// Per character, its level when the rule ignores the instance (`fixed`, `full`).
     char_levels: Vec<u32>,
     /// Per instance, the last heading seen and its `sin_cos` (as `stages::CullScratch` keeps
@@ -43,6 +44,9 @@ pub struct FusedScratch {
     tables: Tables,
     /// Whether to use the SIMD kernel where the CPU has it (on by default).
     no_simd: bool,
+    /// Tests: every chunk parks its entries (the path taken when a chunk finishes before the
+    /// ones before it).
+    always_park: bool,
 }
 
 impl FusedScratch {
@@ -50,6 +54,13 @@ impl FusedScratch {
     /// give the same bits.
     pub fn set_simd(&mut self, on: bool) {
         self.no_simd = !on;
+    }
+
+    /// Makes every chunk park its entries and place them after the pass (`true`), as a chunk
+    /// does when it finishes before the chunks before it: for measuring what direct placement
+    /// saves (the same plan either way).
+    pub fn set_park_every_chunk(&mut self, on: bool) {
+        self.always_park = on;
     }
 
     /// Forgets the headings (as if every instance had turned), so that the next pass computes
@@ -251,7 +262,110 @@ impl Tables {
     }
 }
 
-/// One chunk's sums, then (after the prefix sums) where its block goes.
+/// The buffers of a frame that the chunks write in their own ranges (see
+/// [`cull_select_allocate`]).
+#[derive(Clone, Copy)]
+struct Shared {
+    margins: *mut f32,
+    bits: *mut u32,
+    sin: *mut f32,
+    cos: *mut f32,
+    plan: *mut PlannedInstance,
+    blocks: *mut PlannedInstance,
+}
+
+// SAFETY: the pointers are only used for the disjoint ranges of claimed chunks.
+unsafe impl Send for Shared {}
+// SAFETY: as above.
+unsafe impl Sync for Shared {}
+
+thread_local! {
+    /// Each thread's block of one chunk's planned entries (offsets local to the chunk).
+    static BLOCK: RefCell<Vec<PlannedInstance>> = const { RefCell::new(Vec::new()) };
+}
+
+/// What one chunk has published for the chunks after it (decoupled look-back): its own sums
+/// (`state` [`AGGREGATE`]), then, once known, the sums of every chunk up to it (`state`
+/// [`INCLUSIVE`]). The state is stored (release) after the sums it announces, and loaded
+/// (acquire) before they are read.
+#[derive(Debug, Default)]
+struct Published {
+    state: AtomicU32,
+    /// Whether this chunk holds an invalid instance.
+    bad: AtomicBool,
+    /// Whether its entries wait in `FusedScratch::blocks` for their place.
+    deferred: AtomicBool,
+    own: [AtomicU64; 3],
+    inclusive: [AtomicU64; 3],
+}
+
+/// [`Published::state`]: the chunk's own sums are stored.
+const AGGREGATE: u32 = 1;
+/// [`Published::state`]: the sums up to and including the chunk are stored too.
+const INCLUSIVE: u32 = 2;
+
+fn sums(t: &ChunkTotals) -> [u64; 3] {
+    [t.kept as u64, t.vertices, t.triangles]
+}
+
+fn totals(s: [u64; 3]) -> ChunkTotals {
+    ChunkTotals {
+        kept: s[0] as u32,
+        bad: false,
+        vertices: s[1],
+        triangles: s[2],
+    }
+}
+
+fn add(a: [u64; 3], b: [u64; 3]) -> [u64; 3] {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
+fn store(to: &[AtomicU64; 3], s: [u64; 3]) {
+    for (a, v) in to.iter().zip(s) {
+        a.store(v, Ordering::Relaxed);
+    }
+}
+
+fn load(from: &[AtomicU64; 3]) -> [u64; 3] {
+    from.each_ref().map(|a| a.load(Ordering::Relaxed))
+}
+
+/// The sums of the chunks before `k`, if every one of them has published: summed back to the
+/// nearest inclusive sums. Never waits: `None` when a chunk before is still being done.
+fn look_back(published: &[Published], k: usize) -> Option<[u64; 3]> {
+    let mut sum = [0; 3];
+    for p in published[..k].iter().rev() {
+        match p.state.load(Ordering::Acquire) {
+            INCLUSIVE => return Some(add(sum, load(&p.inclusive))),
+            AGGREGATE => sum = add(sum, load(&p.own)),
+            _ => return None,
+        }
+    }
+    Some(sum)
+}
+
+/// Copies a chunk's `block` (offsets local to the chunk) to `plan` from entry `before.kept`,
+/// adding the offsets of the chunks before it.
+///
+/// # Safety
+/// `plan` must have room for `before.kept + block.len()` entries, and no other thread may write
+/// that range.
+unsafe fn place(block: &[PlannedInstance], before: &ChunkTotals, plan: *mut PlannedInstance) {
+    // Every offset fits in u32 once the totals pass the checks (else the plan is left empty).
+    let (vb, ib) = (before.vertices as u32, (3 * before.triangles) as u32);
+    for (j, b) in block.iter().enumerate() {
+        let e = PlannedInstance {
+            vertex_offset: b.vertex_offset.wrapping_add(vb),
+            index_offset: b.index_offset.wrapping_add(ib),
+            ..*b
+        };
+        // SAFETY: the caller's range.
+        unsafe { plan.add(before.kept as usize + j).write(e) };
+    }
+}
+
+/// One chunk's sums (or, published, the sums of every chunk up to it).
 #[derive(Clone, Copy, Debug, Default)]
 struct ChunkTotals {
     /// Instances planned (kept by the frustum, given vertices).
@@ -315,10 +429,11 @@ pub fn cull_select_allocate(
 ) -> Result<Fused, CoreError> {
     let n = instances.len();
     margins.resize(n, 0.0);
-    scratch.blocks.resize(n, PlannedInstance::default());
     let chunks = n.div_ceil(CULL_CHUNK);
-    scratch.chunks.clear();
-    scratch.chunks.resize(chunks, ChunkTotals::default());
+    scratch.published.clear();
+    scratch.published.resize_with(chunks, Published::default);
+    // Written only for chunks that park their entries (sized once).
+    scratch.blocks.resize(n, PlannedInstance::default());
     rule.character_levels(input, &mut scratch.char_levels);
     let simd = !scratch.no_simd && avx2::available();
     if simd {
@@ -337,69 +452,120 @@ pub fn cull_select_allocate(
         tables: &scratch.tables,
         simd,
     };
-    let h = &mut scratch.headings;
-    margins
-        .par_chunks_mut(CULL_CHUNK)
-        .zip(instances.par_chunks(CULL_CHUNK))
-        .zip(scratch.blocks.par_chunks_mut(CULL_CHUNK))
-        .zip(h.bits.par_chunks_mut(CULL_CHUNK))
-        .zip(h.sin.par_chunks_mut(CULL_CHUNK))
-        .zip(h.cos.par_chunks_mut(CULL_CHUNK))
-        .zip(scratch.chunks.par_iter_mut())
-        .enumerate()
-        .for_each(|(k, ((((((m, inst), out), bits), sin), cos), totals))| {
-            let hs = HeadingsMut { bits, sin, cos };
-            *totals = chunk(&ctx, k * CULL_CHUNK, inst, hs, m, out);
-        });
-
-    // The plan's buffer is kept (resized below, not cleared: a clear then a resize would write
-    // every entry twice).
+    // Room for every instance; the planned prefix is written below and the length set last.
+    plan.instances.clear();
+    plan.instances.reserve(n);
     plan.vertices = 0;
     plan.triangles = 0;
-    if let Some(c) = scratch.chunks.iter().position(|c| c.bad) {
+    let h = &mut scratch.headings;
+    let shared = Shared {
+        margins: margins.as_mut_ptr(),
+        bits: h.bits.as_mut_ptr(),
+        sin: h.sin.as_mut_ptr(),
+        cos: h.cos.as_mut_ptr(),
+        plan: plan.instances.as_mut_ptr(),
+        blocks: scratch.blocks.as_mut_ptr(),
+    };
+    // A reference, so that the closure captures the whole (Sync) struct, not its raw fields.
+    let shared = &shared;
+    let published = &scratch.published[..];
+    let next = AtomicUsize::new(0);
+    let always_park = scratch.always_park;
+    rayon::broadcast(|_| {
+        BLOCK.with(|block| {
+            let mut block = block.borrow_mut();
+            block.resize(CULL_CHUNK, PlannedInstance::default());
+            loop {
+                // Chunks are claimed in order: most find the sums of the chunks before them
+                // published when they are done.
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                if k >= chunks {
+                    break;
+                }
+                let first = k * CULL_CHUNK;
+                let len = CULL_CHUNK.min(n - first);
+                // SAFETY: chunk k is this thread's alone (claimed above), and these are its
+                // ranges of buffers of `n` entries, which no other chunk touches.
+                let (m, hs) = unsafe {
+                    (
+                        std::slice::from_raw_parts_mut(shared.margins.add(first), len),
+                        HeadingsMut {
+                            bits: std::slice::from_raw_parts_mut(shared.bits.add(first), len),
+                            sin: std::slice::from_raw_parts_mut(shared.sin.add(first), len),
+                            cos: std::slice::from_raw_parts_mut(shared.cos.add(first), len),
+                        },
+                    )
+                };
+                let own = chunk(
+                    &ctx,
+                    first,
+                    &instances[first..first + len],
+                    hs,
+                    m,
+                    &mut block,
+                );
+                let p = &published[k];
+                store(&p.own, sums(&own));
+                p.bad.store(own.bad, Ordering::Relaxed);
+                p.state.store(AGGREGATE, Ordering::Release);
+                let kept = &block[..own.kept as usize];
+                match look_back(published, k).filter(|_| !always_park) {
+                    Some(before) => {
+                        store(&p.inclusive, add(before, sums(&own)));
+                        p.state.store(INCLUSIVE, Ordering::Release);
+                        // SAFETY: the chunk's own range of the plan (its place follows from
+                        // the sums before it), within its capacity of `n`.
+                        unsafe { place(kept, &totals(before), shared.plan) };
+                    }
+                    None => {
+                        // A chunk before is still being done: rather than wait for it, park
+                        // the entries in the chunk's own range of `blocks`, placed below.
+                        p.deferred.store(true, Ordering::Relaxed);
+                        for (j, e) in kept.iter().enumerate() {
+                            // SAFETY: the chunk's own range of `blocks` (`n` entries; j < len).
+                            unsafe { shared.blocks.add(first + j).write(*e) };
+                        }
+                    }
+                }
+            }
+        })
+    });
+    // Every chunk has published its sums: place the parked blocks.
+    let mut before = [0u64; 3];
+    let mut parked = Vec::new();
+    for (k, p) in published.iter().enumerate() {
+        if p.deferred.load(Ordering::Relaxed) {
+            parked.push((k, before));
+        }
+        before = add(before, load(&p.own));
+    }
+    let all = totals(before);
+    let blocks = &scratch.blocks;
+    parked.par_iter().for_each(|&(k, before)| {
+        let kept = published[k].own[0].load(Ordering::Relaxed) as usize;
+        let first = k * CULL_CHUNK;
+        // SAFETY: chunk k's own range of the plan; the chunks' ranges are disjoint.
+        unsafe { place(&blocks[first..first + kept], &totals(before), shared.plan) };
+    });
+
+    if let Some(c) = published.iter().position(|p| p.bad.load(Ordering::Relaxed)) {
         let first = c * CULL_CHUNK;
         let end = (first + CULL_CHUNK).min(n);
         let bad = (first..end).find(|&i| clip_bounds(pool, &instances[i]).is_none());
         // A chunk is marked bad only for such an instance.
-        plan.instances.clear();
         return Ok(Fused::BadInstance(bad.unwrap_or(first)));
     }
-    // Exclusive prefix sums, in chunk order: each chunk's place in the plan.
-    let (mut kept, mut v, mut t) = (0u64, 0u64, 0u64);
-    for c in scratch.chunks.iter_mut() {
-        let sums = (kept, v, t);
-        kept += c.kept as u64;
-        v += c.vertices;
-        t += c.triangles;
-        (c.kept, c.vertices, c.triangles) = (sums.0 as u32, sums.1, sums.2);
-    }
-    plan.culled = n.saturating_sub(kept as usize) as u32;
+    let (kept, v, t) = (all.kept as usize, all.vertices, all.triangles);
+    plan.culled = n.saturating_sub(kept) as u32;
     if budget.is_some_and(|b| v > b) {
-        plan.instances.clear();
         return Ok(Fused::OverBudget);
     }
-    if let Err(e) = crowd_core::plan::check_limits(v, t, max_vertices) {
-        plan.instances.clear();
-        return Err(e);
-    }
+    crowd_core::plan::check_limits(v, t, max_vertices)?;
     plan.vertices = v;
     plan.triangles = t;
-    plan.instances
-        .resize(kept as usize, PlannedInstance::default());
-    let (places, blocks) = (&scratch.chunks[..], &scratch.blocks[..]);
-    let start = |g: usize| places.get(g).map_or(kept as usize, |c| c.kept as usize);
-    for_each_group(&mut plan.instances, 0..chunks, 4, &start, &|g, out| {
-        let (first, c) = (g * CULL_CHUNK, &places[g]);
-        // Every offset fits in u32 (checked above); the block's are local to its chunk.
-        let (vb, ib) = (c.vertices as u32, (3 * c.triangles) as u32);
-        for (o, b) in out.iter_mut().zip(&blocks[first..]) {
-            *o = PlannedInstance {
-                vertex_offset: b.vertex_offset.wrapping_add(vb),
-                index_offset: b.index_offset.wrapping_add(ib),
-                ..*b
-            };
-        }
-    });
+    // SAFETY: every chunk wrote its planned entries at its prefix-summed place, so entries
+    // 0..kept are written (PlannedInstance is plain data), and kept <= n <= capacity.
+    unsafe { plan.instances.set_len(kept) };
     Ok(Fused::Planned)
 }
 
@@ -889,6 +1055,10 @@ mod tests {
         let mut plain = FusedScratch::default();
         plain.set_simd(false);
         let mut simd = FusedScratch::default();
+        let mut parked = FusedScratch {
+            always_park: true,
+            ..FusedScratch::default()
+        };
         for inst in [
             awkward(CULL_CHUNK + 61, cam.position),
             instances(2 * CULL_CHUNK + 5),
@@ -907,8 +1077,12 @@ mod tests {
                     }
                     let (want, want_m) = fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut plain);
                     let (got, got_m) = fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut simd);
-                    assert_eq!(got.unwrap(), want.unwrap(), "{spec}, round {round}");
+                    let (p, p_m) = fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut parked);
+                    let want = want.unwrap();
+                    assert_eq!(got.unwrap(), want, "{spec}, round {round}");
+                    assert_eq!(p.unwrap(), want, "{spec}, parked");
                     assert_eq!(bits(&got_m), bits(&want_m), "margins, {spec}");
+                    assert_eq!(bits(&p_m), bits(&want_m), "margins, {spec}, parked");
                 }
             }
             // The margins are cull_instance's, bit for bit.
