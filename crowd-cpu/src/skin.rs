@@ -602,12 +602,12 @@ pub enum Kernel {
     Avx2,
     /// Sixteen vertices at a time in AVX-512F registers, chosen at run time; compiled only by
     /// Rust 1.89 or later (elsewhere never available). LBS and rigid-joint DQS with palettes of
-    /// up to 32 joints: the palette as per-component tables, looked up by permutes; larger LBS
+    /// up to 64 joints: the palette as per-component tables, looked up by permutes; larger LBS
     /// palettes as [`Kernel::Avx512Gather`], larger DQS palettes and stretched DQS joints as
     /// [`Kernel::Avx2`].
     Avx512,
     /// The AVX-512F LBS kernel that reads each vertex's joint matrices by address (any palette
-    /// size; what [`Kernel::Avx512`] uses past 32 joints), DQS as [`Kernel::Avx2`]. Kept
+    /// size; what [`Kernel::Avx512`] uses past 64 joints), DQS as [`Kernel::Avx2`]. Kept
     /// selectable so that tests and benchmarks reach it with small palettes too.
     Avx512Gather,
 }

@@ -320,15 +320,15 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 16, ..ProptestConfig::default() })]
 
     /// Palette sizes on both sides of the AVX-512 table kernels' limits (16 joints: one table
-    /// register, 32: two; past that the gather kernel and AVX2 DQS): every kernel agrees with the
-    /// portable one, on vertices whose joint indices run past the palette (clamped to its last
-    /// joint by every kernel), over lengths with full 16-vertex blocks and a tail.
+    /// register, 32: two, 64: four; past that the gather kernel and AVX2 DQS): every kernel agrees
+    /// with the portable one, on vertices whose joint indices run past the palette (clamped to its
+    /// last joint by every kernel), over lengths with full 16-vertex blocks and a tail.
     #[test]
     fn kernels_agree_across_palette_sizes(
-        joints in prop::sample::select(vec![1usize, 5, 16, 17, 32, 33, 40]),
-        verts in proptest::collection::vec(vertex_strategy(48), 16..70),
-        m in palette_strategy(40, false),
-        stretched in palette_strategy(40, true),
+        joints in prop::sample::select(vec![1usize, 5, 16, 17, 32, 33, 48, 64, 65, 70]),
+        verts in proptest::collection::vec(vertex_strategy(80), 16..70),
+        m in palette_strategy(70, false),
+        stretched in palette_strategy(70, true),
     ) {
         let place = Placement { rotation: Quat::from_rotation_y(-0.7), scale: 0.8, translation: Vec3::ONE };
         let palettes = Palettes::new(&m[..joints], &stretched[..joints], &place);
@@ -348,12 +348,12 @@ proptest! {
     }
 
     /// The AVX-512 LBS table kernel does the gather kernel's arithmetic in the same order: the same
-    /// bits, for palettes it takes (up to 32 joints).
+    /// bits, for palettes it takes (up to 64 joints).
     #[test]
     fn avx512_table_and_gather_kernels_give_the_same_bits(
-        joints in prop::sample::select(vec![1usize, 12, 16, 17, 32]),
-        verts in proptest::collection::vec(vertex_strategy(40), 16..70),
-        m in palette_strategy(32, true),
+        joints in prop::sample::select(vec![1usize, 12, 16, 17, 32, 33, 50, 64]),
+        verts in proptest::collection::vec(vertex_strategy(72), 16..70),
+        m in palette_strategy(64, true),
     ) {
         if !Kernel::Avx512.available() {
             return Ok(());

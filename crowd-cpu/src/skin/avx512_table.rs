@@ -1,9 +1,9 @@
-//! AVX-512F skinning for palettes of up to 32 joints (every fixture character has 24 or fewer),
+//! AVX-512F skinning for palettes of up to 64 joints (every fixture character has 24 or fewer),
 //! sixteen vertices at a time, chosen at run time (see `super::Kernel::Avx512`): the palette is
-//! laid out once per call as structure-of-arrays tables (one row of 32 floats per matrix or dual
-//! quaternion component), and each component of the four influences of sixteen vertices is one
-//! permute of that row by the sixteen joint indices (`vpermps` for up to 16 joints, `vpermt2ps`
-//! for up to 32).
+//! laid out once per call as structure-of-arrays tables (one row of 16, 32 or 64 floats per matrix
+//! or dual quaternion component), and each component of the four influences of sixteen vertices
+//! is one permute of that row by the sixteen joint indices (`vpermps` for up to 16 joints,
+//! `vpermt2ps` for up to 32; two of those and a blend for up to 64).
 //!
 //! Why this beats the gather kernel (`super::avx512`, still used for larger palettes): that one
 //! blends each vertex's four joint matrices as rows (64 scalar offset reads, 64 matrix loads and
@@ -27,26 +27,49 @@ use glam::Affine3A;
 use std::arch::x86_64::*;
 
 /// The most joints a palette may have for these kernels.
-pub const MAX_JOINTS: usize = 32;
+pub const MAX_JOINTS: usize = 64;
 
-/// `C` component rows of up to 32 joints; rows past the palette's last joint stay zero (indices
-/// are clamped to it, so they are never read).
+/// `C` component rows of `N` joints (16, 32 or 64: the palette's size rounded up); entries past
+/// the palette's last joint stay zero (indices are clamped to it, so they are never picked).
 #[repr(C, align(64))]
-struct Tables<const C: usize>([[f32; MAX_JOINTS]; C]);
+struct Tables<const C: usize, const N: usize>([[f32; N]; C]);
 
-impl<const C: usize> Tables<C> {
-    /// Row `c` at the joints `idx`, sixteen at a time: one permute (`WIDE`: two rows' worth of
-    /// joints, 17 to 32).
+impl<const C: usize, const N: usize> Tables<C, N> {
+    /// Tables for `joints` (at most `N` of them), component `k` of joint `j` from `comp(j, k)`.
+    #[inline]
+    fn new<T>(joints: &[T], comp: impl Fn(&T, usize) -> f32) -> Self {
+        let mut t = Tables([[0.0; N]; C]);
+        for (j, x) in joints.iter().take(N).enumerate() {
+            for (k, row) in t.0.iter_mut().enumerate() {
+                row[j] = comp(x, k);
+            }
+        }
+        t
+    }
+
+    /// Row `c` at the joints `idx`, sixteen at a time: one permute for 16 joints (`vpermps`),
+    /// one two-table permute for 32 (`vpermt2ps`), two and a blend on index bit 5 for 64.
     #[inline]
     #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn at<const WIDE: bool>(&self, c: usize, idx: __m512i) -> __m512 {
-        let lo = _mm512_load_ps(self.0[c].as_ptr());
-        if WIDE {
-            _mm512_permutex2var_ps(lo, idx, _mm512_load_ps(self.0[c].as_ptr().add(16)))
-        } else {
-            _mm512_permutexvar_ps(idx, lo)
+    unsafe fn at(&self, c: usize, idx: __m512i) -> __m512 {
+        let row = self.0[c].as_ptr();
+        match N {
+            16 => _mm512_permutexvar_ps(idx, _mm512_load_ps(row)),
+            32 => pair(row, idx),
+            _ => {
+                // `vpermt2ps` reads the low five bits; bit 5 picks the upper 32 joints.
+                let upper = _mm512_cmpgt_epu32_mask(idx, _mm512_set1_epi32(31));
+                _mm512_mask_blend_ps(upper, pair(row, idx), pair(row.add(32), idx))
+            }
         }
     }
+}
+
+/// The 32 floats at `row` (64-byte aligned) at the joints `idx` (low five bits), sixteen at a time.
+#[inline]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn pair(row: *const f32, idx: __m512i) -> __m512 {
+    _mm512_permutex2var_ps(_mm512_load_ps(row), idx, _mm512_load_ps(row.add(16)))
 }
 
 /// Joint indices (each clamped to `last`) and weights of sixteen consecutive vertices,
@@ -96,32 +119,27 @@ pub unsafe fn lbs<const STREAM: bool>(
     n: usize,
     slot: u32,
 ) {
-    let mut t = Tables::<12>([[0.0; MAX_JOINTS]; 12]);
-    for (j, m) in pal.iter().take(MAX_JOINTS).enumerate() {
+    let comp = |m: &Affine3A, k: usize| {
         let cols = [
             m.matrix3.x_axis,
             m.matrix3.y_axis,
             m.matrix3.z_axis,
             m.translation,
         ];
-        for (k, c) in cols.iter().enumerate() {
-            t.0[3 * k][j] = c.x;
-            t.0[3 * k + 1][j] = c.y;
-            t.0[3 * k + 2][j] = c.z;
-        }
-    }
+        cols[k / 3][k % 3]
+    };
     let last = pal.len().clamp(1, MAX_JOINTS) as u32 - 1;
-    if last < 16 {
-        lbs_loop::<STREAM, false>(&t, last, src, dst, n, slot)
-    } else {
-        lbs_loop::<STREAM, true>(&t, last, src, dst, n, slot)
+    match last {
+        0..16 => lbs_loop::<STREAM, 16>(&Tables::new(pal, comp), last, src, dst, n, slot),
+        16..32 => lbs_loop::<STREAM, 32>(&Tables::new(pal, comp), last, src, dst, n, slot),
+        _ => lbs_loop::<STREAM, 64>(&Tables::new(pal, comp), last, src, dst, n, slot),
     }
 }
 
 #[inline]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn lbs_loop<const STREAM: bool, const WIDE: bool>(
-    t: &Tables<12>,
+unsafe fn lbs_loop<const STREAM: bool, const N: usize>(
+    t: &Tables<12, N>,
     last: u32,
     src: *const PoolVertex,
     dst: *mut FrameVertex,
@@ -135,7 +153,7 @@ unsafe fn lbs_loop<const STREAM: bool, const WIDE: bool>(
         let s = src.add(base);
         let (idx, w) = influences(s, last);
         // Column-wise blend: component c of the 16 blended matrices.
-        let m: [__m512; 12] = std::array::from_fn(|c| blend4(&w, idx.map(|i| t.at::<WIDE>(c, i))));
+        let m: [__m512; 12] = std::array::from_fn(|c| blend4(&w, idx.map(|i| t.at(c, i))));
         blended_to_frame!(STREAM, m, s, dst.add(base), slot_v);
         base += 16;
     }
@@ -159,25 +177,19 @@ pub unsafe fn dqs_uniform<const STREAM: bool>(
     n: usize,
     slot: u32,
 ) {
-    let mut t = Tables::<8>([[0.0; MAX_JOINTS]; 8]);
-    for (j, q) in pal.iter().take(MAX_JOINTS).enumerate() {
-        for c in 0..4 {
-            t.0[c][j] = q.real[c];
-            t.0[4 + c][j] = q.dual[c];
-        }
-    }
+    let comp = |q: &DqJoint, k: usize| if k < 4 { q.real[k] } else { q.dual[k - 4] };
     let last = pal.len().clamp(1, MAX_JOINTS) as u32 - 1;
-    if last < 16 {
-        dqs_loop::<STREAM, false>(&t, last, scale, src, dst, n, slot)
-    } else {
-        dqs_loop::<STREAM, true>(&t, last, scale, src, dst, n, slot)
+    match last {
+        0..16 => dqs_loop::<STREAM, 16>(&Tables::new(pal, comp), last, scale, src, dst, n, slot),
+        16..32 => dqs_loop::<STREAM, 32>(&Tables::new(pal, comp), last, scale, src, dst, n, slot),
+        _ => dqs_loop::<STREAM, 64>(&Tables::new(pal, comp), last, scale, src, dst, n, slot),
     }
 }
 
 #[inline]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn dqs_loop<const STREAM: bool, const WIDE: bool>(
-    t: &Tables<8>,
+unsafe fn dqs_loop<const STREAM: bool, const N: usize>(
+    t: &Tables<8, N>,
     last: u32,
     scale: f32,
     src: *const PoolVertex,
@@ -194,7 +206,7 @@ unsafe fn dqs_loop<const STREAM: bool, const WIDE: bool>(
         let s = src.add(base);
         let (idx, w) = influences(s, last);
         // Rotation parts of the four influences, [component][influence].
-        let r: [[__m512; 4]; 4] = std::array::from_fn(|c| idx.map(|i| t.at::<WIDE>(c, i)));
+        let r: [[__m512; 4]; 4] = std::array::from_fn(|c| idx.map(|i| t.at(c, i)));
         // Antipodality against the first influence: flip weight k where r0 . rk < 0 (its sign bit,
         // as the AVX2 kernel does).
         let dot = |k: usize| {
@@ -219,8 +231,7 @@ unsafe fn dqs_loop<const STREAM: bool, const WIDE: bool>(
             flip(w[3], dot(3)),
         ];
         let [rx, ry, rz, rw] = r.map(|x| blend4(&w, x));
-        let [dx, dy, dz, dw] =
-            std::array::from_fn(|c| blend4(&w, idx.map(|i| t.at::<WIDE>(4 + c, i))));
+        let [dx, dy, dz, dw] = std::array::from_fn(|c| blend4(&w, idx.map(|i| t.at(4 + c, i))));
         // As the AVX2 kernel: for the blend `(r, rw) + eps (d, dw)`, `n2 = |(r, rw)|^2`, the unit
         // dual quaternion moves `p` to `p + k (r x (r x p + rw p) + rw d - dw r + r x d)` with
         // `k = 2 / n2`; where the blend vanished (`n2` tiny or not finite): the scaled vertex.
