@@ -190,7 +190,10 @@ pub struct CpuCrowd {
     candidates: Vec<Candidate>,
     levels: Vec<u32>,
     plan: FramePlan,
+    /// The frame's vertices are `vertices[..vertex_len]`: with occlusion the buffer is only grown,
+    /// so that a frame never writes its vertices twice (a default fill, then the skinning).
     vertices: Vec<FrameVertex>,
+    vertex_len: usize,
     indices: Vec<u32>,
     levels_cache: stages::LevelCache,
     tints: Vec<[f32; 4]>,
@@ -241,6 +244,7 @@ impl CpuCrowd {
             levels: Vec::new(),
             plan: FramePlan::default(),
             vertices: Vec::new(),
+            vertex_len: 0,
             indices: Vec::new(),
             levels_cache: stages::LevelCache::default(),
             tints: Vec::new(),
@@ -400,6 +404,7 @@ impl CpuCrowd {
             time,
             &mut self.vertices,
         );
+        self.vertex_len = self.vertices.len();
         self.tints.clear();
         self.slot_chars.clear();
         self.slot_ids.clear();
@@ -415,7 +420,7 @@ impl CpuCrowd {
         self.triangle_stats = TriangleCullStats::default();
         if self.config.triangle_culling {
             let input = FrameInput::new(
-                &self.vertices,
+                &self.vertices[..self.vertex_len],
                 &self.indices,
                 &self.pool.materials,
                 &self.pool.textures,
@@ -488,7 +493,7 @@ impl CpuCrowd {
             &self.indices
         };
         let mut input = FrameInput::new(
-            &self.vertices,
+            &self.vertices[..self.vertex_len],
             indices,
             &self.pool.materials,
             &self.pool.textures,
@@ -539,7 +544,7 @@ impl CpuCrowd {
 
     /// The last frame's vertex buffer.
     pub fn vertices(&self) -> &[FrameVertex] {
-        &self.vertices
+        &self.vertices[..self.vertex_len]
     }
 
     /// The last frame's index buffer.

@@ -27,6 +27,7 @@ use crowd_core::shading::{EMPTY_ID, GROUND_ID};
 use glam::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::stages::clip_bounds;
 
@@ -63,6 +64,8 @@ pub struct OcclusionPass {
     seen: Vec<bool>,
     /// Whether `seen` holds a frame's visibility.
     remembered: bool,
+    /// Per plan slot of the last frame: it has a pixel.
+    slot_seen: Vec<AtomicBool>,
     pyramid: DepthPyramid,
     /// Per entry of the full plan: its occlusion margin (NaN where untested).
     tested: Vec<f32>,
@@ -242,17 +245,35 @@ impl OcclusionPass {
         self.seen.clear();
         self.seen.resize(instance_count, false);
         self.remembered = true;
-        let (mut covered, mut ground) = (0, 0);
-        for &s in ids {
-            if s == EMPTY_ID {
-                continue;
-            }
-            if s == GROUND_ID {
-                ground += 1;
-                continue;
-            }
-            covered += 1;
-            if let Some(e) = plan.instances.get(s as usize) {
+        // Per slot, seen anywhere: set from every band at once (a flag, so the order of the
+        // stores does not matter).
+        self.slot_seen.clear();
+        self.slot_seen
+            .resize_with(plan.instances.len(), || AtomicBool::new(false));
+        let slot_seen = &self.slot_seen;
+        let (covered, ground) = ids
+            .par_chunks(1 << 14)
+            .map(|band| {
+                let (mut covered, mut ground) = (0u64, 0u64);
+                for &s in band {
+                    if s == GROUND_ID {
+                        ground += 1;
+                    } else if s != EMPTY_ID {
+                        covered += 1;
+                        // Loaded first: a slot covers many pixels, and a store per pixel
+                        // would bounce the flag's cache line between the threads.
+                        if let Some(f) = slot_seen.get(s as usize) {
+                            if !f.load(Ordering::Relaxed) {
+                                f.store(true, Ordering::Relaxed);
+                            }
+                        }
+                    }
+                }
+                (covered, ground)
+            })
+            .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        for (e, f) in plan.instances.iter().zip(&self.slot_seen) {
+            if f.load(Ordering::Relaxed) {
                 self.seen[e.id as usize] = true;
             }
         }

@@ -64,16 +64,12 @@ impl CpuCrowd {
         );
         self.timings.generate = ms(t);
         let t = Instant::now();
-        stages::skin(
-            &self.pool,
-            self.dqs.as_ref(),
-            self.config.skin,
-            instances,
-            &self.plan,
-            camera.position,
-            time,
-            &mut self.vertices,
-        );
+        // Room for every instance in the frustum, grown only: no vertex is written twice.
+        let room = self.full_plan.vertices as usize;
+        if self.vertices.len() < room {
+            self.vertices.resize(room, FrameVertex::default());
+        }
+        self.skin_from(instances, camera, time, 0, Counts::default());
         self.tints.clear();
         self.slot_chars.clear();
         self.slot_ids.clear();
@@ -190,7 +186,8 @@ impl CpuCrowd {
         );
     }
 
-    /// Skins plan entries `start..` (phase 2) into the vertex buffer after `first`'s.
+    /// Skins plan entries `start..` into the vertex buffer after `first`'s (which has room for
+    /// them), and makes them part of the frame.
     fn skin_from(
         &mut self,
         instances: &[InstanceRecord],
@@ -200,11 +197,13 @@ impl CpuCrowd {
         first: Counts,
     ) {
         let p = &self.plan.instances[start..];
-        let total = self.plan.vertices as usize;
-        self.vertices.resize(total, FrameVertex::default());
+        let total = p.last().map_or(first.vertices as usize, |e| {
+            e.vertex_offset as usize + e.n as usize
+        });
+        self.vertex_len = total;
         let vertex_start = |g: usize| p.get(g).map_or(total, |e| e.vertex_offset as usize);
         let (pool, dqs, method) = (&self.pool, self.dqs.as_ref(), self.config.skin);
-        let out = &mut self.vertices[first.vertices as usize..];
+        let out = &mut self.vertices[first.vertices as usize..total];
         super::split::for_each_group(out, 0..p.len(), LEAF, &vertex_start, &|g, out| {
             SCRATCH.with(|s| {
                 let e = &p[g];
@@ -241,7 +240,7 @@ impl CpuCrowd {
         } else {
             &self.tints
         };
-        let vertices = &self.vertices[from.vertices as usize..];
+        let vertices = &self.vertices[from.vertices as usize..self.vertex_len];
         // Phase 1 draws the frame's indices; phase 2 its own, relative to its first vertex.
         let indices = if second {
             &self.phase_indices[..]

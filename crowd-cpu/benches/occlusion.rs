@@ -1,0 +1,110 @@
+//! The CPU frame with and without two-phase occlusion culling (crowd-cpu/src/frame/occlusion.rs),
+//! frame after frame as an app draws it (scene time advancing 1/60 s per frame), for the default
+//! scene at 20,000 and 100,000 instances, `screen:1`, 1280x720. Figures in crowd-cpu/CULLING.md.
+//!
+//! Three figures per scene, from the frame's own stage timings (`CpuCrowd::timings`), so that the
+//! draws inside an occlusion-culled `update` can be left out:
+//! - `off`: `update` with occlusion off (cull, select, allocate, generate, skin: no raster);
+//! - `two-phase`: `update` with occlusion and triangle culling on, less its raster and its
+//!   triangle culling (the rasterizer's setup run ahead of the draw): cull, select, allocate, the
+//!   occlusion split, pyramid, tests and visibility scan, generate, skin;
+//! - `two-phase+triangles`: the same plus triangle culling.
+//!
+//! `cargo bench -p crowd-cpu --bench occlusion`. Under `cargo test` only 20,000 runs, briefly.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use crowd_core::occlusion::OcclusionSettings;
+use crowd_core::scene::Scene;
+use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
+use crowd_cpu::frame::{CpuConfig, CpuCrowd, StageTimings};
+use std::time::Duration;
+
+fn benching() -> bool {
+    std::env::args().any(|a| a == "--bench")
+}
+
+/// The milliseconds of a frame that a figure counts.
+type Count = fn(&StageTimings) -> f64;
+
+fn without_raster(t: &StageTimings) -> f64 {
+    t.total - t.raster - t.triangles
+}
+
+fn without_raster_with_triangles(t: &StageTimings) -> f64 {
+    t.total - t.raster
+}
+
+fn frames(c: &mut Criterion) {
+    let sizes: &[u32] = if benching() {
+        &[20_000, 100_000]
+    } else {
+        &[20_000]
+    };
+    for &n in sizes {
+        let scene = Scene::default_crowd(n).expect("default scene");
+        let (pool, _) = prepare_pool(&scene.characters, &PrepareOptions::default()).expect("pool");
+        let off = CpuConfig {
+            max_vertices: u64::MAX,
+            ..CpuConfig::default()
+        };
+        let on = CpuConfig {
+            occlusion: Some(OcclusionSettings::default()),
+            triangle_culling: true,
+            ..off.clone()
+        };
+        let runs: [(&str, &CpuConfig, Count); 3] = [
+            ("off", &off, without_raster),
+            ("two-phase", &on, without_raster),
+            ("two-phase+triangles", &on, without_raster_with_triangles),
+        ];
+        let mut g = c.benchmark_group(format!("occlusion-{n}"));
+        g.sample_size(10);
+        if !benching() {
+            g.warm_up_time(Duration::from_millis(1));
+            g.measurement_time(Duration::from_millis(1));
+        }
+        for (name, config, count) in runs {
+            let mut crowd = CpuCrowd::new(pool.clone(), config.clone()).expect("crowd");
+            let mut time = 1.0f32;
+            // One frame first, so that the first measured one has a last frame to remember.
+            crowd
+                .update(&scene.instances, &scene.camera, time)
+                .expect("frame");
+            g.bench_function(name, |b| {
+                b.iter_custom(|iters| {
+                    let mut ms = 0.0;
+                    for _ in 0..iters {
+                        time += 1.0 / 60.0;
+                        crowd
+                            .update(&scene.instances, &scene.camera, time)
+                            .expect("frame");
+                        ms += count(crowd.timings());
+                    }
+                    Duration::from_secs_f64(ms * 1e-3)
+                })
+            });
+            let (t, s) = (crowd.timings(), crowd.occlusion_stats());
+            eprintln!(
+                "{n} {name}: last frame {} vertices, {} triangles drawn; occluded {} of {} tested; \
+                 stages ms: cull {:.2} select {:.2} occlusion {:.2} allocate {:.2} generate {:.2} \
+                 skin {:.2} triangles {:.2} raster {:.2}",
+                crowd.plan().vertices,
+                crowd.drawn_triangles(),
+                s.occluded,
+                s.tested,
+                t.cull,
+                t.select,
+                t.occlusion,
+                t.allocate,
+                t.generate,
+                t.skin,
+                t.triangles,
+                t.raster
+            );
+        }
+        g.finish();
+    }
+}
+
+criterion_group!(benches, frames);
+criterion_main!(benches);
