@@ -541,6 +541,52 @@ fn equal_depth_keeps_the_first_triangle() {
     assert!(t.ids().iter().all(|&i| i == 0 || i == EMPTY_ID));
 }
 
+/// With `slot_order`, an exact depth tie goes to the instance first in instance order, whatever
+/// order the slots are drawn in, in one draw or in two: the rule occlusion's two phases rely on.
+#[test]
+fn equal_depth_goes_to_the_first_instance_in_instance_order_whatever_the_draw_order() {
+    let tri = [px(5.0, 5.0, 0.5), px(5.0, 60.0, 0.5), px(60.0, 30.0, 0.5)];
+    let v: Vec<FrameVertex> = tri
+        .iter()
+        .map(|&v| with_slot(v, 0))
+        .chain(tri.iter().map(|&v| with_slot(v, 1)))
+        .collect();
+    let scene = Scene::new(v, vec![0, 1, 2, 3, 4, 5]);
+    // Slot 0 is instance 7 and slot 1 instance 3: instance order draws slot 1 first.
+    let order = [7u32, 3];
+    let draw = |lists: &[&[u32]], order: Option<&[u32]>| {
+        let mut target = RenderTarget::new(W, H).unwrap();
+        target.clear_to(&scene.lighting);
+        let mut r = Rasterizer::new();
+        for list in lists {
+            let mut input = scene.input();
+            input.indices = list;
+            input.slot_order = order;
+            r.draw(&mut target, &input).unwrap();
+        }
+        target
+    };
+    let (a, b): (&[u32], &[u32]) = (&[0, 1, 2], &[3, 4, 5]);
+    for lists in [
+        vec![a, b],
+        vec![b, a],
+        vec![&[0, 1, 2, 3, 4, 5][..]],
+        vec![&[3, 4, 5, 0, 1, 2][..]],
+    ] {
+        let t = draw(&lists, Some(&order));
+        assert!(count_covered(&t) > 0);
+        assert!(
+            t.ids().iter().all(|&i| i == 1 || i == EMPTY_ID),
+            "{lists:?}"
+        );
+    }
+    // Without an order the first drawn keeps the pixel (Less), as a GPU does.
+    let t = draw(&[b, a], None);
+    assert!(t.ids().iter().all(|&i| i == 1 || i == EMPTY_ID));
+    let t = draw(&[a, b], None);
+    assert!(t.ids().iter().all(|&i| i == 0 || i == EMPTY_ID));
+}
+
 #[test]
 fn back_faces_are_culled_unless_double_sided() {
     // Clockwise in NDC: a back face.
