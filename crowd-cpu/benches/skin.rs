@@ -28,7 +28,15 @@ use rayon::prelude::*;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-const JOINTS: usize = 32;
+/// Joints of the skinning palettes: `CROWD_SKIN_JOINTS` (1 to 65,535), else 32. The AVX-512 table
+/// kernels take 16, 32 or 64 joints' tables; past 64 the gather kernel runs.
+fn joints() -> usize {
+    std::env::var("CROWD_SKIN_JOINTS")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        .filter(|j| (1..=65_535).contains(j))
+        .unwrap_or(32)
+}
 const SMALL: usize = 100_000;
 const LARGE: usize = 2_000_000;
 /// Vertices per job in the large case: instance-sized ranges, as a frame has them.
@@ -45,14 +53,15 @@ impl Lcg {
     }
 }
 
-/// Random vertices with four non-zero influences each, among `JOINTS` joints.
+/// Random vertices with four non-zero influences each, among [`joints`] joints.
 fn vertices(n: usize) -> Vec<PoolVertex> {
     let mut g = Lcg(7);
+    let joints = joints();
     (0..n)
         .map(|_| {
             let p = [g.f() * 2.0 - 1.0, g.f() * 2.0, g.f() * 2.0 - 1.0];
             let nrm = Vec3::new(g.f() - 0.5, g.f() - 0.5, g.f() - 0.5).normalize_or(Vec3::Y);
-            let j: [u32; 4] = [0; 4].map(|_| (g.f() * JOINTS as f32) as u32 % JOINTS as u32);
+            let j: [u32; 4] = [0; 4].map(|_| (g.f() * joints as f32) as u32 % joints as u32);
             let mut w = [g.f() + 0.5, g.f() + 0.01, g.f() + 0.01, g.f() * 0.5 + 0.01];
             w.sort_by(|a, b| b.total_cmp(a));
             let s: f32 = w.iter().sum();
@@ -72,7 +81,7 @@ fn vertices(n: usize) -> Vec<PoolVertex> {
 /// Random rigid joints with a uniform scale, as an LBS and a DQS palette.
 fn palettes() -> (Vec<Affine3A>, Vec<DqJoint>, Option<f32>) {
     let mut g = Lcg(11);
-    let lin: Vec<Affine3A> = (0..JOINTS)
+    let lin: Vec<Affine3A> = (0..joints())
         .map(|_| {
             let q = Quat::from_scaled_axis(Vec3::new(g.f(), g.f(), g.f()) * 2.0 - 1.0);
             Affine3A::from_scale_rotation_translation(
@@ -259,8 +268,9 @@ fn table() {
     };
     let ghz = core_ghz();
     println!(
-        "best-of table (kernel {:?}; load average {}; core clock {})",
+        "best-of table (kernel {:?}; {} joints; load average {}; core clock {})",
         Kernel::best(),
+        joints(),
         load_average(),
         ghz.map_or("unknown".to_string(), |g| format!("{g:.2} GHz"))
     );

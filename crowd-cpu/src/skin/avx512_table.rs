@@ -65,6 +65,20 @@ impl<const C: usize, const N: usize> Tables<C, N> {
     }
 }
 
+/// Row `$c` of tables `$t` at the four influences' joints `$idx`: spelled out, not `idx.map(..)`
+/// (LLVM kept those closures out of line once the 64-joint lookup made them larger: 20 times
+/// slower).
+macro_rules! look4 {
+    ($t:expr, $c:expr, $idx:expr) => {
+        [
+            $t.at($c, $idx[0]),
+            $t.at($c, $idx[1]),
+            $t.at($c, $idx[2]),
+            $t.at($c, $idx[3]),
+        ]
+    };
+}
+
 /// The 32 floats at `row` (64-byte aligned) at the joints `idx` (low five bits), sixteen at a time.
 #[inline]
 #[target_feature(enable = "avx512f,avx2,fma")]
@@ -153,7 +167,20 @@ unsafe fn lbs_loop<const STREAM: bool, const N: usize>(
         let s = src.add(base);
         let (idx, w) = influences(s, last);
         // Column-wise blend: component c of the 16 blended matrices.
-        let m: [__m512; 12] = std::array::from_fn(|c| blend4(&w, idx.map(|i| t.at(c, i))));
+        let m = [
+            blend4(&w, look4!(t, 0, idx)),
+            blend4(&w, look4!(t, 1, idx)),
+            blend4(&w, look4!(t, 2, idx)),
+            blend4(&w, look4!(t, 3, idx)),
+            blend4(&w, look4!(t, 4, idx)),
+            blend4(&w, look4!(t, 5, idx)),
+            blend4(&w, look4!(t, 6, idx)),
+            blend4(&w, look4!(t, 7, idx)),
+            blend4(&w, look4!(t, 8, idx)),
+            blend4(&w, look4!(t, 9, idx)),
+            blend4(&w, look4!(t, 10, idx)),
+            blend4(&w, look4!(t, 11, idx)),
+        ];
         blended_to_frame!(STREAM, m, s, dst.add(base), slot_v);
         base += 16;
     }
@@ -206,7 +233,12 @@ unsafe fn dqs_loop<const STREAM: bool, const N: usize>(
         let s = src.add(base);
         let (idx, w) = influences(s, last);
         // Rotation parts of the four influences, [component][influence].
-        let r: [[__m512; 4]; 4] = std::array::from_fn(|c| idx.map(|i| t.at(c, i)));
+        let r = [
+            look4!(t, 0, idx),
+            look4!(t, 1, idx),
+            look4!(t, 2, idx),
+            look4!(t, 3, idx),
+        ];
         // Antipodality against the first influence: flip weight k where r0 . rk < 0 (its sign bit,
         // as the AVX2 kernel does).
         let dot = |k: usize| {
@@ -230,8 +262,18 @@ unsafe fn dqs_loop<const STREAM: bool, const N: usize>(
             flip(w[2], dot(2)),
             flip(w[3], dot(3)),
         ];
-        let [rx, ry, rz, rw] = r.map(|x| blend4(&w, x));
-        let [dx, dy, dz, dw] = std::array::from_fn(|c| blend4(&w, idx.map(|i| t.at(4 + c, i))));
+        let [rx, ry, rz, rw] = [
+            blend4(&w, r[0]),
+            blend4(&w, r[1]),
+            blend4(&w, r[2]),
+            blend4(&w, r[3]),
+        ];
+        let [dx, dy, dz, dw] = [
+            blend4(&w, look4!(t, 4, idx)),
+            blend4(&w, look4!(t, 5, idx)),
+            blend4(&w, look4!(t, 6, idx)),
+            blend4(&w, look4!(t, 7, idx)),
+        ];
         // As the AVX2 kernel: for the blend `(r, rw) + eps (d, dw)`, `n2 = |(r, rw)|^2`, the unit
         // dual quaternion moves `p` to `p + k (r x (r x p + rw p) + rw d - dw r + r x d)` with
         // `k = 2 / n2`; where the blend vanished (`n2` tiny or not finite): the scaled vertex.
