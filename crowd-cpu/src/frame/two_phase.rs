@@ -64,11 +64,6 @@ impl CpuCrowd {
         );
         self.timings.generate = ms(t);
         let t = Instant::now();
-        // Room for every instance in the frustum, grown only: no vertex is written twice.
-        let room = self.full_plan.vertices as usize;
-        if self.vertices.len() < room {
-            self.vertices.resize(room, FrameVertex::default());
-        }
         self.skin_from(instances, camera, time, 0, Counts::default());
         self.tints.clear();
         self.slot_chars.clear();
@@ -186,8 +181,8 @@ impl CpuCrowd {
         );
     }
 
-    /// Skins plan entries `start..` into the vertex buffer after `first`'s (which has room for
-    /// them), and makes them part of the frame.
+    /// Skins plan entries `start..` into the vertex buffer after `first`'s, and makes them part
+    /// of the frame.
     fn skin_from(
         &mut self,
         instances: &[InstanceRecord],
@@ -201,6 +196,11 @@ impl CpuCrowd {
             e.vertex_offset as usize + e.n as usize
         });
         self.vertex_len = total;
+        // The buffer is only grown (by what no earlier frame needed), never cut: in a steady
+        // frame no vertex is written twice, a default fill then the skinning.
+        if self.vertices.len() < total {
+            self.vertices.resize(total, FrameVertex::default());
+        }
         let vertex_start = |g: usize| p.get(g).map_or(total, |e| e.vertex_offset as usize);
         let (pool, dqs, method) = (&self.pool, self.dqs.as_ref(), self.config.skin);
         let out = &mut self.vertices[first.vertices as usize..total];
