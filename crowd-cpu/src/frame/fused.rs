@@ -741,8 +741,9 @@ mod avx2 {
 }
 
 impl super::CpuCrowd {
-    /// Plans the frame through [`cull_select_allocate`] when it can (occlusion off, a policy that
-    /// decides each instance alone, the frame within the policy's budget), filling the margins,
+    /// Plans the frame through [`cull_select_allocate`] when it can (a policy that decides each
+    /// instance alone, the frame within the policy's budget; occlusion splits the plan it makes,
+    /// frame/occlusion.rs), filling the margins,
     /// the plan and the cull, select and allocate timings; `Ok(false)` when the stages must run
     /// one after the other instead.
     pub(super) fn plan_fused(
@@ -754,10 +755,6 @@ impl super::CpuCrowd {
         let Some(rule) = self.policy.per_instance() else {
             return Ok(false);
         };
-        if self.config.occlusion.is_some() {
-            // The occlusion stage reads the candidates and their levels.
-            return Ok(false);
-        }
         let t = std::time::Instant::now();
         let input = SelectInput::new(&self.pool, view, &[]);
         let fused = cull_select_allocate(
