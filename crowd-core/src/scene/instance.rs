@@ -72,6 +72,19 @@ pub fn clip_time(inst: &InstanceRecord, t: f32) -> f32 {
 #[inline]
 pub fn sphere_relative(inst: &InstanceRecord, bounds: [f32; 4], eye: Vec3, t: f32) -> Sphere {
     let (s, c) = heading_sin_cos(inst);
+    sphere_relative_sc(inst, bounds, eye, t, s, c)
+}
+
+/// [`sphere_relative`] with the heading's `(sin, cos)` already known ([`heading_sin_cos`]).
+#[inline]
+pub fn sphere_relative_sc(
+    inst: &InstanceRecord,
+    bounds: [f32; 4],
+    eye: Vec3,
+    t: f32,
+    s: f32,
+    c: f32,
+) -> Sphere {
     let k = inst.scale;
     let local = Vec3::new(bounds[0] * k, bounds[1] * k, bounds[2] * k);
     Sphere {

@@ -21,7 +21,9 @@ use crowd_core::occlusion::{
     OcclusionSettings,
 };
 use crowd_core::pool::CharacterPool;
-use crowd_core::scene::instance::{heading_sin_cos, origin_relative, sphere_relative};
+use crowd_core::scene::instance::{
+    heading_sin_cos, origin_relative_sc, sphere_relative, sphere_relative_sc,
+};
 use crowd_core::scene::Camera;
 use crowd_core::shading::{EMPTY_ID, GROUND_ID};
 use glam::Vec3;
@@ -200,7 +202,9 @@ impl OcclusionPass {
                 let Some(bounds) = clip_bounds(pool, inst) else {
                     return;
                 };
-                let s = sphere_relative(inst, bounds, eye, time);
+                // One `sin_cos` for the sphere and the box.
+                let (sin, cos) = heading_sin_cos(inst);
+                let s = sphere_relative_sc(inst, bounds, eye, time, sin, cos);
                 if let Some(fp) = sphere_footprint(&view, s.center, s.radius) {
                     *m = occlusion_margin(pyramid, &fp);
                 }
@@ -212,9 +216,8 @@ impl OcclusionPass {
                     return;
                 };
                 let (lo, hi) = (Vec3::from_slice(&b[..3]), Vec3::from_slice(&b[3..]));
-                let origin = origin_relative(inst, eye, time);
-                let sc = heading_sin_cos(inst);
-                if let Some(fp) = box_footprint(&view, origin, sc, inst.scale, lo, hi) {
+                let origin = origin_relative_sc(inst, eye, time, sin, cos);
+                if let Some(fp) = box_footprint(&view, origin, (sin, cos), inst.scale, lo, hi) {
                     let bm = occlusion_margin(pyramid, &fp);
                     *m = if m.is_nan() { bm } else { m.max(bm) };
                 }
