@@ -67,7 +67,11 @@ fn quality_against_meshopt() {
                 .unwrap_or(LodOptions::default().weight_threshold),
             ..LodOptions::default()
         };
-        let qem = lod::build(m, &base).unwrap();
+        let (qem, report) = lod::build_with_report(m, &base, name).unwrap();
+        eprintln!(
+            "{name}: coarsest level {} vertices, {} triangles ({}); order {:.0} ms, bound {:.0} ms",
+            report.coarsest.0, report.coarsest.1, report.stop, report.order_ms, report.bound_ms
+        );
         let pose = (!poses.is_empty()).then(|| {
             lod::build(
                 m,
