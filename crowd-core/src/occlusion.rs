@@ -294,28 +294,35 @@ impl DepthPyramid {
         })
     }
 
-    /// [`Self::rebuild`] over `depth` where the pixels whose id in `ids` (the image's id buffer) is
-    /// `exclude` count as the far plane (1.0): the ground, which must not decide what is culled.
-    pub fn rebuild_excluding(
-        &mut self,
-        width: u32,
-        height: u32,
-        depth: &[f32],
-        ids: &[u32],
-        exclude: u32,
-    ) -> bool {
-        if ids.len() != depth.len() {
+    /// Sizes the levels for a `width` x `height` image, reusing their buffers (the texels hold
+    /// stale values: fill level 0, then [`Self::reduce_from`]`(0)`, or fill level 0 and 1 and
+    /// reduce from 1, as a caller with threads does). `false`, leaving it empty, for a zero size.
+    pub fn resize(&mut self, width: u32, height: u32) -> bool {
+        if width == 0 || height == 0 {
             self.levels.clear();
             return false;
         }
-        self.rebuild_with(width, height, depth.len(), |texels| {
-            texels.extend(
-                depth
-                    .iter()
-                    .zip(ids)
-                    .map(|(&d, &id)| if id == exclude { 1.0 } else { d }),
-            )
-        })
+        let count = 1 + width.max(height).next_power_of_two().trailing_zeros() as usize;
+        self.levels.resize_with(count, PyramidLevel::default);
+        let (mut w, mut h) = (width, height);
+        for level in &mut self.levels {
+            level.width = w;
+            level.height = h;
+            level.texels.resize(w as usize * h as usize, 1.0);
+            (w, h) = (w.div_ceil(2), h.div_ceil(2));
+        }
+        true
+    }
+
+    /// Rebuilds every level after level `k` from the one below it.
+    pub fn reduce_from(&mut self, k: usize) {
+        for j in k + 1..self.levels.len() {
+            let (below, rest) = self.levels.split_at_mut(j);
+            let (src, out) = (&below[j - 1], &mut rest[0]);
+            for (y, row) in out.texels.chunks_exact_mut(out.width as usize).enumerate() {
+                reduce_row(src, y, row);
+            }
+        }
     }
 
     /// Sizes the levels for a `width` x `height` image of `len` pixels, lets `fill` push level 0's
@@ -327,21 +334,14 @@ impl DepthPyramid {
         len: usize,
         fill: impl FnOnce(&mut Vec<f32>),
     ) -> bool {
-        if width == 0 || height == 0 || len != width as usize * height as usize {
+        if len != width as usize * height as usize || !self.resize(width, height) {
             self.levels.clear();
             return false;
         }
-        let count = 1 + width.max(height).next_power_of_two().trailing_zeros() as usize;
-        self.levels.resize_with(count, PyramidLevel::default);
         let first = &mut self.levels[0];
-        first.width = width;
-        first.height = height;
         first.texels.clear();
         fill(&mut first.texels);
-        for k in 1..count {
-            let (below, rest) = self.levels.split_at_mut(k);
-            reduce(&below[k - 1], &mut rest[0]);
-        }
+        self.reduce_from(0);
         true
     }
 
@@ -371,19 +371,15 @@ impl DepthPyramid {
     }
 }
 
-/// `out` = the 2 x 2 max reduction of `src`.
-fn reduce(src: &PyramidLevel, out: &mut PyramidLevel) {
-    out.width = src.width.div_ceil(2);
-    out.height = src.height.div_ceil(2);
-    out.texels.clear();
+/// Row `y` of the 2 x 2 max reduction of `src` into `out` (`ceil(src.width / 2)` texels): each
+/// texel the largest of the up to four below it.
+pub fn reduce_row(src: &PyramidLevel, y: usize, out: &mut [f32]) {
     let (sw, sh) = (src.width as usize, src.height as usize);
-    for y in 0..out.height as usize {
-        let r0 = &src.texels[2 * y * sw..][..sw];
-        let r1 = &src.texels[(2 * y + 1).min(sh - 1) * sw..][..sw];
-        for x in 0..out.width as usize {
-            let (a, b) = (2 * x, (2 * x + 1).min(sw - 1));
-            out.texels.push(r0[a].max(r0[b]).max(r1[a]).max(r1[b]));
-        }
+    let r0 = &src.texels[2 * y * sw..][..sw];
+    let r1 = &src.texels[(2 * y + 1).min(sh - 1) * sw..][..sw];
+    for (x, o) in out.iter_mut().enumerate() {
+        let (a, b) = (2 * x, (2 * x + 1).min(sw - 1));
+        *o = r0[a].max(r0[b]).max(r1[a]).max(r1[b]);
     }
 }
 
@@ -438,6 +434,16 @@ mod tests {
             }
             assert!(p.max_over(PixelRect { x0, y0, x1, y1 }) >= m);
         }
+        // Sized, level 0 and 1 filled by hand (row by row), reduced from 1: the same pyramid.
+        let mut q = DepthPyramid::new();
+        assert!(q.resize(w, h));
+        q.levels[0].texels.copy_from_slice(&depth);
+        let (a, b) = q.levels.split_at_mut(1);
+        for (y, row) in b[0].texels.chunks_exact_mut(b[0].width as usize).enumerate() {
+            reduce_row(&a[0], y, row);
+        }
+        q.reduce_from(1);
+        assert_eq!(q, p);
         assert!(!p.rebuild(w, h, &depth[1..]));
         assert_eq!(
             p.max_over(PixelRect {

@@ -17,7 +17,7 @@
 
 use crowd_core::frame::{FramePlan, InstanceRecord, PlannedInstance};
 use crowd_core::occlusion::{
-    box_footprint, occlusion_margin, sphere_footprint, DepthPyramid, FootprintView,
+    box_footprint, occlusion_margin, reduce_row, sphere_footprint, DepthPyramid, FootprintView,
     OcclusionSettings,
 };
 use crowd_core::pool::CharacterPool;
@@ -32,6 +32,47 @@ use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::stages::clip_bounds;
+
+/// Rebuilds `pyramid` over the phase-1 image (`depth` and `ids`, `width` x `height`), the ground's
+/// pixels counted as the far plane (so that what is culled does not depend on drawing it); its
+/// two largest levels row by row on every thread. `false` (left empty) when the sizes disagree.
+fn build_pyramid(
+    pyramid: &mut DepthPyramid,
+    width: u32,
+    height: u32,
+    depth: &[f32],
+    ids: &[u32],
+) -> bool {
+    let n = width as usize * height as usize;
+    if depth.len() != n || ids.len() != n || !pyramid.resize(width, height) {
+        pyramid.levels.clear();
+        return false;
+    }
+    let w = width as usize;
+    let (first, rest) = pyramid.levels.split_at_mut(1);
+    let level0 = &mut first[0];
+    level0
+        .texels
+        .par_chunks_mut(w)
+        .zip(depth.par_chunks(w).zip(ids.par_chunks(w)))
+        .for_each(|(t, (d, i))| {
+            for ((t, &d), &i) in t.iter_mut().zip(d).zip(i) {
+                *t = if i == GROUND_ID { 1.0 } else { d };
+            }
+        });
+    let Some(level1) = rest.first_mut() else {
+        return true;
+    };
+    let w1 = level1.width as usize;
+    let level0 = &*level0;
+    level1
+        .texels
+        .par_chunks_mut(w1)
+        .enumerate()
+        .for_each(|(y, row)| reduce_row(level0, y, row));
+    pyramid.reduce_from(1);
+    true
+}
 
 /// The animated box of `inst`'s clip (`CharacterPool::clip_boxes`), when the pool has boxes.
 fn clip_box<'a>(pool: &'a CharacterPool, inst: &InstanceRecord) -> Option<&'a [f32; 6]> {
@@ -171,9 +212,7 @@ impl OcclusionPass {
         let start = first.instances.len();
         self.margins.clear();
         self.margins.resize(instances.len(), f32::NAN);
-        let built =
-            self.pyramid
-                .rebuild_excluding(camera.width, camera.height, depth, ids, GROUND_ID);
+        let built = build_pyramid(&mut self.pyramid, camera.width, camera.height, depth, ids);
         let view = FootprintView::new(camera);
         let eye = camera.position;
         let pyramid = &self.pyramid;
