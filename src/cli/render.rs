@@ -78,9 +78,10 @@ pub struct Args {
     /// way, only the work differs. CPU backend only for now.
     #[arg(long, value_enum, default_value = "on")]
     pub occlusion: Switch,
-    /// Frames made before the one shown, 1/60 s apart, as an app's previous frames (CPU backend,
-    /// occlusion on): the last one's visible instances are drawn first and occlude the rest. 0
-    /// shows a first frame, where only the instances large on screen occlude.
+    /// Frames made before the one shown, 1/60 s apart, as an app's previous frames (CPU backend):
+    /// the shown frame's timings are a steady frame's (buffers already grown), and with occlusion
+    /// the last frame's visible instances are drawn first and occlude the rest. 0 shows a first
+    /// frame, where only the instances large on screen occlude.
     #[arg(long, default_value_t = 1)]
     pub warm_up_frames: u32,
 }
@@ -134,10 +135,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     // With occlusion on, `update` draws the frame with these options and `render` hands it over.
     crowd.set_render_options(options);
-    if culling {
-        for k in (1..=args.warm_up_frames).rev() {
-            crowd.update(&scene.instances, &scene.camera, args.time - k as f32 / 60.0)?;
-        }
+    for k in (1..=args.warm_up_frames).rev() {
+        crowd.update(&scene.instances, &scene.camera, args.time - k as f32 / 60.0)?;
     }
     crowd.update(&scene.instances, &scene.camera, args.time)?;
     let mut target = RenderTarget::new(scene.camera.width, scene.camera.height)?;
@@ -171,7 +170,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "width": scene.camera.width,
             "height": scene.camera.height,
             "time": args.time,
-            "warm_up_frames": if culling { args.warm_up_frames } else { 0 },
+            "warm_up_frames": args.warm_up_frames,
             "policy": policy.to_string(),
             "budget": budget,
             "visible": plan.instances.len(),
