@@ -439,7 +439,11 @@ mod tests {
         assert!(q.resize(w, h));
         q.levels[0].texels.copy_from_slice(&depth);
         let (a, b) = q.levels.split_at_mut(1);
-        for (y, row) in b[0].texels.chunks_exact_mut(b[0].width as usize).enumerate() {
+        for (y, row) in b[0]
+            .texels
+            .chunks_exact_mut(b[0].width as usize)
+            .enumerate()
+        {
             reduce_row(&a[0], y, row);
         }
         q.reduce_from(1);
