@@ -460,6 +460,37 @@ mod tests {
         );
     }
 
+    /// Asserts that every pixel whose centre's ray (its camera-relative unit direction) `hits` the
+    /// shape lies in `f`'s rectangle; returns how many pixels it hit.
+    fn pixels_hit_lie_in(
+        cam: &Camera,
+        v: &FootprintView,
+        f: &SphereFootprint,
+        hits: impl Fn(Vec3) -> bool,
+    ) -> u32 {
+        let inv = v.view.inverse();
+        let mut hit = 0;
+        for py in 0..cam.height {
+            for px in 0..cam.width {
+                let x = ((px as f32 + 0.5) / cam.width as f32) * 2.0 - 1.0;
+                let y = 1.0 - ((py as f32 + 0.5) / cam.height as f32) * 2.0;
+                let dir = inv
+                    .transform_vector3(Vec3::new(x / v.x_scale, y / v.y_scale, -1.0))
+                    .normalize();
+                if !hits(dir) {
+                    continue;
+                }
+                hit += 1;
+                assert!(
+                    (f.rect.x0..=f.rect.x1).contains(&px) && (f.rect.y0..=f.rect.y1).contains(&py),
+                    "{px},{py} outside {:?}",
+                    f.rect
+                );
+            }
+        }
+        hit
+    }
+
     #[test]
     fn footprint_holds_every_projected_point_of_the_sphere() {
         let cam = camera();
@@ -491,29 +522,11 @@ mod tests {
             }
             assert!(seen > 0);
             // Every pixel whose centre's ray meets the sphere is in the rectangle.
-            let inv = v.view.inverse();
-            let mut hit = 0;
-            for py in 0..cam.height {
-                for px in 0..cam.width {
-                    let x = ((px as f32 + 0.5) / cam.width as f32) * 2.0 - 1.0;
-                    let y = 1.0 - ((py as f32 + 0.5) / cam.height as f32) * 2.0;
-                    let dir = inv
-                        .transform_vector3(Vec3::new(x / v.x_scale, y / v.y_scale, -1.0))
-                        .normalize();
-                    let along = center.dot(dir);
-                    if along <= 0.0 || (center - dir * along).length() > r {
-                        continue;
-                    }
-                    hit += 1;
-                    assert!(
-                        (f.rect.x0..=f.rect.x1).contains(&px)
-                            && (f.rect.y0..=f.rect.y1).contains(&py),
-                        "{px},{py} outside {:?}",
-                        f.rect
-                    );
-                }
-            }
-            assert!(hit > 0);
+            let hits = pixels_hit_lie_in(&cam, &v, &f, |dir| {
+                let along = center.dot(dir);
+                along > 0.0 && (center - dir * along).length() <= r
+            });
+            assert!(hits > 0);
         }
     }
 
@@ -522,7 +535,7 @@ mod tests {
         let cam = camera();
         let v = FootprintView::new(&cam);
         let m = cam.view_proj_relative();
-        let inv = v.view.inverse();
+
         let (lo, hi) = (Vec3::new(-0.3, 0.0, -0.2), Vec3::new(0.35, 1.8, 0.25));
         for (origin, heading, scale) in [
             (Vec3::new(0.0, -1.7, -10.0), 0.0f32, 1.0f32),
@@ -547,37 +560,23 @@ mod tests {
                 }
             }
             // Every pixel whose centre's ray meets the placed box is in the rectangle.
-            let mut hit = 0;
-            for py in 0..cam.height {
-                for px in 0..cam.width {
-                    let x = ((px as f32 + 0.5) / cam.width as f32) * 2.0 - 1.0;
-                    let y = 1.0 - ((py as f32 + 0.5) / cam.height as f32) * 2.0;
-                    let dir = inv.transform_vector3(Vec3::new(x / v.x_scale, y / v.y_scale, -1.0));
-                    // The ray in the box's own frame (undo the placement), then the slab test.
-                    let unplace = |p: Vec3| {
-                        let q = Vec3::new(cos * p.x - sin * p.z, p.y, sin * p.x + cos * p.z);
-                        q / scale
-                    };
-                    let (o, d) = (unplace(-origin), unplace(dir));
-                    let (mut t0, mut t1) = (0.0f32, f32::INFINITY);
-                    for a in 0..3 {
-                        let (ta, tb) = ((lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]);
-                        t0 = t0.max(ta.min(tb));
-                        t1 = t1.min(ta.max(tb));
-                    }
-                    if t0 > t1 {
-                        continue;
-                    }
-                    hit += 1;
-                    assert!(
-                        (f.rect.x0..=f.rect.x1).contains(&px)
-                            && (f.rect.y0..=f.rect.y1).contains(&py),
-                        "{px},{py} outside {:?}",
-                        f.rect
-                    );
+            // Every pixel whose centre's ray meets the placed box (in the box's own frame: the
+            // placement undone, then the slab test) is in the rectangle.
+            let unplace = |p: Vec3| {
+                let q = Vec3::new(cos * p.x - sin * p.z, p.y, sin * p.x + cos * p.z);
+                q / scale
+            };
+            let hits = pixels_hit_lie_in(&cam, &v, &f, |dir| {
+                let (o, d) = (unplace(-origin), unplace(dir));
+                let (mut t0, mut t1) = (0.0f32, f32::INFINITY);
+                for a in 0..3 {
+                    let (ta, tb) = ((lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]);
+                    t0 = t0.max(ta.min(tb));
+                    t1 = t1.min(ta.max(tb));
                 }
-            }
-            assert!(hit > 0);
+                t0 <= t1
+            });
+            assert!(hits > 0);
             // Narrower than the sphere around the same box.
             let centre = place((lo + hi) * 0.5);
             let s = sphere_footprint(&v, centre, 0.5 * (hi - lo).length() * scale).unwrap();

@@ -382,16 +382,7 @@ impl CpuCrowd {
             return Ok(&self.plan);
         }
         self.image_ready = None;
-
-        let t = Instant::now();
-        stages::generate(
-            &self.pool,
-            instances,
-            &self.plan,
-            &mut self.levels_cache,
-            &mut self.indices,
-        );
-        self.timings.generate = ms(t);
+        self.generate_plan(instances);
 
         let t = Instant::now();
         stages::skin(
@@ -405,15 +396,8 @@ impl CpuCrowd {
             &mut self.vertices,
         );
         self.vertex_len = self.vertices.len();
-        self.tints.clear();
-        self.slot_chars.clear();
-        self.slot_ids.clear();
-        for e in &self.plan.instances {
-            self.slot_ids.push(e.id);
-            let i = &instances[e.id as usize];
-            self.tints.push(i.tint);
-            self.slot_chars.push(i.character);
-        }
+        self.clear_tints();
+        self.push_tints(instances, 0);
         self.timings.skin = ms(t);
 
         let t = Instant::now();
@@ -448,6 +432,26 @@ impl CpuCrowd {
         self.timings.raster = 0.0;
         self.timings.total = ms(t_all);
         Ok(&self.plan)
+    }
+
+    /// The plan's indices into the frame index buffer (step 5's generation), timed.
+    fn generate_plan(&mut self, instances: &[InstanceRecord]) {
+        let t = Instant::now();
+        stages::generate(
+            &self.pool,
+            instances,
+            &self.plan,
+            &mut self.levels_cache,
+            &mut self.indices,
+        );
+        self.timings.generate = ms(t);
+    }
+
+    /// Forgets the per-slot tints, characters and instance ids of the last frame.
+    fn clear_tints(&mut self) {
+        self.tints.clear();
+        self.slot_chars.clear();
+        self.slot_ids.clear();
     }
 
     /// Draws the last frame (see [`Self::update`]) onto `target`, cleared first, with the camera of

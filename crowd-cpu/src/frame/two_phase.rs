@@ -54,20 +54,10 @@ impl CpuCrowd {
         );
         self.timings.occlusion = ms(t);
 
-        let t = Instant::now();
-        stages::generate(
-            &self.pool,
-            instances,
-            &self.plan,
-            &mut self.levels_cache,
-            &mut self.indices,
-        );
-        self.timings.generate = ms(t);
+        self.generate_plan(instances);
         let t = Instant::now();
         self.skin_from(instances, camera, time, 0, Counts::default());
-        self.tints.clear();
-        self.slot_chars.clear();
-        self.slot_ids.clear();
+        self.clear_tints();
         self.push_tints(instances, 0);
         self.timings.skin = ms(t);
 
@@ -146,8 +136,8 @@ impl CpuCrowd {
         Ok(())
     }
 
-    /// Appends the tints and characters of plan slots `from..`.
-    fn push_tints(&mut self, instances: &[InstanceRecord], from: usize) {
+    /// Appends the tints, characters and instance ids of plan slots `from..`.
+    pub(super) fn push_tints(&mut self, instances: &[InstanceRecord], from: usize) {
         for e in &self.plan.instances[from..] {
             let i = &instances[e.id as usize];
             self.tints.push(i.tint);
