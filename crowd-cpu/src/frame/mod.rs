@@ -219,10 +219,6 @@ pub struct CpuCrowd {
     render_options: RenderOptions,
     /// One phase's draw list (triangle culling with occlusion).
     part_indices: Vec<u32>,
-    /// Phase 2's plan, indices and level cache, relative to its first vertex.
-    phase_plan: FramePlan,
-    phase_indices: Vec<u32>,
-    phase_cache: stages::LevelCache,
 }
 
 impl CpuCrowd {
@@ -264,9 +260,6 @@ impl CpuCrowd {
             image_stats: RasterStats::default(),
             render_options: RenderOptions::default(),
             part_indices: Vec::new(),
-            phase_plan: FramePlan::default(),
-            phase_indices: Vec::new(),
-            phase_cache: stages::LevelCache::default(),
         })
     }
 
@@ -382,7 +375,7 @@ impl CpuCrowd {
             return Ok(&self.plan);
         }
         self.image_ready = None;
-        self.generate_plan(instances);
+        self.timings.generate = self.generate_plan(instances);
 
         let t = Instant::now();
         stages::skin(
@@ -434,8 +427,8 @@ impl CpuCrowd {
         Ok(&self.plan)
     }
 
-    /// The plan's indices into the frame index buffer (step 5's generation), timed.
-    fn generate_plan(&mut self, instances: &[InstanceRecord]) {
+    /// The plan's indices into the frame index buffer (step 5's generation); its milliseconds.
+    fn generate_plan(&mut self, instances: &[InstanceRecord]) -> f64 {
         let t = Instant::now();
         stages::generate(
             &self.pool,
@@ -444,7 +437,7 @@ impl CpuCrowd {
             &mut self.levels_cache,
             &mut self.indices,
         );
-        self.timings.generate = ms(t);
+        ms(t)
     }
 
     /// Forgets the per-slot tints, characters and instance ids of the last frame.

@@ -13,7 +13,7 @@ use super::stages::{self, LEAF};
 use super::{ms, CpuCrowd, FrameError, RenderOptions};
 use crate::raster::{FrameInput, GroundMesh, RasterStats, RenderTarget, TintMode};
 use crate::skin::PaletteScratch;
-use crowd_core::frame::{FrameVertex, InstanceRecord, PlannedInstance};
+use crowd_core::frame::{FrameVertex, InstanceRecord};
 use crowd_core::occlusion::OcclusionSettings;
 use crowd_core::scene::Camera;
 use crowd_core::shading::Ground;
@@ -54,7 +54,7 @@ impl CpuCrowd {
         );
         self.timings.occlusion = ms(t);
 
-        self.generate_plan(instances);
+        self.timings.generate = self.generate_plan(instances);
         let t = Instant::now();
         self.skin_from(instances, camera, time, 0, Counts::default());
         self.clear_tints();
@@ -93,7 +93,7 @@ impl CpuCrowd {
             vertices: self.plan.vertices,
             triangles: self.plan.triangles,
         };
-        stats.add(&self.draw_part(&mut image, camera, &options, Counts::default(), false)?);
+        stats.add(&self.draw_part(&mut image, camera, &options, 0, false)?);
 
         let t = Instant::now();
         let start = self.occlusion.second_phase(
@@ -109,20 +109,16 @@ impl CpuCrowd {
         self.plan.culled = (instances.len() - self.plan.instances.len()) as u32;
         self.timings.occlusion += ms(t);
 
-        let t = Instant::now();
-        self.generate_from(instances, start, first);
-        self.timings.generate += ms(t);
+        // The whole plan's indices again: phase 1's are rewritten the same (it is the small
+        // phase, the instances seen), phase 2's written once in place, no copy.
+        self.timings.generate += self.generate_plan(instances);
         let t = Instant::now();
         self.skin_from(instances, camera, time, start, first);
         self.push_tints(instances, start);
         self.timings.skin += ms(t);
 
-        stats.add(&self.draw_part(&mut image, camera, &options, first, true)?);
-        // Phase 2's indices are relative to its first vertex, for its own draw.
-        let base = first.vertices as u32;
-        self.indices.truncate(3 * first.triangles as usize);
-        self.indices
-            .extend(self.phase_indices.iter().map(|&i| i + base));
+        let phase_two = 3 * first.triangles as usize;
+        stats.add(&self.draw_part(&mut image, camera, &options, phase_two, true)?);
         let t = Instant::now();
         let (covered, ground) = self
             .occlusion
@@ -144,31 +140,6 @@ impl CpuCrowd {
             self.slot_chars.push(i.character);
             self.slot_ids.push(e.id);
         }
-    }
-
-    /// Indices of plan entries `start..` (phase 2) into `self.phase_indices`, relative to phase
-    /// 2's first vertex (for its own draw), through the same per-level cache as phase 1.
-    fn generate_from(&mut self, instances: &[InstanceRecord], start: usize, first: Counts) {
-        let p = &mut self.phase_plan;
-        p.instances.clear();
-        p.instances.extend(
-            self.plan.instances[start..]
-                .iter()
-                .map(|e| PlannedInstance {
-                    vertex_offset: e.vertex_offset - first.vertices as u32,
-                    index_offset: e.index_offset - 3 * first.triangles as u32,
-                    ..*e
-                }),
-        );
-        p.vertices = self.plan.vertices - first.vertices;
-        p.triangles = self.plan.triangles - first.triangles;
-        stages::generate(
-            &self.pool,
-            instances,
-            p,
-            &mut self.phase_cache,
-            &mut self.phase_indices,
-        );
     }
 
     /// Skins plan entries `start..` into the vertex buffer after `first`'s, and makes them part
@@ -213,15 +184,15 @@ impl CpuCrowd {
         });
     }
 
-    /// Draws a phase into `image`: phase 1 (`second` false) the frame buffers as they are, phase 2
-    /// the vertices from `from` on with its own indices; through triangle culling when it is on
-    /// (phase 2 against the phase-1 pyramid).
+    /// Draws a phase into `image`: the frame's triangles from index `index_from` on (the vertex
+    /// buffer as it is: phase 2's indices are the frame's own), through triangle culling when it
+    /// is on (phase 2, `second`, against the phase-1 pyramid).
     fn draw_part(
         &mut self,
         image: &mut RenderTarget,
         camera: &Camera,
         options: &RenderOptions,
-        from: Counts,
+        index_from: usize,
         second: bool,
     ) -> Result<RasterStats, FrameError> {
         self.refresh_debug_tints(options);
@@ -230,13 +201,8 @@ impl CpuCrowd {
         } else {
             &self.tints
         };
-        let vertices = &self.vertices[from.vertices as usize..self.vertex_len];
-        // Phase 1 draws the frame's indices; phase 2 its own, relative to its first vertex.
-        let indices = if second {
-            &self.phase_indices[..]
-        } else {
-            &self.indices[..]
-        };
+        let vertices = &self.vertices[..self.vertex_len];
+        let indices = &self.indices[index_from..];
         let mut input = FrameInput::new(
             vertices,
             indices,
@@ -273,8 +239,7 @@ impl CpuCrowd {
         let stats = self.rasterizer.draw(image, &input);
         self.timings.raster += ms(t);
         if self.config.triangle_culling {
-            let base = from.vertices as u32;
-            self.draw_indices.extend(part.iter().map(|&i| i + base));
+            self.draw_indices.extend_from_slice(&part);
         }
         self.part_indices = part;
         Ok(stats?)
