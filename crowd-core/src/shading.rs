@@ -125,6 +125,16 @@ pub struct GroundMesh {
 }
 
 impl GroundMesh {
+    /// The ground both backends draw under `camera`: `ground` reaching the camera's far plane
+    /// (its `half_extent` replaced by `camera.far`), around the camera's position.
+    pub fn under_camera(camera: &crate::scene::Camera, ground: &Ground) -> GroundMesh {
+        let g = Ground {
+            half_extent: camera.far,
+            ..*ground
+        };
+        Self::around_camera(camera.position, &g)
+    }
+
     /// Most vertices [`GroundMesh::around_camera`] makes (the GPU backend sizes its buffers so).
     pub const MAX_VERTICES: usize = MAX_GRID_LINES * MAX_GRID_LINES;
     /// Most indices [`GroundMesh::around_camera`] makes.

@@ -715,11 +715,7 @@ impl GpuCrowd {
         self.ground = false;
         if let Some(g) = &self.config.ground {
             // crowd-cpu's render: the ground reaches the far plane
-            let g = Ground {
-                half_extent: camera.far,
-                ..*g
-            };
-            let mesh = GroundMesh::around_camera(camera.position, &g);
+            let mesh = GroundMesh::under_camera(camera, g);
             if mesh.vertices.len() <= GroundMesh::MAX_VERTICES
                 && mesh.indices.len() <= GroundMesh::MAX_INDICES
             {

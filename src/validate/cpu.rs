@@ -36,13 +36,7 @@ pub fn rasterize(
     );
     let lighting = Lighting::default();
     input.lighting = lighting;
-    let ground = GroundMesh::around_camera(
-        camera.position,
-        &Ground {
-            half_extent: camera.far,
-            ..Ground::default()
-        },
-    );
+    let ground = GroundMesh::under_camera(camera, &Ground::default());
     input.ground = Some(&ground);
     let mut target = RenderTarget::new(camera.width, camera.height).map_err(cpu_err)?;
     target.clear_to(&lighting);
