@@ -510,11 +510,7 @@ impl CpuCrowd {
             TintMode::Multiply
         };
         if options.ground {
-            let g = Ground {
-                half_extent: cam.far,
-                ..Ground::default()
-            };
-            self.ground = GroundMesh::around_camera(cam.position, &g);
+            self.ground = GroundMesh::under_camera(&cam, &Ground::default());
             input.ground = Some(&self.ground);
         }
         target.clear_to(&input.lighting);

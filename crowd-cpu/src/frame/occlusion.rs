@@ -31,7 +31,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use super::stages::clip_bounds;
+use super::stages::{clip_bounds, clip_index};
 
 /// Rebuilds `pyramid` over the phase-1 image (`depth` and `ids`, `width` x `height`), the ground's
 /// pixels counted as the far plane (so that what is culled does not depend on drawing it); its
@@ -76,8 +76,7 @@ fn build_pyramid(
 
 /// The animated box of `inst`'s clip (`CharacterPool::clip_boxes`), when the pool has boxes.
 fn clip_box<'a>(pool: &'a CharacterPool, inst: &InstanceRecord) -> Option<&'a [f32; 6]> {
-    let rec = pool.characters.get(inst.character as usize)?;
-    pool.clip_boxes.get((rec.clip_offset + inst.clip) as usize)
+    pool.clip_boxes.get(clip_index(pool, inst)?)
 }
 
 /// What the occlusion stage did in the last frame.

@@ -347,21 +347,47 @@ pub fn skin(
     time: f32,
     vertices: &mut Vec<FrameVertex>,
 ) {
-    let p = &plan.instances[..];
-    let total = plan.vertices as usize;
-    vertices.resize(total, FrameVertex::default());
-    let start = |g: usize| p.get(g).map_or(total, |e| e.vertex_offset as usize);
-    for_each_group(vertices, 0..p.len(), LEAF, &start, &|g, out| {
+    vertices.resize(plan.vertices as usize, FrameVertex::default());
+    let entries = &plan.instances[..];
+    skin_entries(
+        pool,
+        dqs,
+        method,
+        instances,
+        entries,
+        0,
+        (eye, time),
+        vertices,
+    );
+}
+
+/// Skins plan `entries` (slots `first_slot..`, consecutive in the vertex buffer) into `out`, which
+/// starts at the first entry's `vertex_offset` and ends after the last one's vertices.
+#[allow(clippy::too_many_arguments)]
+pub fn skin_entries(
+    pool: &CharacterPool,
+    dqs: Option<&DqsTable>,
+    method: SkinMethod,
+    instances: &[InstanceRecord],
+    entries: &[PlannedInstance],
+    first_slot: usize,
+    (eye, time): (Vec3, f32),
+    out: &mut [FrameVertex],
+) {
+    let base = entries.first().map_or(0, |e| e.vertex_offset as usize);
+    let end = base + out.len();
+    let start = |g: usize| entries.get(g).map_or(end, |e| e.vertex_offset as usize);
+    for_each_group(out, 0..entries.len(), LEAF, &start, &|g, out| {
         SCRATCH.with(|s| {
             let mut s = s.borrow_mut();
-            let e = &p[g];
+            let e = &entries[g];
             skin_instance(
                 pool,
                 dqs,
                 method,
                 &instances[e.id as usize],
                 e,
-                g as u32,
+                (first_slot + g) as u32,
                 eye,
                 time,
                 &mut s,

@@ -9,20 +9,14 @@
 //! The plan lists phase 1, then phase 2, each in instance order (with occlusion off it is instance
 //! order, as DESIGN.md says); offsets are the prefix sums of the counts in that order.
 
-use super::stages::{self, LEAF};
+use super::stages;
 use super::{ms, CpuCrowd, FrameError, RenderOptions};
 use crate::raster::{FrameInput, GroundMesh, RasterStats, RenderTarget, TintMode};
-use crate::skin::PaletteScratch;
 use crowd_core::frame::{FrameVertex, InstanceRecord};
 use crowd_core::occlusion::OcclusionSettings;
 use crowd_core::scene::Camera;
 use crowd_core::shading::Ground;
-use std::cell::RefCell;
 use std::time::Instant;
-
-thread_local! {
-    static SCRATCH: RefCell<PaletteScratch> = RefCell::new(PaletteScratch::default());
-}
 
 impl CpuCrowd {
     /// Steps 3 to 5 with occlusion on, from `self.plan` (every instance in the frustum, planned):
@@ -56,7 +50,8 @@ impl CpuCrowd {
 
         self.timings.generate = self.generate_plan(instances);
         let t = Instant::now();
-        self.skin_from(instances, camera, time, 0, Counts::default());
+        self.vertex_len = 0;
+        self.skin_from(instances, camera, time, 0);
         self.clear_tints();
         self.push_tints(instances, 0);
         self.timings.skin = ms(t);
@@ -71,11 +66,7 @@ impl CpuCrowd {
         image.clear_to(&options.lighting);
         let mut stats = RasterStats::default();
         if options.ground {
-            let g = Ground {
-                half_extent: camera.far,
-                ..Ground::default()
-            };
-            self.ground = GroundMesh::around_camera(camera.position, &g);
+            self.ground = GroundMesh::under_camera(camera, &Ground::default());
             let mut input = FrameInput::new(
                 &[],
                 &[],
@@ -89,10 +80,8 @@ impl CpuCrowd {
             stats.add(&self.rasterizer.draw(&mut image, &input)?);
         }
         self.timings.raster += ms(t);
-        let first = Counts {
-            vertices: self.plan.vertices,
-            triangles: self.plan.triangles,
-        };
+        // Phase 2's indices start after phase 1's.
+        let phase_two = 3 * self.plan.triangles as usize;
         stats.add(&self.draw_part(&mut image, camera, &options, 0, false)?);
 
         let t = Instant::now();
@@ -113,11 +102,10 @@ impl CpuCrowd {
         // phase, the instances seen), phase 2's written once in place, no copy.
         self.timings.generate += self.generate_plan(instances);
         let t = Instant::now();
-        self.skin_from(instances, camera, time, start, first);
+        self.skin_from(instances, camera, time, start);
         self.push_tints(instances, start);
         self.timings.skin += ms(t);
 
-        let phase_two = 3 * first.triangles as usize;
         stats.add(&self.draw_part(&mut image, camera, &options, phase_two, true)?);
         let t = Instant::now();
         let (covered, ground) = self
@@ -142,7 +130,7 @@ impl CpuCrowd {
         }
     }
 
-    /// Skins plan entries `start..` into the vertex buffer after `first`'s, and makes them part
+    /// Skins plan entries `start..` into the vertex buffer after the others, and makes them part
     /// of the frame.
     fn skin_from(
         &mut self,
@@ -150,38 +138,30 @@ impl CpuCrowd {
         camera: &Camera,
         time: f32,
         start: usize,
-        first: Counts,
     ) {
         let p = &self.plan.instances[start..];
-        let total = p.last().map_or(first.vertices as usize, |e| {
-            e.vertex_offset as usize + e.n as usize
-        });
+        let base = p
+            .first()
+            .map_or(self.vertex_len, |e| e.vertex_offset as usize);
+        let total = p
+            .last()
+            .map_or(base, |e| e.vertex_offset as usize + e.n as usize);
         self.vertex_len = total;
         // The buffer is only grown (by what no earlier frame needed), never cut: in a steady
         // frame no vertex is written twice, a default fill then the skinning.
         if self.vertices.len() < total {
             self.vertices.resize(total, FrameVertex::default());
         }
-        let vertex_start = |g: usize| p.get(g).map_or(total, |e| e.vertex_offset as usize);
-        let (pool, dqs, method) = (&self.pool, self.dqs.as_ref(), self.config.skin);
-        let out = &mut self.vertices[first.vertices as usize..total];
-        super::split::for_each_group(out, 0..p.len(), LEAF, &vertex_start, &|g, out| {
-            SCRATCH.with(|s| {
-                let e = &p[g];
-                stages::skin_instance(
-                    pool,
-                    dqs,
-                    method,
-                    &instances[e.id as usize],
-                    e,
-                    (start + g) as u32,
-                    camera.position,
-                    time,
-                    &mut s.borrow_mut(),
-                    out,
-                );
-            })
-        });
+        stages::skin_entries(
+            &self.pool,
+            self.dqs.as_ref(),
+            self.config.skin,
+            instances,
+            p,
+            start,
+            (camera.position, time),
+            &mut self.vertices[base..total],
+        );
     }
 
     /// Draws a phase into `image`: the frame's triangles from index `index_from` on (the vertex
@@ -263,11 +243,4 @@ impl CpuCrowd {
                 }),
         );
     }
-}
-
-/// Where a phase's share of the frame buffers starts: vertices and triangles before it.
-#[derive(Clone, Copy, Debug, Default)]
-pub(super) struct Counts {
-    pub vertices: u64,
-    pub triangles: u64,
 }
