@@ -39,7 +39,8 @@ fn small_plaza() -> &'static Scene {
 /// One rendered frame: colour, depth, and the instance id (not the slot) at every pixel.
 struct Frame {
     color: Vec<[u8; 4]>,
-    depth: Vec<f32>,
+    /// Depth bits.
+    depth: Vec<u32>,
     instance: Vec<u32>,
     covered: u64,
     plan: crowd_core::frame::FramePlan,
@@ -59,21 +60,13 @@ fn render(
     let stats = crowd
         .render(&mut target, &RenderOptions::default())
         .unwrap();
-    let plan = crowd.plan().clone();
-    let instance = target
-        .ids()
-        .iter()
-        .map(|&s| match s {
-            EMPTY_ID | GROUND_ID => s,
-            s => plan.instances[s as usize].id,
-        })
-        .collect();
+    let (color, depth, instance) = image_of(&crowd, &target);
     Frame {
-        color: target.color().to_vec(),
-        depth: target.depth().to_vec(),
+        color,
+        depth,
         instance,
         covered: stats.covered_pixels,
-        plan,
+        plan: crowd.plan().clone(),
         occluded: crowd.occlusion_stats().occluded,
         drawn: crowd.drawn_triangles(),
     }
@@ -115,7 +108,7 @@ fn check_same_image(
     let differ = (0..off.color.len())
         .filter(|&i| {
             off.color[i] != on.color[i]
-                || off.depth[i].to_bits() != on.depth[i].to_bits()
+                || off.depth[i] != on.depth[i]
                 || off.instance[i] != on.instance[i]
         })
         .count();

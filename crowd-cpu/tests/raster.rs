@@ -528,14 +528,19 @@ fn interpenetrating_triangles_resolve_by_depth() {
     }
 }
 
-#[test]
-fn equal_depth_keeps_the_first_triangle() {
+/// The same triangle at depth 0.5 twice, in slots 0 and 1 (vertices 0-2 and 3-5): every pixel
+/// is an exact tie.
+fn one_triangle_in_two_slots() -> Vec<FrameVertex> {
     let tri = [px(5.0, 5.0, 0.5), px(5.0, 60.0, 0.5), px(60.0, 30.0, 0.5)];
-    let v: Vec<FrameVertex> = tri
-        .iter()
+    tri.iter()
         .map(|&v| with_slot(v, 0))
         .chain(tri.iter().map(|&v| with_slot(v, 1)))
-        .collect();
+        .collect()
+}
+
+#[test]
+fn equal_depth_keeps_the_first_triangle() {
+    let v = one_triangle_in_two_slots();
     let (t, stats) = Scene::new(v, vec![0, 1, 2, 3, 4, 5]).render();
     assert_eq!(stats.fragments, 2 * count_covered(&t));
     assert!(t.ids().iter().all(|&i| i == 0 || i == EMPTY_ID));
@@ -545,12 +550,7 @@ fn equal_depth_keeps_the_first_triangle() {
 /// order the slots are drawn in, in one draw or in two: the rule occlusion's two phases rely on.
 #[test]
 fn equal_depth_goes_to_the_first_instance_in_instance_order_whatever_the_draw_order() {
-    let tri = [px(5.0, 5.0, 0.5), px(5.0, 60.0, 0.5), px(60.0, 30.0, 0.5)];
-    let v: Vec<FrameVertex> = tri
-        .iter()
-        .map(|&v| with_slot(v, 0))
-        .chain(tri.iter().map(|&v| with_slot(v, 1)))
-        .collect();
+    let v = one_triangle_in_two_slots();
     let scene = Scene::new(v, vec![0, 1, 2, 3, 4, 5]);
     // Slot 0 is instance 7 and slot 1 instance 3: instance order draws slot 1 first.
     let order = [7u32, 3];
