@@ -111,7 +111,7 @@ pub struct OcclusionPass {
     pyramid: DepthPyramid,
     /// Per entry of the full plan: its occlusion margin (NaN where untested).
     tested: Vec<f32>,
-    /// Per entry of the full plan: it is drawn in phase 1.
+    /// Per entry of the full plan: it is drawn in phase 1 (set by `first_phase`).
     in_first: Vec<bool>,
     /// Per instance, the last frame's margin (NaN where untested).
     margins: Vec<f32>,
@@ -179,23 +179,29 @@ impl OcclusionPass {
             })
         };
         first.instances.clear();
-        let mut remembered = 0;
-        let chosen = full.instances.iter().filter(|e| {
-            let r = seen[e.id as usize];
-            remembered += u32::from(r);
-            r || (!history && large(e))
-        });
-        lay_out(chosen.copied(), 0, 0, first);
-        self.stats.remembered = remembered;
+        self.in_first.clear();
+        self.in_first.extend(
+            full.instances
+                .iter()
+                .map(|e| seen[e.id as usize] || (!history && large(e))),
+        );
+        let remembered = full
+            .instances
+            .iter()
+            .filter(|e| seen[e.id as usize])
+            .count();
+        let chosen = full.instances.iter().zip(&self.in_first);
+        lay_out(chosen.filter(|(_, &f)| f).map(|(e, _)| *e), 0, 0, first);
+        self.stats.remembered = remembered as u32;
         self.stats.occluders = first.instances.len() as u32;
         self.stats.occluder_vertices = first.vertices;
         self.stats.occluder_triangles = first.triangles;
     }
 
-    /// Phase 2: the entries of `full` not in `first` whose bounding sphere is not hidden behind
-    /// `depth` (the image after phase 1, `ids` its instance ids: ground pixels count as far),
-    /// appended to `first` with offsets after its own. Returns the index of the first phase-2
-    /// entry in `first`.
+    /// Phase 2: the entries of `full` not in phase 1 (this frame's [`Self::first_phase`] made
+    /// `first` from the same `full`) whose sphere and box are not hidden behind `depth` (the image
+    /// after phase 1, `ids` its instance ids: ground pixels count as far), appended to `first`
+    /// with offsets after its own. Returns the index of the first phase-2 entry in `first`.
     #[allow(clippy::too_many_arguments)]
     pub fn second_phase(
         &mut self,
@@ -215,16 +221,6 @@ impl OcclusionPass {
         let view = FootprintView::new(camera);
         let eye = camera.position;
         let pyramid = &self.pyramid;
-        // Phase 1 is a subsequence of `full` (both in plan order): mark its entries by one walk.
-        let mut ones = first.instances.iter().map(|e| e.id).peekable();
-        self.in_first.clear();
-        self.in_first.extend(full.instances.iter().map(|e| {
-            let hit = ones.peek() == Some(&e.id);
-            if hit {
-                ones.next();
-            }
-            hit
-        }));
         self.tested.clear();
         self.tested.resize(full.instances.len(), f32::NAN);
         let firsts = &self.in_first;
