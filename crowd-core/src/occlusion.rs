@@ -210,7 +210,8 @@ fn footprint_depth(v: &FootprintView, d: f32) -> f32 {
 /// moved to the camera-relative `origin`, as the instance's placement does; `None` when a corner
 /// reaches the near plane or is not finite (the instance is kept). The box is convex, so its
 /// projection lies within its corners' projections, and view depth, linear over it, is least at
-/// a corner. Tighter than the sphere for a standing character: about a third as wide.
+/// a corner. Narrower than the sphere for a standing character (a person's arms and legs swing
+/// over far less than the sphere's diameter), so more of it hides behind the people in front.
 pub fn box_footprint(
     v: &FootprintView,
     origin: Vec3,
