@@ -1,3 +1,4 @@
 pub mod frame;
 pub mod raster;
+mod simd;
 pub mod skin;

@@ -13,6 +13,7 @@
 #![allow(unsafe_op_in_unsafe_fn)]
 
 use super::DqJoint;
+use crate::simd::transpose8;
 use crowd_core::frame::FrameVertex;
 use crowd_core::pool::PoolVertex;
 use glam::Affine3A;
@@ -21,39 +22,6 @@ use std::arch::x86_64::*;
 /// Whether the CPU has what these kernels need.
 pub fn available() -> bool {
     std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
-}
-
-/// Transposes eight rows of eight floats into eight columns. Callers that drop a column (padding
-/// lanes) lose nothing: once inlined, the shuffles forming it are dead code.
-#[inline]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn transpose8(r: &[__m256; 8]) -> [__m256; 8] {
-    let t0 = _mm256_unpacklo_ps(r[0], r[1]);
-    let t1 = _mm256_unpackhi_ps(r[0], r[1]);
-    let t2 = _mm256_unpacklo_ps(r[2], r[3]);
-    let t3 = _mm256_unpackhi_ps(r[2], r[3]);
-    let t4 = _mm256_unpacklo_ps(r[4], r[5]);
-    let t5 = _mm256_unpackhi_ps(r[4], r[5]);
-    let t6 = _mm256_unpacklo_ps(r[6], r[7]);
-    let t7 = _mm256_unpackhi_ps(r[6], r[7]);
-    let s0 = _mm256_shuffle_ps::<0x44>(t0, t2);
-    let s1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
-    let s2 = _mm256_shuffle_ps::<0x44>(t1, t3);
-    let s3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
-    let s4 = _mm256_shuffle_ps::<0x44>(t4, t6);
-    let s5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
-    let s6 = _mm256_shuffle_ps::<0x44>(t5, t7);
-    let s7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
-    [
-        _mm256_permute2f128_ps::<0x20>(s0, s4),
-        _mm256_permute2f128_ps::<0x20>(s1, s5),
-        _mm256_permute2f128_ps::<0x20>(s2, s6),
-        _mm256_permute2f128_ps::<0x20>(s3, s7),
-        _mm256_permute2f128_ps::<0x31>(s0, s4),
-        _mm256_permute2f128_ps::<0x31>(s1, s5),
-        _mm256_permute2f128_ps::<0x31>(s2, s6),
-        _mm256_permute2f128_ps::<0x31>(s3, s7),
-    ]
 }
 
 /// Writes x, y, z and a fourth word for eight vertices as 16-byte chunks at byte `offset` of each
@@ -188,7 +156,7 @@ pub(super) fn offset<const N: usize>(offs: &[[u32; N]; 4], k: usize, i: usize) -
 #[target_feature(enable = "avx2,fma")]
 unsafe fn load_front(src: *const PoolVertex) -> [__m256; 7] {
     let r: [__m256; 8] = std::array::from_fn(|i| _mm256_loadu_ps(src.add(i) as *const f32));
-    let [px, py, pz, mat, nx, ny, nz, _] = transpose8(&r);
+    let [px, py, pz, mat, nx, ny, nz, _] = transpose8(r);
     [px, py, pz, mat, nx, ny, nz]
 }
 
@@ -252,8 +220,8 @@ pub unsafe fn lbs<const STREAM: bool>(
             hi[i] = b;
         }
         // Columns of the blended matrices: c0, c1 from `lo`, c2 and t from `hi` (w lanes: padding).
-        let [c0x, c0y, c0z, _, c1x, c1y, c1z, _] = transpose8(&lo);
-        let [c2x, c2y, c2z, _, tx, ty, tz, _] = transpose8(&hi);
+        let [c0x, c0y, c0z, _, c1x, c1y, c1z, _] = transpose8(lo);
+        let [c2x, c2y, c2z, _, tx, ty, tz, _] = transpose8(hi);
         let [px, py, pz, mat, nx, ny, nz] = load_front(s);
         // Position: c0 px + c1 py + c2 pz + t.
         let ox = _mm256_fmadd_ps(
@@ -346,7 +314,7 @@ pub unsafe fn dqs_uniform<const STREAM: bool>(
             a = _mm256_fmadd_ps(wk(3), _mm256_loadu_ps(p3), a);
             *qi = a;
         }
-        let [rx, ry, rz, rw, dx, dy, dz, dw] = transpose8(&q);
+        let [rx, ry, rz, rw, dx, dy, dz, dw] = transpose8(q);
         // Kavan's formulas with the blend left unnormalized: for `(r, rw) + eps (d, dw)` with
         // `|(r, rw)|^2 = n2`, the unit dual quaternion's rotation of `v` is
         // `v + k r x (r x v + rw v)` and its translation `k (rw d - dw r + r x d)`, `k = 2 / n2`:
