@@ -100,8 +100,6 @@ pub struct FrameInput<'a> {
     pub view_proj: Mat4,
     /// The light.
     pub lighting: Lighting,
-    /// Write depth only: no colour, no ids, no shading.
-    pub depth_only: bool,
     /// Per slot, the instance's place in instance order (its id): exact depth ties between
     /// instances go to the one first in that order, whatever order the draws come in (see
     /// `tiles::raster_triangle`). `None`: ties go to the first drawn (Less).
@@ -132,7 +130,6 @@ impl<'a> FrameInput<'a> {
             ground: None,
             view_proj,
             lighting: Lighting::default(),
-            depth_only: false,
             slot_order: None,
             projection: None,
         }
@@ -485,7 +482,6 @@ impl Rasterizer {
             }
         };
         let chunks = &self.chunks;
-        let depth_only = input.depth_only;
         let (fragments, crowd, ground) = color
             .par_chunks_mut(band)
             .zip(depth.par_chunks_mut(band))
@@ -512,9 +508,6 @@ impl Rasterizer {
                             vis,
                         );
                     }
-                }
-                if depth_only {
-                    return (fragments, 0, 0);
                 }
                 let (crowd, ground) = shade.shade_band(y0, width, vis, color, ids);
                 (fragments, crowd, ground)
