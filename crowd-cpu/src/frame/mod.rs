@@ -109,7 +109,8 @@ pub struct CpuConfig {
     /// `None` turns it off. It never changes the image, only what is drawn to make it.
     pub occlusion: Option<OcclusionSettings>,
     /// Leave out of the draw the triangles that cannot change the image (back faces, no pixel
-    /// covered, behind the occluders when occlusion is on; see `crate::raster::TriangleCuller`).
+    /// covered, and with occlusion, phase-2 triangles behind phase 1's depth; see
+    /// `crate::raster::TriangleCuller` and `frame/occlusion.rs`).
     /// The frame buffers and the plan keep every triangle; only the draw list shrinks.
     pub triangle_culling: bool,
 }

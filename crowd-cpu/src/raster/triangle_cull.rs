@@ -4,12 +4,12 @@
 //!
 //! A triangle is left out when the rasterizer's own setup (the same projection, snapping and rules,
 //! so the same decision) finds it back-facing, of zero area, outside the guard-band planes, or
-//! covering no pixel centre; or when an occluder depth pyramid (`crowd_core::occlusion`) shows it
-//! behind the occluders over its whole pixel bounding box. The last rule is exact because the
-//! occluders are drawn in the same frame with the same vertices: each pixel's nearest occluder
-//! fragment belongs to a triangle whose nearest vertex is no farther than the pyramid there, which is
-//! therefore kept, and a left-out triangle's fragments would all have lost the `Less` depth test.
-//! Triangles that need clipping are always kept.
+//! covering no pixel centre; or when a depth pyramid of what the frame has already drawn (the
+//! occlusion's phase-1 image, `crowd_core::occlusion`) shows it strictly behind that depth over its
+//! whole pixel bounding box. The last rule is exact because that depth is in the final image: no
+//! pixel ends deeper, so a left-out triangle's fragments, all farther (pulled nearer by a pad
+//! first), would have lost the depth test, ties included. Triangles that need clipping are always
+//! kept.
 
 use super::{
     check_indices, clip, project_vertex, setup, triangle_material, FrameInput, Projected,
@@ -34,7 +34,7 @@ pub struct TriangleCullStats {
     pub back_faces: u64,
     /// Left out: zero area after snapping, outside a clip plane, or no pixel centre covered.
     pub no_pixels: u64,
-    /// Left out: behind the occluders' depth over their whole bounding box.
+    /// Left out: behind the already-drawn depth over their whole bounding box.
     pub occluded: u64,
     /// Kept: the triangles drawn.
     pub kept: u64,
@@ -77,8 +77,8 @@ impl TriangleCuller {
 
     /// Writes into `out` the triangles of `input`'s frame buffers (its ground is ignored) that a
     /// `width` x `height` draw could see, in their order, and checks them as a draw would (the same
-    /// errors for a bad index, material or slot). `occluders`: the depth pyramid of occluders drawn in
-    /// the same frame, if any.
+    /// errors for a bad index, material or slot). `occluders`: the depth pyramid of what the same
+    /// frame has already drawn into its image, if any.
     pub fn run(
         &mut self,
         width: u32,
