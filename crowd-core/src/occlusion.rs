@@ -26,9 +26,9 @@ use glam::{Mat4, Vec3};
 /// How occlusion culling chooses its occluders.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct OcclusionSettings {
-    /// Instances whose bounding sphere's projected radius is at least this many pixels draw their
-    /// depth first and occlude the others (which are tested). Smaller: more occluders drawn twice,
-    /// more instances removed.
+    /// On a frame with no last frame to go by (the first, or a new crowd), instances whose bounding
+    /// sphere's projected radius is at least this many pixels are drawn first and occlude the
+    /// others (which are tested). Smaller: more drawn first, more of the rest removed.
     pub occluder_min_radius_px: f32,
 }
 
