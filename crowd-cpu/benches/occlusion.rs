@@ -10,14 +10,20 @@
 //!   occlusion split, pyramid, tests and visibility scan, generate, skin;
 //! - `two-phase+triangles`: the same plus triangle culling.
 //!
+//! And a peer, `write-floor`: the bytes of the `off` frame's vertex and index buffers written once
+//! on every thread by `fill` (plain stores, nothing read), the least memory traffic that frame can
+//! make. Its ratio to `off` says how far the frame is from the machine's store bandwidth.
+//!
 //! `cargo bench -p crowd-cpu --bench occlusion`. Under `cargo test` only 20,000 runs, briefly.
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use crowd_core::frame::FrameVertex;
 use crowd_core::occlusion::OcclusionSettings;
 use crowd_core::scene::Scene;
 use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
 use crowd_cpu::frame::{CpuConfig, CpuCrowd, StageTimings};
-use std::time::Duration;
+use rayon::prelude::*;
+use std::time::{Duration, Instant};
 
 fn benching() -> bool {
     std::env::args().any(|a| a == "--bench")
@@ -32,6 +38,28 @@ fn without_raster(t: &StageTimings) -> f64 {
 
 fn without_raster_with_triangles(t: &StageTimings) -> f64 {
     t.total - t.raster
+}
+
+/// The `write-floor` peer: `vertex_bytes + index_bytes` written by `fill` in 256 KiB chunks over
+/// the rayon pool, into buffers kept from run to run (touched once first, so that no page fault is
+/// timed).
+fn write_floor(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    bytes: usize,
+) {
+    let mut buf = vec![0u8; bytes];
+    let mut value = 0u8;
+    g.bench_function("write-floor", |b| {
+        b.iter_custom(|iters| {
+            let t = Instant::now();
+            for _ in 0..iters {
+                value = value.wrapping_add(1);
+                buf.par_chunks_mut(1 << 18).for_each(|c| c.fill(value));
+                std::hint::black_box(&mut buf);
+            }
+            t.elapsed()
+        })
+    });
 }
 
 fn frames(c: &mut Criterion) {
@@ -63,6 +91,7 @@ fn frames(c: &mut Criterion) {
             g.warm_up_time(Duration::from_millis(1));
             g.measurement_time(Duration::from_millis(1));
         }
+        let mut floor_bytes = 0usize;
         for (name, config, count) in runs {
             let mut crowd = CpuCrowd::new(pool.clone(), config.clone()).expect("crowd");
             let mut time = 1.0f32;
@@ -83,6 +112,10 @@ fn frames(c: &mut Criterion) {
                     Duration::from_secs_f64(ms * 1e-3)
                 })
             });
+            if name == "off" {
+                floor_bytes = crowd.vertices().len() * std::mem::size_of::<FrameVertex>()
+                    + crowd.indices().len() * 4;
+            }
             let (t, s) = (crowd.timings(), crowd.occlusion_stats());
             eprintln!(
                 "{n} {name}: last frame {} vertices, {} triangles drawn; occluded {} of {} tested; \
@@ -102,6 +135,11 @@ fn frames(c: &mut Criterion) {
                 t.raster
             );
         }
+        eprintln!(
+            "{n} write-floor: {:.1} MB (the off frame's vertex and index buffers)",
+            floor_bytes as f64 * 1e-6
+        );
+        write_floor(&mut g, floor_bytes);
         g.finish();
     }
 }
