@@ -314,26 +314,31 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
     let rule = policy.per_instance().unwrap();
     let mut fused_scratch = fused::FusedScratch::default();
     let (mut fused_margins, mut fused_plan) = (Vec::new(), FramePlan::default());
+    let run_fused_with =
+        |s: &mut fused::FusedScratch, m: Option<&mut Vec<f32>>, p: &mut FramePlan| {
+            let input = SelectInput::new(pool, view, &[]);
+            fused::cull_select_allocate(
+                pool,
+                inst,
+                &frustum,
+                eye,
+                TIME,
+                &input,
+                rule,
+                None,
+                u64::MAX,
+                m,
+                s,
+                p,
+            )
+            .unwrap()
+        };
     let run_fused = |s: &mut fused::FusedScratch, m: &mut Vec<f32>, p: &mut FramePlan| {
-        let input = SelectInput::new(pool, view, &[]);
-        fused::cull_select_allocate(
-            pool,
-            inst,
-            &frustum,
-            eye,
-            TIME,
-            &input,
-            rule,
-            None,
-            u64::MAX,
-            m,
-            s,
-            p,
-        )
-        .unwrap()
+        run_fused_with(s, Some(m), p)
     };
-    for simd in [false, true] {
-        fused_scratch.set_simd(simd);
+    use fused::Kernel;
+    for kernel in [Kernel::Plain, Kernel::Avx2, Kernel::Avx512] {
+        fused_scratch.set_kernel(kernel);
         assert_eq!(
             run_fused(&mut fused_scratch, &mut fused_margins, &mut fused_plan),
             fused::Fused::Planned
@@ -350,9 +355,22 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
             "fused margins differ"
         );
     }
+    eprintln!("{name}: fused kernel {:?}", fused_scratch.last_kernel());
     g.run("cull+select+allocate-fused", || {
         run_fused(&mut fused_scratch, &mut fused_margins, &mut fused_plan);
     });
+    // Without the margins (what `CpuCrowd::set_margins(false)` runs).
+    g.run("cull+select+allocate-fused-no-margins", || {
+        run_fused_with(&mut fused_scratch, None, &mut fused_plan);
+    });
+    assert!(fused_plan == plan, "the plan without margins differs");
+    // The peer: session 3's eight-lane kernel (fused_avx2.rs), in the same run.
+    fused_scratch.set_kernel(Kernel::Avx2);
+    g.run("cull+select+allocate-fused-avx2", || {
+        run_fused(&mut fused_scratch, &mut fused_margins, &mut fused_plan);
+    });
+    assert!(fused_plan == plan, "the AVX2 plan differs");
+    fused_scratch.set_kernel(Kernel::Avx512);
     // Every heading changed since the last frame (every sin_cos computed).
     g.run_with_setup(
         "cull+select+allocate-fused-new-headings",

@@ -42,18 +42,48 @@ pub struct FusedScratch {
     headings: Headings,
     /// The pool's tables laid out for the SIMD kernel, rebuilt every frame.
     tables: Tables,
-    /// Whether to use the SIMD kernel where the CPU has it (on by default).
-    no_simd: bool,
+    /// The widest kernel to use where the CPU has it (the widest by default).
+    kernel: Option<Kernel>,
+    /// The kernel the last pass ran.
+    ran: Option<Kernel>,
+    /// Whether [`super::CpuCrowd`]'s fused frames leave the margins out (see
+    /// [`super::CpuCrowd::set_margins`]).
+    no_margins: bool,
     /// Tests: every chunk parks its entries (the path taken when a chunk finishes before the
     /// ones before it).
     always_park: bool,
 }
 
 impl FusedScratch {
-    /// Turns the SIMD kernel off (`false`) or back on, for comparing it with the plain loop: both
-    /// give the same bits.
+    /// Turns the SIMD kernels off (`false`) or back on (the widest the CPU has), for comparing
+    /// them with the plain loop: all give the same bits.
     pub fn set_simd(&mut self, on: bool) {
-        self.no_simd = !on;
+        self.kernel = (!on).then_some(Kernel::Plain);
+    }
+
+    /// Uses at most kernel `k` (the CPU's best at or below it), for comparing kernels: all give
+    /// the same bits.
+    pub fn set_kernel(&mut self, k: Kernel) {
+        self.kernel = Some(k);
+    }
+
+    /// The kernel the last pass ran (`None` before the first): the next pass's [`Self::kernel`],
+    /// or a narrower one where the pool's tables did not suit it.
+    pub fn last_kernel(&self) -> Option<Kernel> {
+        self.ran
+    }
+
+    /// The kernel the next pass runs (the widest allowed that the CPU has), unless the pool's
+    /// tables do not suit it (see [`Self::last_kernel`]).
+    pub fn kernel(&self) -> Kernel {
+        let wanted = self.kernel.unwrap_or(Kernel::Avx512);
+        if wanted >= Kernel::Avx512 && avx512::available() {
+            Kernel::Avx512
+        } else if wanted >= Kernel::Avx2 && avx2::available() {
+            Kernel::Avx2
+        } else {
+            Kernel::Plain
+        }
     }
 
     /// Makes every chunk park its entries and place them after the pass (`true`), as a chunk
@@ -72,6 +102,17 @@ impl FusedScratch {
         self.headings.sin.fill(s);
         self.headings.cos.fill(c);
     }
+}
+
+/// The kernels of the fused pass, narrowest first: each gives the same bits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Kernel {
+    /// The plain loop (`Frustum::cull_lanes` and the policy's functions).
+    Plain,
+    /// Eight instances at a time (x86-64 with AVX2, `fused_avx2.rs`).
+    Avx2,
+    /// Sixteen instances at a time (x86-64 with AVX-512F, `fused_avx512.rs`).
+    Avx512,
 }
 
 /// Headings and their `f32::sin_cos`, one entry per instance: an entry whose bits match the
@@ -100,6 +141,15 @@ struct HeadingsMut<'a> {
 }
 
 impl HeadingsMut<'_> {
+    /// Entries `k..`.
+    fn from(&mut self, k: usize) -> HeadingsMut<'_> {
+        HeadingsMut {
+            bits: &mut self.bits[k..],
+            sin: &mut self.sin[k..],
+            cos: &mut self.cos[k..],
+        }
+    }
+
     /// `h.sin_cos()` through entry `k` (computed and stored when the bits differ).
     #[inline(always)]
     fn sin_cos(&mut self, k: usize, h: f32) -> (f32, f32) {
@@ -130,6 +180,89 @@ pub(crate) struct Tables {
     pub x: Vec<f32>,
     /// `(n, t)` of every run of `x`: `n = max(level, min_level)`, `t = tri_count[min(n, last)]`.
     pub nt: Vec<[u32; 2]>,
+    /// The same per character and per clip, one column per quantity (the 16-lane kernel).
+    pub columns: Columns,
+}
+
+/// The pool's per-character and per-clip values as columns, for the 16-lane kernel
+/// (`fused_avx512.rs`), which reads them per lane: from registers when there are at most 16 of
+/// each, else by gathers. Rebuilt with [`Tables`].
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Columns {
+    /// Whether they were built (the level tables are ready and the kernel may run).
+    pub built: bool,
+    /// Per character: `clip_offset` and `clip_count` of the pool's record.
+    pub clip_offset: Vec<u32>,
+    /// See `clip_offset`.
+    pub clip_count: Vec<u32>,
+    /// Per character: `u32::MAX` where its search qualified ([`CharSearch::fast`]), else 0.
+    pub fast: Vec<u32>,
+    /// Per character: [`CharSearch::hi`].
+    pub hi: Vec<u32>,
+    /// Per character: [`CharSearch::lo`].
+    pub lo: Vec<u32>,
+    /// Per character: [`CharSearch::shift`].
+    pub shift: Vec<u32>,
+    /// Per character: `bucket_at - base` (wrapping), so that bits `u` in `[lo, hi)` read
+    /// `bucket[(u >> shift) + bucket_add]`.
+    pub bucket_add: Vec<u32>,
+    /// Per character: the entry of [`Tables::bucket`] holding `nt_lo` (thresholds below `lo`).
+    pub lo_slot: Vec<u32>,
+    /// Per character: the entry of [`Tables::bucket`] holding `nt_hi` (at or above `hi`).
+    pub hi_slot: Vec<u32>,
+    /// Per character: `(n, t)` of the rule's level for `fixed` and `full`, as [`Tables::fixed`].
+    pub fixed_n: Vec<u32>,
+    /// See `fixed_n`.
+    pub fixed_t: Vec<u32>,
+    /// Per clip: its bounds `(x, y, z, r)`, as [`Tables::bounds`] (at least one entry).
+    pub bounds: [Vec<f32>; 4],
+}
+
+impl Columns {
+    /// Rebuilt from `pool` and the tables above (built first).
+    fn rebuild(&mut self, pool: &CharacterPool, t: &Tables) {
+        let chars = &pool.characters;
+        self.clip_offset.clear();
+        self.clip_offset.extend(chars.iter().map(|c| c.clip_offset));
+        self.clip_count.clear();
+        self.clip_count.extend(chars.iter().map(|c| c.clip_count));
+        for (k, col) in self.bounds.iter_mut().enumerate() {
+            col.clear();
+            col.extend(t.bounds.iter().map(|b| b[k]));
+        }
+        // The kernel needs the search parameters of every character (and for `fixed`, its
+        // level; `screen` has none).
+        self.built = t.ready && t.chars.len() == chars.len();
+        let cols = [
+            &mut self.fast,
+            &mut self.hi,
+            &mut self.lo,
+            &mut self.shift,
+            &mut self.bucket_add,
+            &mut self.lo_slot,
+            &mut self.hi_slot,
+            &mut self.fixed_n,
+            &mut self.fixed_t,
+        ];
+        for col in cols {
+            col.clear();
+        }
+        if !self.built {
+            return;
+        }
+        for (k, p) in t.chars.iter().enumerate() {
+            let f = t.fixed.get(k).copied().unwrap_or_default();
+            self.fast.push(if p.fast { u32::MAX } else { 0 });
+            self.hi.push(p.hi);
+            self.lo.push(p.lo);
+            self.shift.push(p.shift);
+            self.bucket_add.push(p.bucket_at.wrapping_sub(p.base));
+            self.lo_slot.push(p.lo_slot);
+            self.hi_slot.push(p.hi_slot);
+            self.fixed_n.push(f[0]);
+            self.fixed_t.push(f[1]);
+        }
+    }
 }
 
 /// Marks a bucket of [`Tables::bucket`] whose thresholds do not all select the same run.
@@ -157,6 +290,11 @@ pub(crate) struct CharSearch {
     pub nt_hi: [u32; 2],
     /// `(n, t)` of run `positive`.
     pub nt_lo: [u32; 2],
+    /// The entries of [`Tables::bucket`] that hold `nt_lo` and `nt_hi` (after the character's
+    /// buckets), so that the 16-lane kernel reads every threshold's `(n, t)` by one gather.
+    pub lo_slot: u32,
+    /// See `lo_slot`.
+    pub hi_slot: u32,
 }
 
 /// `(n, t)` of a level: `n` as given, `t = tri_count[min(n, vertex_count)]` (as allocation).
@@ -214,8 +352,13 @@ impl Tables {
                     [IMPURE | run, 0]
                 });
             }
+            let lo_slot = self.bucket.len() as u32;
+            self.bucket.push(nt_of(p.positive as usize));
+            self.bucket.push(nt_of(0));
             self.chars.push(CharSearch {
                 fast: true,
+                lo_slot,
+                hi_slot: lo_slot + 1,
                 hi: p.hi,
                 lo: p.lo,
                 shift: p.shift,
@@ -229,6 +372,14 @@ impl Tables {
         if self.x.len() >= IMPURE as usize || self.bucket.len() >= IMPURE as usize {
             self.ready = false;
         }
+    }
+
+    /// Rebuilds the tables and their columns.
+    fn rebuild_all(&mut self, pool: &CharacterPool, input: &SelectInput<'_>, char_levels: &[u32]) {
+        self.rebuild(pool, input, char_levels);
+        let mut columns = std::mem::take(&mut self.columns);
+        columns.rebuild(pool, self);
+        self.columns = columns;
     }
 
     /// `(n, t)` of a kept instance of character `ch` whose `screen` threshold is `e`, as
@@ -280,8 +431,10 @@ unsafe impl Send for Shared {}
 unsafe impl Sync for Shared {}
 
 thread_local! {
-    /// Each thread's block of one chunk's planned entries (offsets local to the chunk).
-    static BLOCK: RefCell<Vec<PlannedInstance>> = const { RefCell::new(Vec::new()) };
+    /// Each thread's two blocks of one chunk's planned entries (offsets local to the chunk):
+    /// the chunk being done, and the last one if it waits for its place.
+    static BLOCKS: RefCell<[Vec<PlannedInstance>; 2]> =
+        const { RefCell::new([Vec::new(), Vec::new()]) };
 }
 
 /// What one chunk has published for the chunks after it (decoupled look-back): its own sums
@@ -354,14 +507,47 @@ fn look_back(published: &[Published], k: usize) -> Option<[u64; 3]> {
 unsafe fn place(block: &[PlannedInstance], before: &ChunkTotals, plan: *mut PlannedInstance) {
     // Every offset fits in u32 once the totals pass the checks (else the plan is left empty).
     let (vb, ib) = (before.vertices as u32, (3 * before.triangles) as u32);
-    for (j, b) in block.iter().enumerate() {
-        let e = PlannedInstance {
-            vertex_offset: b.vertex_offset.wrapping_add(vb),
-            index_offset: b.index_offset.wrapping_add(ib),
-            ..*b
-        };
-        // SAFETY: the caller's range.
-        unsafe { plan.add(before.kept as usize + j).write(e) };
+    // SAFETY: the caller's range, which `block` (a thread's own buffer) does not overlap.
+    let to = unsafe { std::slice::from_raw_parts_mut(plan.add(before.kept as usize), block.len()) };
+    #[cfg(target_arch = "x86_64")]
+    if avx512::available() {
+        // SAFETY: the CPU has AVX-512F.
+        unsafe { place_avx512(block, vb, ib, to) };
+        return;
+    }
+    place_words(block, vb, ib, to);
+}
+
+/// [`place_words`] compiled for AVX-512 (five loads, adds and stores per 16 entries).
+#[cfg(target_arch = "x86_64")]
+#[clippy::msrv = "1.89"]
+#[target_feature(enable = "avx512f")]
+fn place_avx512(block: &[PlannedInstance], vb: u32, ib: u32, to: &mut [PlannedInstance]) {
+    place_words(block, vb, ib, to);
+}
+
+/// `to[j] = block[j]` with `vb` and `ib` added to the offsets: 16 entries (80 words) at a time,
+/// as one add of a fixed pattern per word, which the compiler turns into vector operations.
+#[inline(always)]
+fn place_words(block: &[PlannedInstance], vb: u32, ib: u32, to: &mut [PlannedInstance]) {
+    let mut pat = [0u32; 80];
+    for e in pat.chunks_exact_mut(5) {
+        e[3] = vb;
+        e[4] = ib;
+    }
+    let src: &[u32] = bytemuck::cast_slice(block);
+    let dst: &mut [u32] = bytemuck::cast_slice_mut(to);
+    let whole = src.len() / 80 * 80;
+    for (d, s) in dst[..whole]
+        .chunks_exact_mut(80)
+        .zip(src[..whole].chunks_exact(80))
+    {
+        for ((d, s), p) in d.iter_mut().zip(s).zip(&pat) {
+            *d = s.wrapping_add(*p);
+        }
+    }
+    for ((d, s), p) in dst[whole..].iter_mut().zip(&src[whole..]).zip(&pat) {
+        *d = s.wrapping_add(*p);
     }
 }
 
@@ -402,16 +588,19 @@ struct Ctx<'a> {
     search: Option<&'a [ErrorSearch]>,
     /// Per character, its level under a rule that ignores the instance; empty for `screen`.
     char_levels: &'a [u32],
-    /// The tables of the SIMD kernel, and whether to run it.
+    /// The tables of the SIMD kernels, and the kernel to run.
     tables: &'a Tables,
-    simd: bool,
+    kernel: Kernel,
+    /// Whether the margins are written.
+    margins: bool,
 }
 
 /// Culls every instance, selects the kept ones' levels by `rule` and allocates them into `plan`,
 /// as `stages::cull`, then the policy's `select`, then `plan::allocate` would (the same margins,
 /// plan and errors). `input` gives the pool's tables and the view (its candidates are not read);
-/// `budget` is the policy's. Fails on the limits of `plan::check_limits`, leaving the plan
-/// empty.
+/// `budget` is the policy's. `margins`, when given, gets every instance's cull margin (as
+/// `stages::cull` writes them; 4 bytes per instance written per frame, so only when asked for).
+/// Fails on the limits of `plan::check_limits`, leaving the plan empty.
 #[allow(clippy::too_many_arguments)]
 pub fn cull_select_allocate(
     pool: &CharacterPool,
@@ -423,22 +612,32 @@ pub fn cull_select_allocate(
     rule: PerInstance,
     budget: Option<u64>,
     max_vertices: u64,
-    margins: &mut Vec<f32>,
+    margins: Option<&mut Vec<f32>>,
     scratch: &mut FusedScratch,
     plan: &mut FramePlan,
 ) -> Result<Fused, CoreError> {
     let n = instances.len();
-    margins.resize(n, 0.0);
+    let want_margins = margins.is_some();
+    let margins = margins.map(|m| {
+        m.resize(n, 0.0);
+        m.as_mut_ptr()
+    });
     let chunks = n.div_ceil(CULL_CHUNK);
     scratch.published.clear();
     scratch.published.resize_with(chunks, Published::default);
     // Written only for chunks that park their entries (sized once).
     scratch.blocks.resize(n, PlannedInstance::default());
     rule.character_levels(input, &mut scratch.char_levels);
-    let simd = !scratch.no_simd && avx2::available();
-    if simd {
-        scratch.tables.rebuild(pool, input, &scratch.char_levels);
+    let mut kernel = scratch.kernel();
+    if kernel != Kernel::Plain {
+        scratch
+            .tables
+            .rebuild_all(pool, input, &scratch.char_levels);
+        if kernel == Kernel::Avx512 && !avx512::usable(&scratch.tables) {
+            kernel = Kernel::Avx2;
+        }
     }
+    scratch.ran = Some(kernel);
     scratch.headings.resize(n);
     let ctx = Ctx {
         pool,
@@ -450,7 +649,8 @@ pub fn cull_select_allocate(
         search: input.searches(),
         char_levels: &scratch.char_levels,
         tables: &scratch.tables,
-        simd,
+        kernel,
+        margins: want_margins,
     };
     // Room for every instance; the planned prefix is written below and the length set last.
     plan.instances.clear();
@@ -459,7 +659,7 @@ pub fn cull_select_allocate(
     plan.triangles = 0;
     let h = &mut scratch.headings;
     let shared = Shared {
-        margins: margins.as_mut_ptr(),
+        margins: margins.unwrap_or(std::ptr::null_mut()),
         bits: h.bits.as_mut_ptr(),
         sin: h.sin.as_mut_ptr(),
         cos: h.cos.as_mut_ptr(),
@@ -471,10 +671,42 @@ pub fn cull_select_allocate(
     let published = &scratch.published[..];
     let next = AtomicUsize::new(0);
     let always_park = scratch.always_park;
+    // Places chunk `k`'s entries `block` (sums `own`, published) if the chunks before it have
+    // all published theirs; `false` (nothing done) if one is still being done.
+    let try_place = |k: usize, own: &ChunkTotals, block: &[PlannedInstance]| -> bool {
+        let Some(before) = look_back(published, k).filter(|_| !always_park) else {
+            return false;
+        };
+        let p = &published[k];
+        store(&p.inclusive, add(before, sums(own)));
+        p.state.store(INCLUSIVE, Ordering::Release);
+        // SAFETY: the chunk's own range of the plan (its place follows from the sums before
+        // it), within its capacity of `n`.
+        unsafe { place(&block[..own.kept as usize], &totals(before), shared.plan) };
+        true
+    };
+    // Parks chunk `k`'s entries in its own range of `blocks`, placed after the pass.
+    let park = |k: usize, own: &ChunkTotals, block: &[PlannedInstance]| {
+        published[k].deferred.store(true, Ordering::Relaxed);
+        let kept = &block[..own.kept as usize];
+        // SAFETY: the chunk's own range of `blocks` (`n` entries; kept <= its length).
+        let to = unsafe {
+            std::slice::from_raw_parts_mut(shared.blocks.add(k * CULL_CHUNK), kept.len())
+        };
+        to.copy_from_slice(kept);
+    };
     rayon::broadcast(|_| {
-        BLOCK.with(|block| {
-            let mut block = block.borrow_mut();
-            block.resize(CULL_CHUNK, PlannedInstance::default());
+        BLOCKS.with(|blocks| {
+            let mut blocks = blocks.borrow_mut();
+            for b in blocks.iter_mut() {
+                b.resize(CULL_CHUNK + avx512::SLACK, PlannedInstance::default());
+            }
+            let [b0, b1] = &mut *blocks;
+            let mut cur = (b0, b1);
+            // This thread's last chunk when the chunks before it were not all done yet: its
+            // number and sums, its entries in `cur.1`. It is placed after the next chunk (by
+            // then they most often are), else parked: no thread ever waits.
+            let mut pending: Option<(usize, ChunkTotals)> = None;
             loop {
                 // Chunks are claimed in order: most find the sums of the chunks before them
                 // published when they are done.
@@ -488,7 +720,11 @@ pub fn cull_select_allocate(
                 // ranges of buffers of `n` entries, which no other chunk touches.
                 let (m, hs) = unsafe {
                     (
-                        std::slice::from_raw_parts_mut(shared.margins.add(first), len),
+                        if want_margins {
+                            std::slice::from_raw_parts_mut(shared.margins.add(first), len)
+                        } else {
+                            &mut []
+                        },
                         HeadingsMut {
                             bits: std::slice::from_raw_parts_mut(shared.bits.add(first), len),
                             sin: std::slice::from_raw_parts_mut(shared.sin.add(first), len),
@@ -496,36 +732,24 @@ pub fn cull_select_allocate(
                         },
                     )
                 };
-                let own = chunk(
-                    &ctx,
-                    first,
-                    &instances[first..first + len],
-                    hs,
-                    m,
-                    &mut block,
-                );
+                let own = chunk(&ctx, first, &instances[first..first + len], hs, m, cur.0);
                 let p = &published[k];
                 store(&p.own, sums(&own));
                 p.bad.store(own.bad, Ordering::Relaxed);
                 p.state.store(AGGREGATE, Ordering::Release);
-                let kept = &block[..own.kept as usize];
-                match look_back(published, k).filter(|_| !always_park) {
-                    Some(before) => {
-                        store(&p.inclusive, add(before, sums(&own)));
-                        p.state.store(INCLUSIVE, Ordering::Release);
-                        // SAFETY: the chunk's own range of the plan (its place follows from
-                        // the sums before it), within its capacity of `n`.
-                        unsafe { place(kept, &totals(before), shared.plan) };
+                if let Some((pk, pown)) = pending.take() {
+                    if !try_place(pk, &pown, cur.1) {
+                        park(pk, &pown, cur.1);
                     }
-                    None => {
-                        // A chunk before is still being done: rather than wait for it, park
-                        // the entries in the chunk's own range of `blocks`, placed below.
-                        p.deferred.store(true, Ordering::Relaxed);
-                        for (j, e) in kept.iter().enumerate() {
-                            // SAFETY: the chunk's own range of `blocks` (`n` entries; j < len).
-                            unsafe { shared.blocks.add(first + j).write(*e) };
-                        }
-                    }
+                }
+                if !try_place(k, &own, cur.0) {
+                    pending = Some((k, own));
+                    cur = (cur.1, cur.0);
+                }
+            }
+            if let Some((pk, pown)) = pending {
+                if !try_place(pk, &pown, cur.1) {
+                    park(pk, &pown, cur.1);
                 }
             }
         })
@@ -586,23 +810,39 @@ fn chunk(
     out: &mut [PlannedInstance],
 ) -> ChunkTotals {
     let mut totals = ChunkTotals::default();
-    let done = if ctx.simd {
-        // SAFETY: `ctx.simd` is set only where `avx2::available()`.
-        unsafe { avx2::chunk(ctx, first, inst, &mut hs, m, out, &mut totals) }
-    } else {
-        0
-    };
-    let rest = HeadingsMut {
-        bits: &mut hs.bits[done..],
-        sin: &mut hs.sin[done..],
-        cos: &mut hs.cos[done..],
-    };
+    let mut done = 0;
+    if ctx.kernel == Kernel::Avx512 {
+        // SAFETY: `ctx.kernel` is Avx512 only where `avx512::available()` and `usable`; `out`
+        // has `SLACK` entries past the chunk's and `m` is the chunk's when written.
+        done = unsafe { avx512::chunk(ctx, first, inst, &mut hs, m, out, &mut totals) };
+    }
+    if ctx.kernel >= Kernel::Avx2 {
+        let mut rest = hs.from(done);
+        let m = if ctx.margins {
+            &mut m[done..]
+        } else {
+            &mut m[..]
+        };
+        // SAFETY: `ctx.kernel` is Avx2 or more only where `avx2::available()`.
+        done += unsafe {
+            avx2::chunk(
+                ctx,
+                first + done,
+                &inst[done..],
+                &mut rest,
+                m,
+                out,
+                &mut totals,
+            )
+        };
+    }
+    let m = if ctx.margins { &mut m[done..] } else { m };
     chunk_scalar(
         ctx,
         first + done,
         &inst[done..],
-        rest,
-        &mut m[done..],
+        hs.from(done),
+        m,
         out,
         &mut totals,
     );
@@ -700,7 +940,9 @@ fn chunk_scalar(
                 } else {
                     f32::NAN
                 };
-                m[k] = margin;
+                if ctx.margins {
+                    m[k] = margin;
+                }
                 if !Frustum::keeps(margin) {
                     continue;
                 }
@@ -720,6 +962,39 @@ fn chunk_scalar(
 #[cfg(target_arch = "x86_64")]
 #[path = "fused_avx2.rs"]
 mod avx2;
+
+// AVX-512 intrinsics are stable since 1.89 (see the module's doc).
+#[cfg(target_arch = "x86_64")]
+#[clippy::msrv = "1.89"]
+#[path = "fused_avx512.rs"]
+mod avx512;
+
+/// No 16-lane kernel off x86-64.
+#[cfg(not(target_arch = "x86_64"))]
+mod avx512 {
+    pub(super) const SLACK: usize = 0;
+    #[cfg(test)]
+    pub(super) fn slow_lanes() -> usize {
+        0
+    }
+    pub(super) fn available() -> bool {
+        false
+    }
+    pub(super) fn usable(_: &super::Tables) -> bool {
+        false
+    }
+    pub(super) unsafe fn chunk(
+        _: &super::Ctx<'_>,
+        _: usize,
+        _: &[super::InstanceRecord],
+        _: &mut super::HeadingsMut<'_>,
+        _: &mut [f32],
+        _: &mut [super::PlannedInstance],
+        _: &mut super::ChunkTotals,
+    ) -> usize {
+        0
+    }
+}
 
 /// No SIMD kernel off x86-64: the plain loop does everything.
 #[cfg(not(target_arch = "x86_64"))]
@@ -741,6 +1016,14 @@ mod avx2 {
 }
 
 impl super::CpuCrowd {
+    /// Whether the frames planned by the fused pass (`screen`, `fixed`, `full` within their
+    /// budget) write every instance's cull margin for [`Self::margins`] (on by default; the
+    /// frames of the stages always do). Off, the pass skips a write of 4 bytes per instance,
+    /// and `margins` keeps the last frame that wrote them.
+    pub fn set_margins(&mut self, on: bool) {
+        self.fused.no_margins = !on;
+    }
+
     /// Plans the frame through [`cull_select_allocate`] when it can (a policy that decides each
     /// instance alone, the frame within the policy's budget; occlusion splits the plan it makes,
     /// frame/occlusion.rs), filling the margins,
@@ -767,7 +1050,7 @@ impl super::CpuCrowd {
             rule,
             self.policy.budget(),
             self.config.max_vertices,
-            &mut self.margins,
+            (!self.fused.no_margins).then_some(&mut self.margins),
             &mut self.fused,
             &mut self.plan,
         );
@@ -923,7 +1206,7 @@ mod tests {
             policy.per_instance().unwrap(),
             policy.budget(),
             max_vertices,
-            &mut margins,
+            Some(&mut margins),
             scratch,
             &mut plan,
         );
@@ -1044,62 +1327,164 @@ mod tests {
             .collect()
     }
 
+    /// `pool()`'s characters repeated to `chars` characters (the 16-lane kernel gathers their
+    /// values past 16 characters or clips), with `inst` spread over them.
+    fn wide(chars: usize, inst: &[InstanceRecord]) -> (CharacterPool, Vec<InstanceRecord>) {
+        let small = pool();
+        let mut pool = small.clone();
+        pool.characters.clear();
+        pool.clips.clear();
+        for k in 0..chars {
+            let mut rec = small.characters[k % 3];
+            rec.clip_offset = pool.clips.len() as u32;
+            pool.characters.push(rec);
+            let from = small.characters[k % 3].clip_offset as usize;
+            pool.clips.extend_from_slice(&small.clips[from..from + 2]);
+        }
+        let inst = inst
+            .iter()
+            .enumerate()
+            .map(|(k, i)| InstanceRecord {
+                character: (i.character as usize + 3 * (k % (chars / 3))) as u32,
+                ..*i
+            })
+            .collect();
+        (pool, inst)
+    }
+
+    /// One character of 300 levels whose errors fall by 7% a level: most of its search's
+    /// buckets hold a run start, so that many thresholds take the scan; `inst` all of it.
+    fn dense(inst: &[InstanceRecord]) -> (CharacterPool, Vec<InstanceRecord>) {
+        let v = 300u32;
+        let mut pool = CharacterPool::default();
+        pool.characters.push(CharacterRecord {
+            vertex_count: v,
+            triangle_count: v,
+            clip_count: 2,
+            ..Default::default()
+        });
+        pool.tri_count.extend(0..=v);
+        pool.lod_error.extend((0..=v).map(|n| {
+            if n == v {
+                0.0
+            } else {
+                1e3 * 0.93f32.powi(n as i32)
+            }
+        }));
+        pool.level_up.extend(0..=v);
+        for b in [[0.0, 0.9, 0.1, 1.0], [0.2, 0.4, -0.3, 0.6]] {
+            pool.clips.push(ClipRecord {
+                bounds: b,
+                ..Default::default()
+            });
+        }
+        let inst = inst
+            .iter()
+            .map(|i| InstanceRecord { character: 0, ..*i })
+            .collect();
+        (pool, inst)
+    }
+
     #[test]
-    fn the_simd_kernel_gives_the_plain_loops_bits() {
-        let pool = pool();
+    fn the_simd_kernels_give_the_plain_loops_bits() {
         let cam = Camera::default();
         let f = Frustum::from_view_proj(&cam.view_proj_relative());
         let mut plain = FusedScratch::default();
         plain.set_simd(false);
-        let mut simd = FusedScratch::default();
+        let kernels = [Kernel::Avx2, Kernel::Avx512];
+        let mut simd = kernels.map(|k| {
+            let mut s = FusedScratch::default();
+            s.set_kernel(k);
+            s
+        });
         let mut parked = FusedScratch {
             always_park: true,
             ..FusedScratch::default()
         };
-        for inst in [
-            awkward(CULL_CHUNK + 61, cam.position),
-            instances(2 * CULL_CHUNK + 5),
-        ] {
-            for spec in [
-                PolicySpec::Screen { pixels: 1.0 },
-                PolicySpec::Screen { pixels: 0.0 },
-                PolicySpec::Fixed { ratio: 0.5 },
-                PolicySpec::Full,
+        let slow_before = avx512::slow_lanes();
+        for chars in [3, 21, 0] {
+            for inst in [
+                awkward(CULL_CHUNK + 61, cam.position),
+                instances(2 * CULL_CHUNK + 5),
             ] {
-                let policy = spec.build(None);
-                // Twice: headings computed, then from the cache; then every heading forgotten.
-                for round in 0..3 {
-                    if round == 2 {
-                        simd.forget_headings();
+                let (pool, inst) = match chars {
+                    3 => (pool(), inst),
+                    0 => dense(&inst),
+                    _ => wide(chars, &inst),
+                };
+                for spec in [
+                    PolicySpec::Screen { pixels: 1.0 },
+                    PolicySpec::Screen { pixels: 0.0 },
+                    PolicySpec::Screen { pixels: 40.0 },
+                    PolicySpec::Fixed { ratio: 0.5 },
+                    PolicySpec::Full,
+                ] {
+                    let policy = spec.build(None);
+                    // Twice: headings computed, then from the cache; then every heading
+                    // forgotten.
+                    for round in 0..3 {
+                        let (want, want_m) =
+                            fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut plain);
+                        let want = want.unwrap();
+                        for s in simd.iter_mut() {
+                            if round == 2 {
+                                s.forget_headings();
+                            }
+                            let (got, got_m) = fused(&pool, &inst, &cam, &*policy, u64::MAX, s);
+                            let k = s.last_kernel().unwrap();
+                            assert_eq!(k, s.kernel());
+                            assert_eq!(got.unwrap(), want, "{k:?} {chars} {spec}, round {round}");
+                            assert_eq!(bits(&got_m), bits(&want_m), "margins, {k:?} {spec}");
+                        }
+                        let (p, p_m) = fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut parked);
+                        assert_eq!(p.unwrap(), want, "{spec}, parked");
+                        assert_eq!(bits(&p_m), bits(&want_m), "margins, {spec}, parked");
                     }
-                    let (want, want_m) = fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut plain);
-                    let (got, got_m) = fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut simd);
-                    let (p, p_m) = fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut parked);
-                    let want = want.unwrap();
-                    assert_eq!(got.unwrap(), want, "{spec}, round {round}");
-                    assert_eq!(p.unwrap(), want, "{spec}, parked");
-                    assert_eq!(bits(&got_m), bits(&want_m), "margins, {spec}");
-                    assert_eq!(bits(&p_m), bits(&want_m), "margins, {spec}, parked");
+                    // Without margins: the same plan.
+                    let input = SelectInput::new(&pool, view(&cam), &[]);
+                    let mut plan = FramePlan::default();
+                    let r = cull_select_allocate(
+                        &pool,
+                        &inst,
+                        &f,
+                        cam.position,
+                        1.5,
+                        &input,
+                        policy.per_instance().unwrap(),
+                        None,
+                        u64::MAX,
+                        None,
+                        &mut simd[1],
+                        &mut plan,
+                    );
+                    let (want, _) = fused(&pool, &inst, &cam, &*policy, u64::MAX, &mut plain);
+                    assert_eq!(Ok((r.unwrap(), plan)), want, "{spec} without margins");
+                }
+                // The margins are cull_instance's, bit for bit.
+                let (_, m) = fused(
+                    &pool,
+                    &inst,
+                    &cam,
+                    &*PolicySpec::Full.build(None),
+                    u64::MAX,
+                    &mut simd[1],
+                );
+                for (k, i) in inst.iter().enumerate() {
+                    let b = clip_bounds(&pool, i).unwrap();
+                    let (_, want) = crowd_core::cull::cull_instance(&f, i, b, cam.position, 1.5);
+                    assert_eq!(
+                        m[k].to_bits(),
+                        want.to_bits(),
+                        "margin of instance {k}: {i:?}"
+                    );
                 }
             }
-            // The margins are cull_instance's, bit for bit.
-            let (_, m) = fused(
-                &pool,
-                &inst,
-                &cam,
-                &*PolicySpec::Full.build(None),
-                u64::MAX,
-                &mut simd,
-            );
-            for (k, i) in inst.iter().enumerate() {
-                let b = clip_bounds(&pool, i).unwrap();
-                let (_, want) = crowd_core::cull::cull_instance(&f, i, b, cam.position, 1.5);
-                assert_eq!(
-                    m[k].to_bits(),
-                    want.to_bits(),
-                    "margin of instance {k}: {i:?}"
-                );
-            }
+        }
+        if avx512::available() {
+            assert_eq!(simd[1].last_kernel(), Some(Kernel::Avx512));
+            // The 16-lane kernel answered some lanes one by one (a bucket holding a run start,
+            // a NaN threshold), so that path is compared too.
+            assert!(avx512::slow_lanes() > slow_before);
         }
     }
 }

@@ -65,11 +65,12 @@ fn to_array(v: __m256) -> [f32; 8] {
 }
 
 /// The whole batches of eight of one chunk of the fused pass (see `super::chunk`): margins into
-/// `m`, planned entries appended to `out` at `totals`. Returns how many instances it did (a
-/// multiple of eight); the caller's plain loop does the rest.
+/// `m` when `ctx.margins`, planned entries appended to `out` at `totals`. Returns how many
+/// instances it did (a multiple of eight); the caller's plain loop does the rest.
 ///
 /// # Safety
-/// The CPU must have AVX2 ([`available`]).
+/// The CPU must have AVX2 ([`available`]), and `m` must be as long as `inst` when
+/// `ctx.margins`.
 #[target_feature(enable = "avx2")]
 pub(super) unsafe fn chunk(
     ctx: &Ctx<'_>,
@@ -208,7 +209,9 @@ pub(super) unsafe fn chunk(
             _mm256_setzero_si256(),
         ));
         let margin = _mm256_blendv_ps(margin, nan, bad_lanes);
-        _mm256_storeu_ps(m.as_mut_ptr().add(o), margin);
+        if ctx.margins {
+            _mm256_storeu_ps(m.as_mut_ptr().add(o), margin);
+        }
         let keep_v = _mm256_cmp_ps::<_CMP_GT_OQ>(margin, zero);
         let keep = _mm256_movemask_ps(keep_v) as u32;
         if keep == 0 {
