@@ -30,6 +30,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
 
 use super::stages::{clip_bounds, clip_index};
 
@@ -96,6 +97,28 @@ pub struct OcclusionStats {
     pub occluded: u32,
     /// Tested instances not hidden: drawn in phase 2.
     pub second_phase: u32,
+    /// Where the stage's time went.
+    pub ms: OcclusionTimings,
+}
+
+/// Milliseconds of each part of the occlusion stage in the last frame (wall time; their sum is
+/// the frame's `occlusion` timing, less the odd microsecond between them).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct OcclusionTimings {
+    /// Choosing phase 1 (the last frame's visibility, or the large instances) and laying it out.
+    pub first_phase: f64,
+    /// The max pyramid over the phase-1 depth.
+    pub pyramid: f64,
+    /// The sphere and box tests of every instance not in phase 1.
+    pub tests: f64,
+    /// Laying out phase 2 and keeping the margins.
+    pub second_layout: f64,
+    /// The scan of the finished image for the next frame's phase 1.
+    pub remember: f64,
+}
+
+fn ms_since(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
 }
 
 /// The occlusion stage's state, kept from frame to frame: the last frame's visibility and the
@@ -159,6 +182,7 @@ impl OcclusionPass {
         full: &FramePlan,
         first: &mut FramePlan,
     ) {
+        let t = Instant::now();
         self.stats = OcclusionStats::default();
         if self.seen.len() != instances.len() {
             // Another crowd (or the first frame): no history.
@@ -196,6 +220,7 @@ impl OcclusionPass {
         self.stats.occluders = first.instances.len() as u32;
         self.stats.occluder_vertices = first.vertices;
         self.stats.occluder_triangles = first.triangles;
+        self.stats.ms.first_phase = ms_since(t);
     }
 
     /// Phase 2: the entries of `full` not in phase 1 (this frame's [`Self::first_phase`] made
@@ -214,10 +239,13 @@ impl OcclusionPass {
         ids: &[u32],
         first: &mut FramePlan,
     ) -> usize {
+        let t = Instant::now();
         let start = first.instances.len();
         self.margins.clear();
         self.margins.resize(instances.len(), f32::NAN);
         let built = build_pyramid(&mut self.pyramid, camera.width, camera.height, depth, ids);
+        self.stats.ms.pyramid = ms_since(t);
+        let t = Instant::now();
         let view = FootprintView::new(camera);
         let eye = camera.position;
         let pyramid = &self.pyramid;
@@ -257,6 +285,8 @@ impl OcclusionPass {
                     *m = if m.is_nan() { bm } else { m.max(bm) };
                 }
             });
+        self.stats.ms.tests = ms_since(t);
+        let laid = Instant::now();
         let kept = full
             .instances
             .iter()
@@ -274,12 +304,14 @@ impl OcclusionPass {
             }
         }
         self.stats.second_phase = (first.instances.len() - start) as u32;
+        self.stats.ms.second_layout = ms_since(laid);
         start
     }
 
     /// Remembers which instances of `plan` have a pixel in `ids` (the finished image), for the
     /// next frame's phase 1; returns the pixels covered by a character and by the ground.
     pub fn remember(&mut self, ids: &[u32], plan: &FramePlan, instance_count: usize) -> (u64, u64) {
+        let t = Instant::now();
         self.seen.clear();
         self.seen.resize(instance_count, false);
         self.remembered = true;
@@ -315,6 +347,7 @@ impl OcclusionPass {
                 self.seen[e.id as usize] = true;
             }
         }
+        self.stats.ms.remember = ms_since(t);
         (covered, ground)
     }
 
