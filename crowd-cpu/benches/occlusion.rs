@@ -17,7 +17,6 @@
 //! `cargo bench -p crowd-cpu --bench occlusion`. Under `cargo test` only 20,000 runs, briefly.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use crowd_core::frame::FrameVertex;
 use crowd_core::occlusion::OcclusionSettings;
 use crowd_core::scene::Scene;
 use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
@@ -113,8 +112,8 @@ fn frames(c: &mut Criterion) {
                 })
             });
             if name == "off" {
-                floor_bytes = crowd.vertices().len() * std::mem::size_of::<FrameVertex>()
-                    + crowd.indices().len() * 4;
+                floor_bytes = std::mem::size_of_val(crowd.vertices())
+                    + std::mem::size_of_val(crowd.indices());
             }
             let (t, s) = (crowd.timings(), crowd.occlusion_stats());
             eprintln!(
