@@ -372,4 +372,21 @@ fn a_two_phase_plan_is_laid_out_in_its_order() {
     assert_eq!(ids.len(), n, "an instance planned twice");
     let s = crowd.occlusion_stats();
     assert!(s.remembered > 0 && s.occluded > 0, "{s:?}");
+    // The margins say why: positive exactly for the instances the test removed, none of which is
+    // planned; every planned instance was untested (NaN) or not hidden (<= 0).
+    let margins = crowd.occlusion_margins();
+    assert_eq!(margins.len(), scene.instances.len());
+    let planned: std::collections::HashSet<u32> = ids.into_iter().collect();
+    let (mut tested, mut hidden) = (0u32, 0u32);
+    for (id, &m) in margins.iter().enumerate() {
+        tested += u32::from(!m.is_nan());
+        hidden += u32::from(m > 0.0);
+        if planned.contains(&(id as u32)) {
+            assert!(
+                m.is_nan() || m <= 0.0,
+                "instance {id} planned with margin {m}"
+            );
+        }
+    }
+    assert_eq!((tested, hidden), (s.tested, s.occluded), "{s:?}");
 }
