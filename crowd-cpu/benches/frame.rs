@@ -359,6 +359,16 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
     g.run("cull+select+allocate-fused", || {
         run_fused(&mut fused_scratch, &mut fused_margins, &mut fused_plan);
     });
+    // How often a chunk waited for its place (preempted threads make it common under load).
+    let parked = |s: &fused::FusedScratch| {
+        eprintln!(
+            "{name}: {:?} kernel's last pass parked {} of {} chunks",
+            s.last_kernel(),
+            s.parked_chunks(),
+            inst.len().div_ceil(stages::CULL_CHUNK)
+        )
+    };
+    parked(&fused_scratch);
     // Without the margins (what `CpuCrowd::set_margins(false)` runs).
     g.run("cull+select+allocate-fused-no-margins", || {
         run_fused_with(&mut fused_scratch, None, &mut fused_plan);
@@ -370,6 +380,7 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
         run_fused(&mut fused_scratch, &mut fused_margins, &mut fused_plan);
     });
     assert!(fused_plan == plan, "the AVX2 plan differs");
+    parked(&fused_scratch);
     fused_scratch.set_kernel(Kernel::Avx512);
     // Every heading changed since the last frame (every sin_cos computed).
     g.run_with_setup(

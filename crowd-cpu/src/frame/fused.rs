@@ -46,6 +46,8 @@ pub struct FusedScratch {
     kernel: Option<Kernel>,
     /// The kernel the last pass ran.
     ran: Option<Kernel>,
+    /// How many chunks the last pass parked.
+    parked: usize,
     /// Whether [`super::CpuCrowd`]'s fused frames leave the margins out (see
     /// [`super::CpuCrowd::set_margins`]).
     no_margins: bool,
@@ -71,6 +73,13 @@ impl FusedScratch {
     /// or a narrower one where the pool's tables did not suit it.
     pub fn last_kernel(&self) -> Option<Kernel> {
         self.ran
+    }
+
+    /// How many chunks of [`stages::CULL_CHUNK`](super::stages::CULL_CHUNK) instances the last
+    /// pass parked (finished while a chunk before them was still being done, so placed after
+    /// the pass): few on idle cores, most of them when a thread is preempted for long.
+    pub fn parked_chunks(&self) -> usize {
+        self.parked
     }
 
     /// The kernel the next pass runs (the widest allowed that the CPU has), unless the pool's
@@ -437,6 +446,9 @@ thread_local! {
         const { RefCell::new([Vec::new(), Vec::new()]) };
 }
 
+/// Entries per chunk in [`FusedScratch::blocks`]: a chunk's instances and the kernels' slack.
+const PARK_STRIDE: usize = CULL_CHUNK + avx512::SLACK;
+
 /// What one chunk has published for the chunks after it (decoupled look-back): its own sums
 /// (`state` [`AGGREGATE`]), then, once known, the sums of every chunk up to it (`state`
 /// [`INCLUSIVE`]). The state is stored (release) after the sums it announces, and loaded
@@ -625,8 +637,10 @@ pub fn cull_select_allocate(
     let chunks = n.div_ceil(CULL_CHUNK);
     scratch.published.clear();
     scratch.published.resize_with(chunks, Published::default);
-    // Written only for chunks that park their entries (sized once).
-    scratch.blocks.resize(n, PlannedInstance::default());
+    // Written only for chunks that park their entries (sized once), one block per chunk.
+    scratch
+        .blocks
+        .resize(chunks * PARK_STRIDE, PlannedInstance::default());
     rule.character_levels(input, &mut scratch.char_levels);
     let mut kernel = scratch.kernel();
     if kernel != Kernel::Plain {
@@ -685,21 +699,23 @@ pub fn cull_select_allocate(
         unsafe { place(&block[..own.kept as usize], &totals(before), shared.plan) };
         true
     };
-    // Parks chunk `k`'s entries in its own range of `blocks`, placed after the pass.
+    // Chunk `k`'s own block of `blocks`, where its parked entries wait for their place.
+    let park_block = |k: usize| {
+        // SAFETY: chunk k's own range of `blocks` (`chunks * PARK_STRIDE` entries), which only
+        // the thread that claimed chunk k writes.
+        unsafe { std::slice::from_raw_parts_mut(shared.blocks.add(k * PARK_STRIDE), PARK_STRIDE) }
+    };
+    // Parks chunk `k`'s entries in its own block of `blocks`, placed after the pass.
     let park = |k: usize, own: &ChunkTotals, block: &[PlannedInstance]| {
         published[k].deferred.store(true, Ordering::Relaxed);
         let kept = &block[..own.kept as usize];
-        // SAFETY: the chunk's own range of `blocks` (`n` entries; kept <= its length).
-        let to = unsafe {
-            std::slice::from_raw_parts_mut(shared.blocks.add(k * CULL_CHUNK), kept.len())
-        };
-        to.copy_from_slice(kept);
+        park_block(k)[..kept.len()].copy_from_slice(kept);
     };
     rayon::broadcast(|_| {
         BLOCKS.with(|blocks| {
             let mut blocks = blocks.borrow_mut();
             for b in blocks.iter_mut() {
-                b.resize(CULL_CHUNK + avx512::SLACK, PlannedInstance::default());
+                b.resize(PARK_STRIDE, PlannedInstance::default());
             }
             let [b0, b1] = &mut *blocks;
             let mut cur = (b0, b1);
@@ -707,6 +723,10 @@ pub fn cull_select_allocate(
             // number and sums, its entries in `cur.1`. It is placed after the next chunk (by
             // then they most often are), else parked: no thread ever waits.
             let mut pending: Option<(usize, ChunkTotals)> = None;
+            // Whether a chunk before this thread's last ones is still not done (its thread
+            // was preempted, most often): then the next chunks are written straight into their
+            // parking blocks, which saves copying them there when they cannot be placed.
+            let mut behind = always_park;
             loop {
                 // Chunks are claimed in order: most find the sums of the chunks before them
                 // published when they are done.
@@ -732,7 +752,9 @@ pub fn cull_select_allocate(
                         },
                     )
                 };
-                let own = chunk(&ctx, first, &instances[first..first + len], hs, m, cur.0);
+                let direct = behind;
+                let out = if direct { park_block(k) } else { &mut *cur.0 };
+                let own = chunk(&ctx, first, &instances[first..first + len], hs, m, out);
                 let p = &published[k];
                 store(&p.own, sums(&own));
                 p.bad.store(own.bad, Ordering::Relaxed);
@@ -740,9 +762,14 @@ pub fn cull_select_allocate(
                 if let Some((pk, pown)) = pending.take() {
                     if !try_place(pk, &pown, cur.1) {
                         park(pk, &pown, cur.1);
+                        behind = true;
                     }
                 }
-                if !try_place(k, &own, cur.0) {
+                if try_place(k, &own, out) {
+                    behind = always_park;
+                } else if direct {
+                    p.deferred.store(true, Ordering::Relaxed);
+                } else {
                     pending = Some((k, own));
                     cur = (cur.1, cur.0);
                 }
@@ -764,10 +791,11 @@ pub fn cull_select_allocate(
         before = add(before, load(&p.own));
     }
     let all = totals(before);
+    scratch.parked = parked.len();
     let blocks = &scratch.blocks;
     parked.par_iter().for_each(|&(k, before)| {
         let kept = published[k].own[0].load(Ordering::Relaxed) as usize;
-        let first = k * CULL_CHUNK;
+        let first = k * PARK_STRIDE;
         // SAFETY: chunk k's own range of the plan; the chunks' ranges are disjoint.
         unsafe { place(&blocks[first..first + kept], &totals(before), shared.plan) };
     });

@@ -133,6 +133,43 @@ fn lanes(f: impl Fn(i32) -> i32) -> __m512i {
     unsafe { _mm512_loadu_si512(a.as_ptr() as *const _) }
 }
 
+/// The lanes of output register `k` of the plan entries' interleave (lane `l` holds field
+/// `(16 k + l) % 5`) whose field is `a` or `b`.
+const fn field_mask(k: usize, a: usize, b: usize) -> __mmask16 {
+    let mut m = 0;
+    let mut l = 0;
+    while l < 16 {
+        let f = (16 * k + l) % 5;
+        if f == a || f == b {
+            m |= 1 << l;
+        }
+        l += 1;
+    }
+    m
+}
+
+/// Per output register: the lanes taking `t` or the vertex offset.
+const M23: [__mmask16; 5] = [
+    field_mask(0, 2, 3),
+    field_mask(1, 2, 3),
+    field_mask(2, 2, 3),
+    field_mask(3, 2, 3),
+    field_mask(4, 2, 3),
+];
+/// Per output register: the lanes taking the index offset.
+const M4: [__mmask16; 5] = [
+    field_mask(0, 4, 4),
+    field_mask(1, 4, 4),
+    field_mask(2, 4, 4),
+    field_mask(3, 4, 4),
+    field_mask(4, 4, 4),
+];
+
+/// Records prefetched ahead of the batch being done (in batches of 16, 1 KB each): the
+/// hardware prefetcher stops at 4 KB pages, and the loop body is too long for the out-of-order
+/// window to reach the next page's loads early.
+const PREFETCH_BATCHES: usize = 4;
+
 /// The per-character and per-clip columns of a frame.
 struct Cols {
     clip_offset: Col,
@@ -310,13 +347,6 @@ unsafe fn run<const SMALL: bool>(
         let k = k as i32;
         *v = lanes(|l| (16 * k + l) / 5 + 16 * (((16 * k + l) % 5) & 1));
     }
-    let field_mask = |k: i32, want: &[i32]| -> __mmask16 {
-        (0..16).fold(0, |a, l| {
-            a | ((want.contains(&((16 * k + l) % 5)) as u16) << l)
-        })
-    };
-    let m23 = [0, 1, 2, 3, 4].map(|k| field_mask(k, &[2, 3]));
-    let m4 = [0, 1, 2, 3, 4].map(|k| field_mask(k, &[4]));
     let even = lanes(|l| 2 * l);
     let odd = lanes(|l| 2 * l + 1);
     let last = _mm512_set1_epi32(15);
@@ -332,6 +362,11 @@ unsafe fn run<const SMALL: bool>(
         let o = b * 16;
         let rec = &inst[o..o + 16];
         let base = rec.as_ptr() as *const f32;
+        let ahead = base.wrapping_add(16 * 16 * PREFETCH_BATCHES) as *const i8;
+        for line in 0..16 {
+            // A hint only: an address past the records is never read.
+            _mm_prefetch::<_MM_HINT_T0>(ahead.wrapping_add(64 * line));
+        }
         // Fields (position, heading, scale, character, clip, walk speed) of the sixteen records,
         // one vector each: pairs of records first (fields 0..7 and 9 of each), then three
         // rounds that halve the records per vector and double the fields, lanes in record order.
@@ -592,8 +627,8 @@ unsafe fn run<const SMALL: bool>(
         for kk in 0..5 {
             let a = _mm512_permutex2var_epi32(ids, inter[kk], nc);
             let bb = _mm512_permutex2var_epi32(tc, inter[kk], vo);
-            let v = _mm512_mask_mov_epi32(a, m23[kk], bb);
-            let v = _mm512_mask_permutexvar_epi32(v, m4[kk], inter[kk], io);
+            let v = _mm512_mask_mov_epi32(a, M23[kk], bb);
+            let v = _mm512_mask_permutexvar_epi32(v, M4[kk], inter[kk], io);
             // SAFETY: entries kept..kept + 16 of `out` (room checked above).
             unsafe { _mm512_storeu_si512(dst.add(16 * kk) as *mut _, v) };
         }
