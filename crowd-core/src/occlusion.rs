@@ -355,12 +355,15 @@ impl DepthPyramid {
         let x1 = rect.x1.min(first.width - 1);
         let y1 = rect.y1.min(first.height - 1);
         let (x0, y0) = (rect.x0.min(x1), rect.y0.min(y1));
-        let mut k = 0;
-        while k + 1 < self.levels.len() && ((x1 >> k) - (x0 >> k) > 1 || (y1 >> k) - (y0 >> k) > 1)
-        {
-            k += 1;
-        }
-        let level = &self.levels[k];
+        // The finest level k at which the rectangle spans at most 2 texels each way. Spans only
+        // shrink with k, and below floor(log2(extent)) they are at least 2 texels wide, so k is
+        // that or the next level (computed, not searched: this runs once per tested triangle).
+        let extent = (x1 - x0).max(y1 - y0);
+        let spans = |k: u32| (x1 >> k) - (x0 >> k) > 1 || (y1 >> k) - (y0 >> k) > 1;
+        let mut k = extent.checked_ilog2().unwrap_or(0);
+        k += u32::from(spans(k));
+        let k = k.min(self.levels.len() as u32 - 1);
+        let level = &self.levels[k as usize];
         let mut m = 0.0f32;
         for ty in (y0 >> k)..=(y1 >> k) {
             let row = &level.texels[(ty * level.width) as usize..][..level.width as usize];
@@ -434,6 +437,29 @@ mod tests {
                 }
             }
             assert!(p.max_over(PixelRect { x0, y0, x1, y1 }) >= m);
+        }
+        // Every rectangle: max_over reads the finest level at which it spans at most 2 x 2
+        // texels (found here by searching up from level 0), and so is at least its true max.
+        let mut big = DepthPyramid::new();
+        let (bw, bh) = (70u32, 37u32);
+        let bdepth: Vec<f32> = (0..bw * bh).map(|i| ((i * 53) % 97) as f32).collect();
+        assert!(big.rebuild(bw, bh, &bdepth));
+        for (x0, x1) in (0..bw).flat_map(|a| (a..bw).map(move |b| (a, b))) {
+            for (y0, y1) in [(0, 0), (3, 4), (5, 9), (0, 36), (17, 33), (30, 36)] {
+                let mut k = 0;
+                while (x1 >> k) - (x0 >> k) > 1 || (y1 >> k) - (y0 >> k) > 1 {
+                    k += 1;
+                }
+                let level = &big.levels[k];
+                let mut want = 0.0f32;
+                for ty in y0 >> k..=y1 >> k {
+                    for tx in x0 >> k..=x1 >> k {
+                        want = want.max(level.texels[(ty * level.width + tx) as usize]);
+                    }
+                }
+                let rect = PixelRect { x0, y0, x1, y1 };
+                assert_eq!(big.max_over(rect), want, "{rect:?} at level {k}");
+            }
         }
         // Sized, level 0 and 1 filled by hand (row by row), reduced from 1: the same pyramid.
         let mut q = DepthPyramid::new();
