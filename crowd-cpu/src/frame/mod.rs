@@ -13,6 +13,7 @@
 //! # Ok(()) }
 //! ```
 
+pub mod allocate;
 pub mod fused;
 pub mod occlusion;
 pub mod prepare;
@@ -190,6 +191,7 @@ pub struct CpuCrowd {
     fused: fused::FusedScratch,
     candidates: Vec<Candidate>,
     levels: Vec<u32>,
+    allocate_scratch: allocate::AllocateScratch,
     plan: FramePlan,
     /// The frame's vertices are `vertices[..vertex_len]`: with occlusion the buffer is only grown,
     /// so that a frame never writes its vertices twice (a default fill, then the skinning).
@@ -239,6 +241,7 @@ impl CpuCrowd {
             fused: fused::FusedScratch::default(),
             candidates: Vec::new(),
             levels: Vec::new(),
+            allocate_scratch: allocate::AllocateScratch::default(),
             plan: FramePlan::default(),
             vertices: Vec::new(),
             vertex_len: 0,
@@ -355,12 +358,13 @@ impl CpuCrowd {
 
         let t = Instant::now();
         if !fused {
-            let alloc = crowd_core::plan::allocate(
+            let alloc = allocate::allocate(
                 &input,
                 &self.levels,
                 instances.len(),
                 self.config.max_vertices,
                 &mut self.plan,
+                &mut self.allocate_scratch,
             );
             self.timings.allocate = ms(t);
             alloc?;
