@@ -215,10 +215,9 @@ pub(crate) struct Columns {
     /// Per character: `bucket_at - base` (wrapping), so that bits `u` in `[lo, hi)` read
     /// `bucket[(u >> shift) + bucket_add]`.
     pub bucket_add: Vec<u32>,
-    /// Per character: the entry of [`Tables::bucket`] holding `nt_lo` (thresholds below `lo`).
+    /// Per character: the entry of [`Tables::bucket`] holding `nt_lo` (thresholds below `lo`);
+    /// `nt_hi` (at or above `hi`) is the next one.
     pub lo_slot: Vec<u32>,
-    /// Per character: the entry of [`Tables::bucket`] holding `nt_hi` (at or above `hi`).
-    pub hi_slot: Vec<u32>,
     /// Per character: `(n, t)` of the rule's level for `fixed` and `full`, as [`Tables::fixed`].
     pub fixed_n: Vec<u32>,
     /// See `fixed_n`.
@@ -249,7 +248,6 @@ impl Columns {
             &mut self.shift,
             &mut self.bucket_add,
             &mut self.lo_slot,
-            &mut self.hi_slot,
             &mut self.fixed_n,
             &mut self.fixed_t,
         ];
@@ -267,7 +265,6 @@ impl Columns {
             self.shift.push(p.shift);
             self.bucket_add.push(p.bucket_at.wrapping_sub(p.base));
             self.lo_slot.push(p.lo_slot);
-            self.hi_slot.push(p.hi_slot);
             self.fixed_n.push(f[0]);
             self.fixed_t.push(f[1]);
         }
@@ -299,11 +296,9 @@ pub(crate) struct CharSearch {
     pub nt_hi: [u32; 2],
     /// `(n, t)` of run `positive`.
     pub nt_lo: [u32; 2],
-    /// The entries of [`Tables::bucket`] that hold `nt_lo` and `nt_hi` (after the character's
+    /// The entry of [`Tables::bucket`] that holds `nt_lo`, then `nt_hi` (after the character's
     /// buckets), so that the 16-lane kernel reads every threshold's `(n, t)` by one gather.
     pub lo_slot: u32,
-    /// See `lo_slot`.
-    pub hi_slot: u32,
 }
 
 /// `(n, t)` of a level: `n` as given, `t = tri_count[min(n, vertex_count)]` (as allocation).
@@ -367,7 +362,6 @@ impl Tables {
             self.chars.push(CharSearch {
                 fast: true,
                 lo_slot,
-                hi_slot: lo_slot + 1,
                 hi: p.hi,
                 lo: p.lo,
                 shift: p.shift,

@@ -13,7 +13,7 @@
 //!   characters and 16 clips (kept in registers), else gathers;
 //! - the `screen` level's `(n, t)` is one gather of 8-byte bucket entries for every kept lane,
 //!   the thresholds below the table's smallest error and at or above its largest reading two
-//!   extra entries per character (`Columns::lo_slot`, `hi_slot`), so no lane branches; only a
+//!   extra entries per character (from `Columns::lo_slot`), so no lane branches; only a
 //!   bucket that holds a run start (marked `IMPURE`), a negative or NaN threshold, or a table
 //!   that did not qualify, goes to the scalar answer, lane by lane;
 //! - the kept instances are compressed (`vpcompressd`), their offsets are prefix sums inside the
@@ -180,7 +180,6 @@ struct Cols {
     shift: Col,
     bucket_add: Col,
     lo_slot: Col,
-    hi_slot: Col,
     fixed_n: Col,
     fixed_t: Col,
     bounds: [Col; 4],
@@ -200,7 +199,6 @@ fn cols(c: &Columns) -> Cols {
         shift: col_u32(&c.shift),
         bucket_add: col_u32(&c.bucket_add),
         lo_slot: col_u32(&c.lo_slot),
-        hi_slot: col_u32(&c.hi_slot),
         fixed_n: col_u32(&c.fixed_n),
         fixed_t: col_u32(&c.fixed_t),
         bounds: [
@@ -321,7 +319,7 @@ unsafe fn run<const SMALL: bool>(
     let impure = _mm512_set1_epi32(IMPURE as i32);
     let iota = lanes(|l| l);
 
-    // The transpose's permutes (see `transpose`).
+    // The records' transpose (in the loop below), four rounds of two-source permutes.
     // Round 0: records 2i and 2i + 1, fields 0..7 and 9 of each (lane 8 s + field).
     const FIELDS: [i32; 8] = [0, 1, 2, 3, 4, 5, 6, 9];
     let ia = lanes(|l| 16 * (l / 8) + FIELDS[(l % 8) as usize]);
@@ -512,7 +510,7 @@ unsafe fn run<const SMALL: bool>(
                 let shift = look::<SMALL>(&c.shift, ch, keep);
                 let add = look::<SMALL>(&c.bucket_add, ch, keep);
                 let lo_slot = look::<SMALL>(&c.lo_slot, ch, keep);
-                let hi_slot = look::<SMALL>(&c.hi_slot, ch, keep);
+                let hi_slot = _mm512_add_epi32(lo_slot, _mm512_set1_epi32(1));
                 let at_hi = _mm512_cmpge_epu32_mask(u, hi);
                 let below_lo = _mm512_cmplt_epu32_mask(u, lo) & !at_hi;
                 let slot = _mm512_add_epi32(_mm512_srlv_epi32(u, shift), add);
