@@ -6,9 +6,15 @@
 //! level, and read candidates and levels a third time to allocate, one thread. Here each chunk of
 //! instances is culled, and each kept instance's level and triangle count found while its sphere
 //! is in registers, straight into the chunk's block of [`PlannedInstance`]s with offsets local to
-//! the chunk; one parallel copy then puts the blocks in place, adding each chunk's prefix-summed
-//! offsets. Each chunk's work writes its own ranges only (no atomics, no ordering between
-//! threads), and the offsets are integer sums in instance order: the same plan whatever the split.
+//! the chunk, then copied into its place in the plan, adding the sums of the chunks before it,
+//! as soon as those are published (a decoupled look-back: a chunk finished before one of its
+//! predecessors waits in its thread's second block, or is parked and placed after the pass; no
+//! thread ever waits). Each chunk writes its own ranges only, and the offsets are integer sums
+//! in instance order: the same plan whatever the split.
+//!
+//! Kernels ([`Kernel`], chosen at run time): the plain loop below, eight lanes with AVX2
+//! (`fused_avx2.rs`), sixteen with AVX-512F (`fused_avx512.rs`); the margins are written only
+//! when the caller asks for them.
 //!
 //! Exactness: the sphere and margin are [`Frustum::cull_lanes`]'s (the bits of `cull_instance`),
 //! the level is [`PerInstance::level`] on the same [`Candidate`] the two-pass path builds (the
