@@ -278,3 +278,172 @@ fn order_speed() {
         );
     }
 }
+
+/// A quicker look at the accuracy table: the collapse order and the tables without the bound replay
+/// (so no "bound" column; the bunny's replay is most of the full test's time), one line per mesh with
+/// qem / meshopt at each ratio, and with `LOD_POSED=1` a second line with the worst posed errors of
+/// meshopt, qem and pose ("ok" where pose beats both). `LOD_MESHES`, `LOD_SAMPLES`, `LOD_WEIGHT` and
+/// `LOD_NOSEAM` as in [`quality_against_meshopt`]; the experiments of LOD.md's "Why each point is
+/// over" were run with it: `cargo test --release -p crowd-core --test lod_quality quick_compare --
+/// --ignored --nocapture`.
+#[test]
+#[ignore]
+fn quick_compare() {
+    use crowd_core::lod::{assemble, builder, cost};
+    let samples: usize = std::env::var("LOD_SAMPLES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(100_000);
+    let posed_on = std::env::var_os("LOD_POSED").is_some();
+    let names = std::env::var("LOD_MESHES")
+        .unwrap_or("spot.obj,stanford-bunny.obj,CesiumMan.glb,Fox.glb".into());
+    let mut met = 0;
+    let mut pmet = 0;
+    let mut all = Vec::new();
+    for name in names.split(',') {
+        let Some(path) = crowd_core::assets::fixture_for_test(name) else {
+            continue;
+        };
+        let c = crowd_core::import::load(&path).unwrap();
+        let m = &c.mesh;
+        let w = Welded::new(m, name).unwrap();
+        let flat: Vec<u32> = w.faces.iter().flatten().copied().collect();
+        let bytes: &[u8] = bytemuck::cast_slice(&w.positions);
+        let adapter = meshopt::VertexDataAdapter::new(bytes, 12, 0).unwrap();
+        let diag = measure::diagonal(measure::Surface {
+            positions: &m.positions,
+            triangles: &m.triangles,
+        });
+        let poses = if posed_on {
+            lod::character_poses(&c)
+        } else {
+            Vec::new()
+        };
+        let group_pose = |p: &Vec<Vec3>| -> Vec<Vec3> {
+            (0..w.group_count() as u32)
+                .map(|g| p[w.members.row(g)[0] as usize])
+                .collect()
+        };
+        let options = LodOptions {
+            keep_seams: std::env::var_os("LOD_NOSEAM").is_none(),
+            weight_threshold: std::env::var("LOD_WEIGHT")
+                .ok()
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(LodOptions::default().weight_threshold),
+            ..LodOptions::default()
+        };
+        let make = |cst: Box<dyn cost::CollapseCost + '_>| {
+            let o = builder::order(m, &w, cst, &options);
+            let b = vec![0.0; o.steps.len()];
+            (
+                assemble::assemble(m, &w, &o, &b),
+                o.stop.clone(),
+                o.weight_limit_broken,
+            )
+        };
+        let t = std::time::Instant::now();
+        let (qem, stop, wb) = make(Box::new(cost::QuadricCost::new(&w)));
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        let gposes: Vec<Vec<Vec3>> = poses.iter().map(group_pose).collect();
+        let pose = (!poses.is_empty()).then(|| make(Box::new(cost::PoseCost::new(&w, &gposes))).0);
+        let ours = |l: &LodMesh, tris: usize, positions: &[Vec3], s: usize| -> f32 {
+            let n = level_at_most(l, tris);
+            let mut out = Vec::new();
+            l.extract(n, &mut out);
+            let reordered: Vec<Vec3> = l
+                .vertex_order
+                .iter()
+                .map(|&i| positions[i as usize])
+                .collect();
+            hd((positions, &m.triangles), (&reordered, &out), s) / diag
+        };
+        let mut line = format!("{name:20} ({ms:.0} ms, wb {wb}, stop {stop})");
+        let mut pline = String::from("   posed:");
+        for ratio in RATIOS {
+            let target = (ratio * w.faces.len() as f32) as usize;
+            let mo = meshopt::simplify(
+                &flat,
+                &adapter,
+                target * 3,
+                1.0,
+                meshopt::SimplifyOptions::empty(),
+                None,
+            );
+            let mt: Vec<[u32; 3]> = mo.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+            let m_err = hd((&w.positions, &w.faces), (&w.positions, &mt), samples) / diag;
+            let q_err = ours(&qem, mt.len(), &m.positions, samples);
+            let r = q_err / m_err.max(1e-9);
+            met += usize::from(r <= 1.1);
+            all.push(r);
+            line += &format!(" | {ratio}: {r:.2} ({q_err:.5}/{m_err:.5})");
+            if let Some(p) = &pose {
+                let mut w3 = [0.0f32; 3];
+                for (pp, gp) in poses.iter().zip(&gposes) {
+                    w3[0] = w3[0].max(hd((gp, &w.faces), (gp, &mt), samples / 4) / diag);
+                    w3[1] = w3[1].max(ours(&qem, mt.len(), pp, samples));
+                    w3[2] = w3[2].max(ours(p, mt.len(), pp, samples));
+                }
+                let ok = w3[2] < w3[0] && w3[2] < w3[1];
+                pmet += usize::from(ok);
+                pline += &format!(
+                    " | {ratio}: {} m {:.5} q {:.5} p {:.5}",
+                    if ok { "ok" } else { "NO" },
+                    w3[0],
+                    w3[1],
+                    w3[2]
+                );
+            }
+        }
+        println!("{line}");
+        if pose.is_some() {
+            println!("{pline}");
+        }
+    }
+    println!("MET {met}/{} posed {pmet}; ratios {all:.2?}", all.len());
+}
+
+/// How much the skin weights differ across the edges of the skinned fixtures (half the L1 distance
+/// of the joint-weight maps, the builder's measure): Fox has many edges above the 0.8 limit, which is
+/// what holds its qem levels back (LOD.md). `cargo test --release -p crowd-core --test lod_quality
+/// weight_differences -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn weight_differences() {
+    for name in ["CesiumMan.glb", "Fox.glb"] {
+        let Some(path) = crowd_core::assets::fixture_for_test(name) else {
+            continue;
+        };
+        let c = crowd_core::import::load(&path).unwrap();
+        let m = &c.mesh;
+        let rigid = m
+            .weights
+            .iter()
+            .filter(|w| w.iter().cloned().fold(0.0f32, f32::max) > 0.999)
+            .count();
+        let w = Welded::new(m, name).unwrap();
+        let mut hist = [0usize; 11];
+        for f in &w.faces {
+            for k in 0..3 {
+                let (a, b) = (
+                    w.members.row(f[k])[0] as usize,
+                    w.members.row(f[(k + 1) % 3])[0] as usize,
+                );
+                let mut d = 0.0f32;
+                for j in 0..4 {
+                    let o: f32 = (0..4)
+                        .filter(|&q| m.joints[b][q] == m.joints[a][j])
+                        .map(|q| m.weights[b][q])
+                        .sum();
+                    d += (m.weights[a][j] - o).abs();
+                }
+                for j in 0..4 {
+                    if !(0..4).any(|q| m.joints[a][q] == m.joints[b][j] && m.weights[a][q] > 0.0) {
+                        d += m.weights[b][j];
+                    }
+                }
+                hist[((0.5 * d * 10.0).round() as usize).min(10)] += 1;
+            }
+        }
+        println!("{name}: {} vertices, {rigid} rigid, {} joints; edge weight-difference histogram (0..1 by 0.1): {hist:?}", m.vertex_count(), c.skeleton.names.len());
+    }
+}

@@ -15,7 +15,7 @@ use std::path::Path;
 /// Version of the file layout.
 pub const FORMAT_VERSION: u32 = 1;
 /// Version of the builder's output: bump it when the same input would give other tables.
-pub const BUILDER_VERSION: u32 = 3;
+pub const BUILDER_VERSION: u32 = 4;
 const MAGIC: &[u8; 8] = b"CRWDLOD\n";
 
 pub use crate::disk_cache::{cache_dir, CacheOutcome};

@@ -45,8 +45,8 @@ pub struct LodOptions {
     /// remain.
     pub weight_threshold: f32,
     /// A collapse that leaves a seam (a copy of a point moves onto a copy of its target with other
-    /// UVs or normals) costs more (8 times, plus the cost of a deviation of a quarter of the mean
-    /// edge), so seams wait for the cheap clean collapses. Off, or for a flat-shaded mesh (a triangle
+    /// UVs or normals) costs more (plus the cost of a deviation of a quarter of the mean edge), so
+    /// seams wait for the cheap clean collapses. Off, or for a flat-shaded mesh (a triangle
     /// soup, where every point is a seam): seams are ignored by the order. Either way they never
     /// crack.
     pub keep_seams: bool,
