@@ -4,7 +4,7 @@
 
 use crate::error::{CoreError, Result};
 use crate::frame::{FramePlan, PlannedInstance};
-use crate::policy::SelectInput;
+use crate::policy::{Candidate, SelectInput};
 
 /// Fills `plan` (its buffers reused) from the candidates of `input` and their chosen `levels`.
 /// Candidates given no vertices are left out and counted as culled, with the `instance_count -
@@ -21,26 +21,11 @@ pub fn allocate(
     plan.vertices = 0;
     plan.triangles = 0;
     plan.culled = instance_count.saturating_sub(input.candidates.len()) as u32;
-    let mut v: u64 = 0;
-    let mut t: u64 = 0;
-    for (c, &n) in input.candidates.iter().zip(levels) {
-        if n == 0 {
-            plan.culled += 1;
-            continue;
-        }
-        let lod = input.lod(c);
-        let tris = lod.tri_count[(n as usize).min(lod.tri_count.len() - 1)];
-        plan.instances.push(PlannedInstance {
-            id: c.id,
-            n,
-            t: tris,
-            // Checked below: the totals bound every offset.
-            vertex_offset: v as u32,
-            index_offset: (3 * t) as u32,
-        });
-        v += n as u64;
-        t += tris as u64;
-    }
+    let (v, t) = lay_out(input, input.candidates, levels, (0, 0), |e| {
+        plan.instances.push(e)
+    });
+    // Candidates given level 0.
+    plan.culled += (levels.len().min(input.candidates.len()) - plan.instances.len()) as u32;
     if let Err(e) = check_limits(v, t, max_vertices) {
         plan.instances.clear();
         return Err(e);
@@ -48,6 +33,43 @@ pub fn allocate(
     plan.vertices = v;
     plan.triangles = t;
     Ok(())
+}
+
+/// Triangles of level `n` of candidate `c`'s character (`n` clamped to its table).
+#[inline]
+pub fn level_triangles(input: &SelectInput<'_>, c: &Candidate, n: u32) -> u32 {
+    let lod = input.lod(c);
+    lod.tri_count[(n as usize).min(lod.tri_count.len() - 1)]
+}
+
+/// Gives `put` the plan entry of every candidate of `candidates` with a level above 0 in
+/// `levels`, in their order, with offsets from `(vertices, triangles)` on (indices are three per
+/// triangle); returns the sums after the last. The offsets are cut to `u32`: check the totals
+/// ([`check_limits`]) before trusting them. [`allocate`] is one run of it over a frame; a backend
+/// that allocates in chunks runs it once per chunk from the chunk's exclusive sums.
+pub fn lay_out(
+    input: &SelectInput<'_>,
+    candidates: &[Candidate],
+    levels: &[u32],
+    (mut v, mut t): (u64, u64),
+    mut put: impl FnMut(PlannedInstance),
+) -> (u64, u64) {
+    for (c, &n) in candidates.iter().zip(levels) {
+        if n == 0 {
+            continue;
+        }
+        let tris = level_triangles(input, c, n);
+        put(PlannedInstance {
+            id: c.id,
+            n,
+            t: tris,
+            vertex_offset: v as u32,
+            index_offset: (3 * t) as u32,
+        });
+        v += n as u64;
+        t += tris as u64;
+    }
+    (v, t)
 }
 
 /// The limits of a frame of `vertices` vertices and `triangles` triangles: an error (suggesting a

@@ -13,7 +13,7 @@
 
 use super::split::for_each_group;
 use crowd_core::frame::{FramePlan, PlannedInstance};
-use crowd_core::plan::check_limits;
+use crowd_core::plan::{check_limits, lay_out, level_triangles};
 use crowd_core::policy::SelectInput;
 use rayon::prelude::*;
 
@@ -35,14 +35,6 @@ pub struct AllocateScratch {
     sums: Vec<ChunkSums>,
     /// Exclusive scan of `sums`, plus the totals at the end.
     starts: Vec<ChunkSums>,
-}
-
-/// Triangles of level `n` of candidate `c`'s character (`n` clamped to the table, as
-/// `plan::allocate` does).
-#[inline]
-fn triangles(input: &SelectInput<'_>, c: &crowd_core::policy::Candidate, n: u32) -> u32 {
-    let lod = input.lod(c);
-    lod.tri_count[(n as usize).min(lod.tri_count.len() - 1)]
 }
 
 /// [`crowd_core::plan::allocate`] on the rayon pool: the same plan, the same errors.
@@ -71,7 +63,7 @@ pub fn allocate(
                 if n != 0 {
                     s.kept += 1;
                     s.vertices += n as u64;
-                    s.triangles += triangles(input, c, n) as u64;
+                    s.triangles += level_triangles(input, c, n) as u64;
                 }
             }
             s
@@ -100,24 +92,20 @@ pub fn allocate(
         &|g| starts[g].kept,
         &|g, out| {
             let range = g * CHUNK..((g + 1) * CHUNK).min(count);
-            let (mut v, mut t) = (starts[g].vertices, starts[g].triangles);
             let mut slots = out.iter_mut();
-            for (c, &n) in candidates[range.clone()].iter().zip(&levels[range]) {
-                if n == 0 {
-                    continue;
-                }
-                let tris = triangles(input, c, n);
-                // The totals were checked: every offset fits.
-                *slots.next().expect("the chunk's kept count") = PlannedInstance {
-                    id: c.id,
-                    n,
-                    t: tris,
-                    vertex_offset: v as u32,
-                    index_offset: (3 * t) as u32,
-                };
-                v += n as u64;
-                t += tris as u64;
-            }
+            let from = (starts[g].vertices, starts[g].triangles);
+            // The totals were checked: every offset fits.
+            lay_out(
+                input,
+                &candidates[range.clone()],
+                &levels[range],
+                from,
+                |e| {
+                    if let Some(slot) = slots.next() {
+                        *slot = e;
+                    }
+                },
+            );
         },
     );
     plan.vertices = at.vertices;
