@@ -359,10 +359,14 @@ fn quick_compare() {
         };
         let mut line = format!("{name:20} ({ms:.0} ms, wb {wb}, stop {stop})");
         let mut pline = String::from("   posed:");
+        // LOD_CHAINED=1: each ratio simplified from meshoptimizer's previous result, so that its
+        // levels are nested as ours must be (a progressive mesh is one order for every ratio).
+        let chained = std::env::var_os("LOD_CHAINED").is_some();
+        let mut from = flat.clone();
         for ratio in RATIOS {
             let target = (ratio * w.faces.len() as f32) as usize;
             let mo = meshopt::simplify(
-                &flat,
+                &from,
                 &adapter,
                 target * 3,
                 1.0,
@@ -370,6 +374,9 @@ fn quick_compare() {
                 None,
             );
             let mt: Vec<[u32; 3]> = mo.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+            if chained {
+                from = mo.clone();
+            }
             let m_err = hd((&w.positions, &w.faces), (&w.positions, &mt), samples) / diag;
             let q_err = ours(&qem, mt.len(), &m.positions, samples);
             let r = q_err / m_err.max(1e-9);
