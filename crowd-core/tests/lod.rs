@@ -653,9 +653,9 @@ fn order_digests() {
     use crowd_core::lod::{builder, cost, topology::Welded};
     const EXPECTED: [(&str, u64); 4] = [
         ("stanford-bunny.obj", 0xd23a_c287_cb83_978c),
-        ("CesiumMan.glb", 0xce84_afbe_bff6_da54),
+        ("CesiumMan.glb", 0xceb0_024b_483c_d457),
         ("Fox.glb", 0x71e8_ad03_69a4_72dd),
-        ("spot.obj", 0xc2d1_a155_77e7_5781),
+        ("spot.obj", 0xa513_68ce_c295_61f4),
     ];
     let mut wrong = Vec::new();
     for (name, expected) in EXPECTED {

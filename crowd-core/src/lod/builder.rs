@@ -123,12 +123,18 @@ struct Builder<'a> {
     seam_floor: f64,
 }
 
-/// A collapse that leaves a seam costs its geometric cost plus the cost of a deviation of this
-/// fraction of the mean edge length, so that seams wait for the cheap clean collapses without
-/// stopping the mesh from getting coarse (a strict "clean collapses first" order cost CesiumMan three
-/// times meshoptimizer's error at 5% of its triangles). Session 3 also multiplied the geometric cost
-/// by 8: that made seam collapses on curved parts wait too long, and cost spot.obj 1.34 times
-/// meshoptimizer's error at 2% of its triangles (1.05 without it; CesiumMan unchanged; LOD.md).
+/// A collapse that leaves a seam costs this many times its geometric cost...
+///
+/// Session 4 tried the floor alone (without the factor): spot.obj's 2% level went from 1.34 to
+/// 1.05 times meshoptimizer's error and the default scene drew 20% fewer vertices, but a new
+/// coarse level of a shared fixture made the CPU and GPU images disagree on 9 pixels of one
+/// instance (tests/agreement.rs, `gpu_matches_cpu_on_the_ground_far_from_the_origin`: same
+/// positions, normals and depth, colours interleaved as where two surfaces coincide), so it was
+/// reverted until that is understood (LOD.md).
+const SEAM_FACTOR: f64 = 8.0;
+/// ...plus the cost of a deviation of this fraction of the mean edge length, so that seams wait
+/// for the cheap clean collapses without stopping the mesh from getting coarse (a strict "clean
+/// collapses first" order cost CesiumMan three times meshoptimizer's error at 5% of its triangles).
 const SEAM_FLOOR: f64 = 0.25;
 
 /// A collapse is rejected when it turns a face's normal by more than about 75 degrees (cosine 0.25,
@@ -383,7 +389,7 @@ impl Builder<'_> {
             for c in cands.iter_mut() {
                 if let Some((_, seam)) = self.member_targets(u, c.2) {
                     if seam && self.options.keep_seams && !self.mesh.flat_shaded {
-                        c.1 += self.seam_floor;
+                        c.1 = c.1 * SEAM_FACTOR + self.seam_floor;
                     }
                     c.4 = seam;
                 }
