@@ -645,11 +645,6 @@ impl Kernel {
     }
 }
 
-/// Whether the loop runs a wider-than-baseline build on this CPU.
-pub fn uses_wide_simd() -> bool {
-    Kernel::best() != Kernel::Portable
-}
-
 /// Skins one range on the calling thread, into frame vertices (`dst.len()` vertices of `src`).
 pub fn skin_range(src: &[PoolVertex], dst: &mut [FrameVertex], palette: Palette<'_>, slot: u32) {
     skin_range_with(Kernel::best(), src, dst, palette, slot)
