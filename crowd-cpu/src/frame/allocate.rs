@@ -189,12 +189,37 @@ mod tests {
                 &mut got,
                 &mut scratch,
             );
+            let g_ok = g.is_ok();
             assert_eq!(
                 w.map_err(|e| e.to_string()),
                 g.map_err(|e| e.to_string()),
                 "{count} candidates"
             );
             assert_eq!(want, got, "{count} candidates");
+            // Both share `plan::lay_out`, so check the plan on its own terms too: the kept
+            // candidates in order, each with its level's triangles, at the prefix sums.
+            if g_ok {
+                let kept: Vec<(&Candidate, u32)> = candidates
+                    .iter()
+                    .zip(&levels)
+                    .filter(|(_, &n)| n > 0)
+                    .map(|(c, &n)| (c, n))
+                    .collect();
+                assert_eq!(got.instances.len(), kept.len());
+                let (mut v, mut t) = (0u64, 0u64);
+                for (e, (c, n)) in got.instances.iter().zip(kept) {
+                    let lod = input.lod(c);
+                    let tris = lod.tri_count[(n as usize).min(lod.tri_count.len() - 1)];
+                    assert_eq!((e.id, e.n, e.t), (c.id, n, tris));
+                    assert_eq!((e.vertex_offset as u64, e.index_offset as u64), (v, 3 * t));
+                    v += n as u64;
+                    t += tris as u64;
+                }
+                assert_eq!((got.vertices, got.triangles), (v, t));
+                // Culled: the frustum's, and the candidates given level 0.
+                let level_zero = levels_len - got.instances.len();
+                assert_eq!(got.culled as usize, instances - count + level_zero);
+            }
         }
     }
 }
