@@ -77,15 +77,8 @@ fn col_u32(v: &[u32]) -> Col {
 #[inline]
 #[target_feature(enable = "avx512f")]
 fn col_f32(v: &[f32]) -> Col {
-    let mut a = [0f32; 16];
-    for (d, s) in a.iter_mut().zip(v) {
-        *d = *s;
-    }
-    Col {
-        // SAFETY: 64 readable bytes.
-        reg: unsafe { _mm512_loadu_si512(a.as_ptr() as *const _) },
-        ptr: v.as_ptr() as *const i32,
-    }
+    // The lanes hold bits: an f32 column is its u32 bits.
+    col_u32(bytemuck::cast_slice(v))
 }
 
 /// `c[idx]` in the lanes of `mask` (others: anything when `SMALL`, 0 otherwise).
