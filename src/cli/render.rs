@@ -129,6 +129,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ..CpuConfig::default()
     };
     let mut crowd = CpuCrowd::new(pool, config)?;
+    // Nothing here reads the cull margins (near-tie checks are `crowd validate`'s own): skip
+    // writing them, 4 bytes per instance per frame.
+    crowd.set_margins(false);
     let options = RenderOptions {
         debug_lod: args.debug == Some(Debug::Lod),
         ..RenderOptions::default()
