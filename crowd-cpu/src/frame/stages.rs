@@ -264,6 +264,20 @@ pub fn generate(
     cache: &mut LevelCache,
     indices: &mut Vec<u32>,
 ) {
+    indices.resize(3 * plan.triangles as usize, 0);
+    generate_entries(pool, instances, &plan.instances, cache, indices);
+}
+
+/// [`generate`] for plan `entries` only (consecutive in the index buffer), into `out`, which
+/// starts at the first entry's `index_offset` and ends after the last one's indices: the
+/// two-phase frame writes phase 2's after phase 1's were drawn, without writing phase 1's again.
+pub fn generate_entries(
+    pool: &CharacterPool,
+    instances: &[InstanceRecord],
+    entries: &[PlannedInstance],
+    cache: &mut LevelCache,
+    out: &mut [u32],
+) {
     // Forget last frame's levels; size the tables for this pool.
     for (c, e) in cache.keys.drain(..) {
         cache.start[c as usize][e.n as usize] = NONE;
@@ -275,7 +289,7 @@ pub fn generate(
             .map(|r| vec![NONE; r.vertex_count as usize + 1])
             .collect();
     }
-    let p = &plan.instances[..];
+    let p = entries;
     let mut len = 0usize;
     for e in p {
         let c = instances[e.id as usize].character;
@@ -301,11 +315,11 @@ pub fn generate(
         write_indices(pool, *c as usize, e, out);
     });
 
-    let total = 3 * plan.triangles as usize;
-    indices.resize(total, 0);
-    let start = |g: usize| p.get(g).map_or(total, |e| e.index_offset as usize);
+    let base = p.first().map_or(0, |e| e.index_offset as usize);
+    let end = base + out.len();
+    let start = |g: usize| p.get(g).map_or(end, |e| e.index_offset as usize) - base;
     let (table, local) = (&cache.start, &cache.local);
-    for_each_group(indices, 0..p.len(), LEAF, &start, &|g, out| {
+    for_each_group(out, 0..p.len(), LEAF, &start, &|g, out| {
         let e = &p[g];
         let c = instances[e.id as usize].character as usize;
         let from = table[c][e.n as usize] as usize;

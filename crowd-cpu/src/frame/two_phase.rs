@@ -98,9 +98,17 @@ impl CpuCrowd {
         self.plan.culled = (instances.len() - self.plan.instances.len()) as u32;
         self.timings.occlusion += ms(t);
 
-        // The whole plan's indices again: phase 1's are rewritten the same (it is the small
-        // phase, the instances seen), phase 2's written once in place, no copy.
-        self.timings.generate += self.generate_plan(instances);
+        // Phase 2's indices after phase 1's, in place (phase 1's stay as they were drawn).
+        let t = Instant::now();
+        self.indices.resize(3 * self.plan.triangles as usize, 0);
+        stages::generate_entries(
+            &self.pool,
+            instances,
+            &self.plan.instances[start..],
+            &mut self.levels_cache,
+            &mut self.indices[phase_two..],
+        );
+        self.timings.generate += ms(t);
         let t = Instant::now();
         self.skin_from(instances, camera, time, start);
         self.push_tints(instances, start);
