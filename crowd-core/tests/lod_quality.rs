@@ -33,31 +33,57 @@ fn hd(a: (&[Vec3], &[[u32; 3]]), b: (&[Vec3], &[[u32; 3]]), samples: usize) -> f
     )
 }
 
+/// Samples per surface for the measured error: `LOD_SAMPLES`, 100,000 by default.
+fn samples() -> usize {
+    std::env::var("LOD_SAMPLES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(100_000)
+}
+
+/// The fixtures compared: `LOD_MESHES` (comma-separated), the four of the issue by default.
+fn meshes() -> String {
+    std::env::var("LOD_MESHES")
+        .unwrap_or("spot.obj,stanford-bunny.obj,CesiumMan.glb,Fox.glb".into())
+}
+
+/// A fixture as the comparisons use it: the character, its welded mesh (what meshopt is given),
+/// the welded faces flattened, and the bounding-box diagonal the errors are relative to.
+struct Fixture {
+    c: crowd_core::character::Character,
+    w: Welded,
+    flat: Vec<u32>,
+    diag: f32,
+}
+
+impl Fixture {
+    fn load(path: &std::path::Path, name: &str) -> Fixture {
+        let c = crowd_core::import::load(path).unwrap();
+        let w = Welded::new(&c.mesh, name).unwrap();
+        let flat = w.faces.iter().flatten().copied().collect();
+        let diag = measure::diagonal(measure::Surface {
+            positions: &c.mesh.positions,
+            triangles: &c.mesh.triangles,
+        });
+        Fixture { c, w, flat, diag }
+    }
+}
+
 #[test]
 #[ignore]
 fn quality_against_meshopt() {
-    let samples: usize = std::env::var("LOD_SAMPLES")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(100_000);
+    let samples = samples();
     println!("| mesh | ratio | meshopt tris | meshopt | qem tris | qem | qem/meshopt | qem bound | pose | posed: meshopt | posed: qem | posed: pose |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
-    let names = std::env::var("LOD_MESHES")
-        .unwrap_or("spot.obj,stanford-bunny.obj,CesiumMan.glb,Fox.glb".into());
+    let names = meshes();
     for name in names.split(',') {
         let Some(path) = crowd_core::assets::fixture_for_test(name) else {
             continue;
         };
-        let c = crowd_core::import::load(&path).unwrap();
+        let Fixture { c, w, flat, diag } = Fixture::load(&path, name);
         let m = &c.mesh;
-        let w = Welded::new(m, name).unwrap();
-        let flat: Vec<u32> = w.faces.iter().flatten().copied().collect();
         let bytes: &[u8] = bytemuck::cast_slice(&w.positions);
         let adapter = meshopt::VertexDataAdapter::new(bytes, 12, 0).unwrap();
-        let diag = measure::diagonal(measure::Surface {
-            positions: &m.positions,
-            triangles: &m.triangles,
-        });
         let poses = lod::character_poses(&c);
         let base = LodOptions {
             keep_seams: std::env::var_os("LOD_NOSEAM").is_none(),
@@ -290,13 +316,9 @@ fn order_speed() {
 #[ignore]
 fn quick_compare() {
     use crowd_core::lod::{assemble, builder, cost};
-    let samples: usize = std::env::var("LOD_SAMPLES")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(100_000);
+    let samples = samples();
     let posed_on = std::env::var_os("LOD_POSED").is_some();
-    let names = std::env::var("LOD_MESHES")
-        .unwrap_or("spot.obj,stanford-bunny.obj,CesiumMan.glb,Fox.glb".into());
+    let names = meshes();
     let mut met = 0;
     let mut pmet = 0;
     let mut all = Vec::new();
@@ -304,16 +326,10 @@ fn quick_compare() {
         let Some(path) = crowd_core::assets::fixture_for_test(name) else {
             continue;
         };
-        let c = crowd_core::import::load(&path).unwrap();
+        let Fixture { c, w, flat, diag } = Fixture::load(&path, name);
         let m = &c.mesh;
-        let w = Welded::new(m, name).unwrap();
-        let flat: Vec<u32> = w.faces.iter().flatten().copied().collect();
         let bytes: &[u8] = bytemuck::cast_slice(&w.positions);
         let adapter = meshopt::VertexDataAdapter::new(bytes, 12, 0).unwrap();
-        let diag = measure::diagonal(measure::Surface {
-            positions: &m.positions,
-            triangles: &m.triangles,
-        });
         let poses = if posed_on {
             lod::character_poses(&c)
         } else {
