@@ -591,6 +591,35 @@ fn gpu_matches_cpu_on_the_ground_far_from_the_origin() {
     run_property("gpu/cpu ground far away", Pair::GpuCpu, 1, pool, Just(c));
 }
 
+/// The case CI found at session 4's end: a 155-degree camera inside a sphere, 3.7 km from the
+/// origin, where one instance's colours differed over a third of its pixels.
+#[test]
+fn gpu_matches_cpu_inside_a_sphere_far_from_the_origin() {
+    let Some(pool) = fixtures() else { return };
+    let c = Case {
+        seed: 11824094520958009669,
+        count: 128,
+        spread: 7.9195647,
+        offset: Vec3::new(-2172.2283, 0.0, 2998.0376),
+        camera: CameraMode::InsideSphere,
+        fov_deg: 155.35304,
+        width: 55,
+        height: 67,
+        time: 34.68437,
+        policy: PolicySpec::Fixed { ratio: 0.9143013 },
+        budget: Some(Budget::PerVisible(1.13289)),
+        method: SkinMethod::Linear,
+        image: true,
+    };
+    run_property(
+        "gpu/cpu inside a sphere far away",
+        Pair::GpuCpu,
+        1,
+        pool,
+        Just(c),
+    );
+}
+
 /// The CPU frame of a hand-made scene: characters 0 and 1 of the procedural pool standing at the
 /// origin and beside it, seen by `camera`.
 fn cpu_frame_of(camera: Camera) -> (Vec<InstanceRecord>, crowd::validate::FrameOutput) {

@@ -164,8 +164,18 @@ fn check(m: &SourceMesh, lod: &LodMesh, max_levels: usize) {
         }
     }
     check_fast_extract(lod, &levels, step);
+    let full_coincident = coincident_faces(&positions, lod, v as u32);
     for &n in levels.iter().step_by(step).chain(levels.last()) {
         lod.check_level(n).unwrap();
+        // No level puts two faces on one triangle of positions that the full mesh does not have:
+        // their pixels would be decided by rounding in the depth test.
+        if full_coincident == 0 {
+            assert_eq!(
+                coincident_faces(&positions, lod, n),
+                0,
+                "level {n} has coincident faces"
+            );
+        }
         // No crack: all copies of a surface point that triangles use land on one position.
         for g in 0..m.seams.group_count() as u32 {
             let members: Vec<u32> = m
@@ -185,6 +195,22 @@ fn check(m: &SourceMesh, lod: &LodMesh, max_levels: usize) {
             }
         }
     }
+}
+
+/// Faces of level `n` whose three corner positions (in any order) are those of another face.
+fn coincident_faces(positions: &[Vec3], lod: &LodMesh, n: u32) -> usize {
+    let mut tris = Vec::new();
+    lod.extract(n, &mut tris);
+    let mut keys: Vec<[[u32; 3]; 3]> = tris
+        .iter()
+        .map(|t| {
+            let mut k = t.map(|i| positions[i as usize].to_array().map(f32::to_bits));
+            k.sort_unstable();
+            k
+        })
+        .collect();
+    keys.sort_unstable();
+    keys.windows(2).filter(|w| w[0] == w[1]).count()
 }
 
 /// The snapshot extraction gives the plain walk's triangles, bit for bit, at every requested n
@@ -653,9 +679,9 @@ fn order_digests() {
     use crowd_core::lod::{builder, cost, topology::Welded};
     const EXPECTED: [(&str, u64); 4] = [
         ("stanford-bunny.obj", 0xd23a_c287_cb83_978c),
-        ("CesiumMan.glb", 0xceb0_024b_483c_d457),
-        ("Fox.glb", 0x71e8_ad03_69a4_72dd),
-        ("spot.obj", 0xa513_68ce_c295_61f4),
+        ("CesiumMan.glb", 0x7001_5ee6_e592_4993),
+        ("Fox.glb", 0xa788_2d7a_517b_1e1c),
+        ("spot.obj", 0xf6b4_df56_696c_db61),
     ];
     let mut wrong = Vec::new();
     for (name, expected) in EXPECTED {

@@ -123,18 +123,13 @@ struct Builder<'a> {
     seam_floor: f64,
 }
 
-/// A collapse that leaves a seam costs this many times its geometric cost...
-///
-/// Session 4 tried the floor alone (without the factor): spot.obj's 2% level went from 1.34 to
-/// 1.05 times meshoptimizer's error and the default scene drew 20% fewer vertices, but a new
-/// coarse level of a shared fixture made the CPU and GPU images disagree on 9 pixels of one
-/// instance (tests/agreement.rs, `gpu_matches_cpu_on_the_ground_far_from_the_origin`: same
-/// positions, normals and depth, colours interleaved as where two surfaces coincide), so it was
-/// reverted until that is understood (LOD.md).
-const SEAM_FACTOR: f64 = 8.0;
-/// ...plus the cost of a deviation of this fraction of the mean edge length, so that seams wait
-/// for the cheap clean collapses without stopping the mesh from getting coarse (a strict "clean
-/// collapses first" order cost CesiumMan three times meshoptimizer's error at 5% of its triangles).
+/// A collapse that leaves a seam costs its geometric cost plus that of a deviation of this fraction
+/// of the mean edge length, so that seams wait for the cheap clean collapses without stopping the
+/// mesh from getting coarse (a strict "clean collapses first" order cost CesiumMan three times
+/// meshoptimizer's error at 5% of its triangles). Session 3 also multiplied the geometric cost by
+/// 8; without the factor spot.obj's 2% level has 1.05 times meshoptimizer's error instead of 1.34
+/// (LOD.md). Session 4's first try of that broke a CPU/GPU agreement case through coincident
+/// faces, which [`Builder::makes_coincident_faces`] now rejects.
 const SEAM_FLOOR: f64 = 0.25;
 
 /// A collapse is rejected when it turns a face's normal by more than about 75 degrees (cosine 0.25,
@@ -389,7 +384,7 @@ impl Builder<'_> {
             for c in cands.iter_mut() {
                 if let Some((_, seam)) = self.member_targets(u, c.2) {
                     if seam && self.options.keep_seams && !self.mesh.flat_shaded {
-                        c.1 = c.1 * SEAM_FACTOR + self.seam_floor;
+                        c.1 += self.seam_floor;
                     }
                     c.4 = seam;
                 }
@@ -489,6 +484,9 @@ impl Builder<'_> {
         if common != shared {
             return Reject::Topology;
         }
+        if self.makes_coincident_faces(u, v) {
+            return Reject::Topology;
+        }
         let faces_u = self.live.faces_of(u).count();
         let faces_v = self.live.faces_of(v).count();
         if faces_u + faces_v - 2 * shared == 0 {
@@ -514,6 +512,34 @@ impl Builder<'_> {
             return Reject::Material;
         }
         Reject::None
+    }
+
+    /// Whether moving `u` onto `v` turns a face of `u`, (u, a, b), into one that `v` already has,
+    /// (v, a, b): the tetrahedron case that the link condition lets through. The two faces would
+    /// lie on one plane with opposite (or equal) windings, and on a double-sided material which
+    /// one a pixel shows is decided by rounding in the depth test, differently on each backend
+    /// (tests/agreement.rs, `gpu_matches_cpu_inside_a_sphere_far_from_the_origin`: greenman's
+    /// 3-vertex level, two faces back to back, lit with opposite normals). Needs the common
+    /// neighbours stamped in `mark_v` by [`Builder::legal`].
+    fn makes_coincident_faces(&self, u: u32, v: u32) -> bool {
+        let live = &self.live;
+        let common = |c: u32| c != u && c != v && self.mark_v[c as usize] == self.stamp_v;
+        live.faces_of(u).any(|f| {
+            let face = &live.faces[f as usize];
+            if face.contains(&v) {
+                return false;
+            }
+            let mut others = face.iter().copied().filter(|&c| c != u);
+            let (Some(a), Some(b)) = (others.next(), others.next()) else {
+                return false;
+            };
+            common(a)
+                && common(b)
+                && live.faces_of(v).any(|g| {
+                    let h = &live.faces[g as usize];
+                    h.contains(&a) && h.contains(&b)
+                })
+        })
     }
 
     /// Whether [`Builder::member_targets`] finds a target for every copy of `u` (without building the

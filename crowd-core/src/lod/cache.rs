@@ -15,8 +15,8 @@ use std::path::Path;
 /// Version of the file layout.
 pub const FORMAT_VERSION: u32 = 1;
 /// Version of the builder's output: bump it when the same input would give other tables. (4 was
-/// session 4's seam cost, reverted: the builder gives version 3's tables again.)
-pub const BUILDER_VERSION: u32 = 3;
+/// session 4's seam cost, reverted; 5 rejects collapses that make coincident faces.)
+pub const BUILDER_VERSION: u32 = 5;
 const MAGIC: &[u8; 8] = b"CRWDLOD\n";
 
 pub use crate::disk_cache::{cache_dir, CacheOutcome};
