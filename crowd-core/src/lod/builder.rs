@@ -87,6 +87,10 @@ struct Best {
     seam_break: bool,
 }
 
+/// A candidate of [`Builder::evaluate`]: tier (1 past the weight limit), cost, target, past the
+/// weight limit, leaves a seam.
+type Cand = (u8, f64, u32, bool, bool);
+
 /// Builder state: the welded mesh as it shrinks, and the source vertices' triangles as they move.
 struct Builder<'a> {
     mesh: &'a SourceMesh,
@@ -107,7 +111,7 @@ struct Builder<'a> {
     checked: Vec<bool>,
     heap: BinaryHeap<Entry>,
     scratch_u: Vec<u32>,
-    scratch_c: Vec<(u8, f64, u32, bool, bool)>,
+    scratch_c: Vec<Cand>,
     /// Per-group stamps for neighbour sets without sorting: `mark_u[g] == stamp_u` while g is a
     /// neighbour of the point being evaluated; `mark_v` likewise for one candidate's neighbours.
     mark_u: Vec<u32>,
@@ -242,11 +246,12 @@ pub fn order(
             continue;
         };
         b.apply(g, v, best, members.0, &mut out, &mut dead, &mut changed);
-        b.live.neighbours(v, &mut nbrs);
+        // The order in which the neighbours are refreshed does not matter (each evaluation reads
+        // only the mesh, and the heap orders by cost and point), so they need no sort.
+        b.stamp_neighbours(v, &mut nbrs);
         b.refresh(v, false);
         let pairwise = b.cost.pairwise();
         for &n in &nbrs {
-            b.live.tidy(n);
             // With a pairwise cost, a neighbour whose best collapse still exists keeps its place in
             // the heap (its cost has not changed) and is re-checked when it comes up; the others,
             // and those with no collapse at all (one may have become legal), are re-evaluated now.
@@ -313,6 +318,13 @@ impl Builder<'_> {
         self.live.collapse(g, v, dead, changed);
         for &f in dead.iter() {
             out.face_death[f as usize] = step;
+            // The dead face's third corner is the only list besides v's that still holds it (the
+            // lists skip dead faces anyway; this keeps them short).
+            for c in self.live.faces[f as usize] {
+                if c != g && c != v {
+                    self.live.tidy(c);
+                }
+            }
         }
         self.cost.collapsed(&self.live, g, v);
         out.weight_limit_broken += usize::from(best.weight_broken);
@@ -391,7 +403,15 @@ impl Builder<'_> {
             }
         }
         // Ties by point index (the neighbours are not sorted).
-        cands.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let by_rank =
+            |a: &Cand, b: &Cand| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2));
+        if check {
+            cands.sort_unstable_by(by_rank);
+        } else if let Some(k) = (0..cands.len()).min_by(|&a, &b| by_rank(&cands[a], &cands[b])) {
+            // Unchecked, the first candidate is the answer: the cheapest, no sort needed.
+            cands.swap(0, k);
+            cands.truncate(1);
+        }
         let mut found = None;
         for &(tier, cost, v, weight_broken, seam_break) in &cands {
             match if check {

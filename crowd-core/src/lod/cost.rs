@@ -95,9 +95,7 @@ impl Quadric {
 /// edge's perpendicular plane by [`BORDER_WEIGHT`] times its length.
 pub fn group_quadrics(w: &Welded, positions: &[Vec3]) -> Vec<Quadric> {
     let mut q = vec![Quadric::default(); w.group_count()];
-    let mut edge_faces: super::topology::FastMap<(u32, u32), (u32, u32)> =
-        super::topology::FastMap::with_capacity_and_hasher(w.faces.len() * 2, Default::default());
-    for (f, face) in w.faces.iter().enumerate() {
+    for face in &w.faces {
         let p = face.map(|g| positions[g as usize].as_dvec3());
         let n2 = (p[1] - p[0]).cross(p[2] - p[0]);
         let len = n2.length();
@@ -108,27 +106,24 @@ pub fn group_quadrics(w: &Welded, positions: &[Vec3]) -> Vec<Quadric> {
                 q[g as usize].add(&plane);
             }
         }
-        for k in 0..3 {
-            let key = super::topology::edge_key(face[k], face[(k + 1) % 3]);
-            edge_faces
-                .entry(key)
-                .and_modify(|e| e.1 += 1)
-                .or_insert((f as u32, 1));
-        }
     }
-    // Border edges in face order (not the map's order), so that the sums, and so the order of the
-    // collapses, are the same at every run.
+    // Border edges in face order, so that the sums, and so the order of the collapses, are the same
+    // at every run.
     let border = w
         .faces
         .iter()
         .enumerate()
         .flat_map(|(f, face)| (0..3).map(move |k| (f as u32, face[k], face[(k + 1) % 3])));
     for (f, a, b) in border {
-        if edge_faces
-            .get(&super::topology::edge_key(a, b))
-            .map(|e| e.1)
-            != Some(1)
-        {
+        // A border edge has one face: the faces around `a` holding `b` (a short list; an edge map
+        // was a tenth of the order's set-up).
+        let on_edge = w
+            .group_faces
+            .row(a)
+            .iter()
+            .filter(|&&g| w.faces[g as usize].contains(&b))
+            .count();
+        if on_edge != 1 {
             continue;
         }
         let face = w.faces[f as usize];

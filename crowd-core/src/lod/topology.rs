@@ -22,10 +22,16 @@ pub struct FastHasher(u64);
 
 impl Hasher for FastHasher {
     fn finish(&self) -> u64 {
-        self.0
+        // The high bits, which the multiplications mix best, folded into the low ones that pick
+        // the bucket.
+        self.0 ^ (self.0 >> 32)
     }
     fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
+        let mut chunks = bytes.chunks_exact(8);
+        for c in &mut chunks {
+            self.write_u64(u64::from_le_bytes(c.try_into().unwrap_or_default()));
+        }
+        for &b in chunks.remainder() {
             self.write_u64(b as u64);
         }
     }
@@ -149,10 +155,12 @@ impl Welded {
                 format!("vertex {i} has a non-finite position"),
             ));
         }
-        let seam_group: Vec<u32> = if mesh.seams.group_of.is_empty() {
+        // Seam ids renumbered densely (0..v) in order of first vertex, so that every later map is a
+        // plain array: the hash maps were most of the weld's time.
+        let seam_id: Vec<u32> = if mesh.seams.group_of.is_empty() {
             (0..v as u32).collect()
         } else if mesh.seams.group_of.len() == v {
-            mesh.seams.group_of.clone()
+            dense_ids(&mesh.seams.group_of)
         } else {
             return Err(CoreError::invalid(
                 context,
@@ -172,13 +180,14 @@ impl Welded {
         }
 
         // Faces from triangles whose corners are three distinct surface points.
-        let mut face_of_key: FastMap<[u32; 3], u32> = FastMap::default();
+        let mut face_of_key: FastMap<(u64, u32), u32> =
+            FastMap::with_capacity_and_hasher(mesh.triangles.len(), Default::default());
         let mut faces_seam: Vec<[u32; 3]> = Vec::new();
         let mut triangle_face = vec![u32::MAX; mesh.triangles.len()];
         let mut used = vec![false; v];
         let mut dropped = 0;
         for (t, tri) in mesh.triangles.iter().enumerate() {
-            let g = tri.map(|i| seam_group[i as usize]);
+            let g = tri.map(|i| seam_id[i as usize]);
             if g[0] == g[1] || g[1] == g[2] || g[0] == g[2] {
                 dropped += 1;
                 continue;
@@ -186,6 +195,7 @@ impl Welded {
             let mut key = g;
             key.sort_unstable();
             let next = faces_seam.len() as u32;
+            let key = ((u64::from(key[0]) << 32) | u64::from(key[1]), key[2]);
             let f = *face_of_key.entry(key).or_insert_with(|| {
                 faces_seam.push(g);
                 next
@@ -197,28 +207,30 @@ impl Welded {
         }
 
         // Dense group ids over used vertices only.
-        let mut dense: FastMap<u32, u32> = FastMap::default();
+        let mut dense = vec![u32::MAX; v];
         let mut group_of = vec![u32::MAX; v];
         let mut positions = Vec::new();
         let mut unused = Vec::new();
-        let mut member_pairs = Vec::new();
+        let mut member_pairs = Vec::with_capacity(v);
         for i in 0..v {
             if !used[i] {
                 unused.push(i as u32);
                 continue;
             }
-            let next = dense.len() as u32;
-            let g = *dense.entry(seam_group[i]).or_insert_with(|| {
+            let d = &mut dense[seam_id[i] as usize];
+            if *d == u32::MAX {
+                *d = positions.len() as u32;
                 positions.push(mesh.positions[i]);
-                next
-            });
-            group_of[i] = g;
-            member_pairs.push((g, i as u32));
+            }
+            group_of[i] = *d;
+            member_pairs.push((*d, i as u32));
         }
         let groups = positions.len();
         let members = Rows::from_pairs(groups, &member_pairs);
-        let remap = |s: u32| dense[&s];
-        let faces: Vec<[u32; 3]> = faces_seam.iter().map(|f| f.map(remap)).collect();
+        let faces: Vec<[u32; 3]> = faces_seam
+            .iter()
+            .map(|f| f.map(|s| dense[s as usize]))
+            .collect();
 
         let tri_pairs: Vec<(u32, u32)> = triangle_face
             .iter()
@@ -264,18 +276,37 @@ pub fn edge_key(a: u32, b: u32) -> (u32, u32) {
     }
 }
 
+/// Ids renumbered `0..` in order of first occurrence (a table when the ids are small, as a seam
+/// table's are, else a map).
+fn dense_ids(ids: &[u32]) -> Vec<u32> {
+    let max = ids.iter().copied().max().unwrap_or(0) as usize;
+    if max <= 4 * ids.len() + 1024 {
+        let mut table = vec![u32::MAX; max + 1];
+        let mut next = 0;
+        ids.iter()
+            .map(|&id| {
+                let d = &mut table[id as usize];
+                if *d == u32::MAX {
+                    *d = next;
+                    next += 1;
+                }
+                *d
+            })
+            .collect()
+    } else {
+        let mut map: FastMap<u32, u32> = FastMap::default();
+        ids.iter()
+            .map(|&id| {
+                let next = map.len() as u32;
+                *map.entry(id).or_insert(next)
+            })
+            .collect()
+    }
+}
+
 /// Classifies every group from its fan: the faces around it form a "link" graph on its neighbours (one
 /// link edge per face); one cycle is manifold, one path is a border, anything else is complex.
 fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<VertexKind> {
-    let mut edge_faces: FastMap<(u32, u32), u32> =
-        FastMap::with_capacity_and_hasher(faces.len() * 2, Default::default());
-    for f in faces {
-        for k in 0..3 {
-            *edge_faces
-                .entry(edge_key(f[k], f[(k + 1) % 3]))
-                .or_insert(0) += 1;
-        }
-    }
     let mut kinds = vec![VertexKind::Complex; groups];
     let mut nbrs: Vec<u32> = Vec::new();
     let mut parent: Vec<usize> = Vec::new();
@@ -289,20 +320,24 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
                 }
             }
         }
+        // Faces are distinct triples, so the faces on edge (g, n) are the times n occurs here.
         nbrs.sort_unstable();
-        nbrs.dedup();
         let mut border = 0;
         let mut non_manifold = false;
-        for &n in &nbrs {
-            match edge_faces.get(&edge_key(g, n)).copied().unwrap_or(0) {
+        let mut k = 0;
+        while k < nbrs.len() {
+            let run = nbrs[k..].iter().take_while(|&&n| n == nbrs[k]).count();
+            match run {
                 1 => border += 1,
                 2 => {}
                 _ => non_manifold = true,
             }
+            k += run;
         }
         if non_manifold || !(border == 0 || border == 2) {
             continue;
         }
+        nbrs.dedup();
         // Components of the link graph by union-find on the (few) neighbours.
         parent.clear();
         parent.extend(0..nbrs.len());
@@ -315,12 +350,15 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
         }
         let mut components = nbrs.len();
         for &f in fs {
-            let others: Vec<usize> = faces[f as usize]
+            let face = faces[f as usize];
+            let mut others = face
                 .iter()
                 .filter(|&&c| c != g)
-                .map(|c| nbrs.binary_search(c).unwrap_or(0))
-                .collect();
-            let (a, b) = (find(&mut parent, others[0]), find(&mut parent, others[1]));
+                .map(|c| nbrs.binary_search(c).unwrap_or(0));
+            let (Some(a), Some(b)) = (others.next(), others.next()) else {
+                continue;
+            };
+            let (a, b) = (find(&mut parent, a), find(&mut parent, b));
             if a != b {
                 parent[a] = b;
                 components -= 1;
