@@ -1,13 +1,12 @@
 //! The collapse loop: repeatedly the cheapest legal half-edge collapse of a welded point onto a
-//! neighbour, with a heap of each point's best collapse (lazy deletion by version), until no legal
-//! collapse remains. The result is an [`Order`]: the steps, each moving every copy of one point.
+//! neighbour, with a heap of each point's best collapse (one entry per point, updated in place),
+//! until no legal collapse remains. The result is an [`Order`]: the steps, each moving every copy of one point.
 
 use super::cost::CollapseCost;
 use super::options::{LodOptions, StopReasons};
 use super::topology::{Live, VertexKind, Welded};
 use crate::mesh::SourceMesh;
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
+use queue::Queue;
 
 /// One collapse: welded point `group` onto `onto`, each copy `(vertex, target)` of it onto a copy of
 /// `onto`.
@@ -48,33 +47,11 @@ enum Reject {
     LastFace,
 }
 
-/// Heap entry: a point's best collapse when it was evaluated. 16 bytes, one integer comparison: the
-/// heap was the builder's largest single cost.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-struct Entry {
-    /// [`heap_key`] of the collapse's tier and cost.
-    key: u64,
-    group: u32,
-    version: u32,
-}
-
 /// The tier in the top bit over the cost's bits: a non-negative float's bits order as the float, so
-/// this orders as (tier, cost).
+/// this orders as (tier, cost), in one integer comparison.
 fn heap_key(tier: u8, cost: f64) -> u64 {
     let cost = if cost > 0.0 { cost } else { 0.0 };
     (u64::from(tier.min(1)) << 63) | cost.to_bits()
-}
-
-impl PartialOrd for Entry {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Entry {
-    /// Reversed, so that `BinaryHeap` pops the lowest (tier, cost) first; ties by point index.
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.key.cmp(&self.key).then(o.group.cmp(&self.group))
-    }
 }
 
 /// A candidate collapse found by [`Builder::evaluate`].
@@ -104,14 +81,18 @@ struct Builder<'a> {
     vertex_tris: Vec<Vec<u32>>,
     best: Vec<Option<Best>>,
     reject: Vec<Reject>,
-    version: Vec<u32>,
     /// The point's neighbourhood changed since its entry was made: re-evaluate it when it is popped.
     dirty: Vec<bool>,
     /// The point's entry was checked legal when it was made (see [`Builder::refresh`]).
     checked: Vec<bool>,
-    heap: BinaryHeap<Entry>,
+    /// Each point's best collapse by (key, point); a point with none is not in it.
+    heap: Queue,
     scratch_u: Vec<u32>,
     scratch_c: Vec<Cand>,
+    scratch_cost: Vec<f64>,
+    /// The point whose neighbours `scratch_u` holds, stamped in `mark_u`, when the next
+    /// [`Builder::evaluate`] may use them as they are (`u32::MAX`: none).
+    stamped: u32,
     /// Per-group stamps for neighbour sets without sorting: `mark_u[g] == stamp_u` while g is a
     /// neighbour of the point being evaluated; `mark_v` likewise for one candidate's neighbours.
     mark_u: Vec<u32>,
@@ -168,12 +149,13 @@ pub fn order(
         vertex_tris,
         best: vec![None; groups],
         reject: vec![Reject::None; groups],
-        version: vec![0; groups],
         dirty: vec![false; groups],
         checked: vec![false; groups],
-        heap: BinaryHeap::with_capacity(groups),
+        heap: Queue::new(groups),
         scratch_u: Vec::new(),
         scratch_c: Vec::new(),
+        scratch_cost: Vec::new(),
+        stamped: u32::MAX,
         mark_u: vec![0; groups],
         mark_v: vec![0; groups],
         self_difference: (0..groups as u32)
@@ -215,11 +197,10 @@ pub fn order(
         ..Order::default()
     };
     let (mut dead, mut changed, mut nbrs) = (Vec::new(), Vec::new(), Vec::new());
-    while let Some(e) = b.heap.pop() {
-        let g = e.group;
-        if e.version != b.version[g as usize] || !b.live.group_alive[g as usize] {
-            continue;
-        }
+    // The point at the top stays in the queue until it collapses: a re-evaluation (dirty, or
+    // illegal) updates its entry in place, and mostly it stays at the top (a pairwise cost has
+    // not changed), so the old lazy heap's push and pop of each re-evaluation are gone.
+    while let Some(g) = b.heap.peek() {
         if std::mem::take(&mut b.dirty[g as usize]) {
             b.refresh(g, false);
             continue;
@@ -245,11 +226,18 @@ pub fn order(
             b.refresh(g, true);
             continue;
         };
+        b.heap.remove(g);
         b.apply(g, v, best, members.0, &mut out, &mut dead, &mut changed);
         // The order in which the neighbours are refreshed does not matter (each evaluation reads
         // only the mesh, and the heap orders by cost and point), so they need no sort.
-        b.stamp_neighbours(v, &mut nbrs);
+        let mut nu = std::mem::take(&mut b.scratch_u);
+        b.stamp_neighbours(v, &mut nu);
+        nbrs.clear();
+        nbrs.extend_from_slice(&nu);
+        b.scratch_u = nu;
+        b.stamped = v;
         b.refresh(v, false);
+        b.stamped = u32::MAX;
         let pairwise = b.cost.pairwise();
         for &n in &nbrs {
             // With a pairwise cost, a neighbour whose best collapse still exists keeps its place in
@@ -338,20 +326,16 @@ impl Builder<'_> {
         self.live.tidy(v);
     }
 
-    /// Re-evaluates `g`'s best collapse and pushes it (the old entry goes stale); `check`: the best
-    /// legal collapse, else the cheapest by cost, checked when it comes up.
+    /// Re-evaluates `g`'s best collapse and puts it in the queue (or takes `g` out); `check`: the
+    /// best legal collapse, else the cheapest by cost, checked when it comes up.
     fn refresh(&mut self, g: u32, check: bool) {
-        self.version[g as usize] = self.version[g as usize].wrapping_add(1);
         self.dirty[g as usize] = false;
         let best = self.evaluate(g, check);
         self.best[g as usize] = best;
         self.checked[g as usize] = check;
-        if let Some(b) = best {
-            self.heap.push(Entry {
-                key: heap_key(b.tier, b.cost),
-                group: g,
-                version: self.version[g as usize],
-            });
+        match best {
+            Some(b) => self.heap.set(g, heap_key(b.tier, b.cost)),
+            None => self.heap.remove(g),
         }
     }
 
@@ -368,11 +352,17 @@ impl Builder<'_> {
         }
         let mut nu = std::mem::take(&mut self.scratch_u);
         let mut cands = std::mem::take(&mut self.scratch_c);
-        self.stamp_neighbours(u, &mut nu);
+        let mut costs = std::mem::take(&mut self.scratch_cost);
+        if self.stamped != u {
+            self.stamp_neighbours(u, &mut nu);
+        }
+        self.stamped = u32::MAX;
+        costs.clear();
+        self.cost.costs(&self.live, u, &nu, &mut costs);
         cands.clear();
         let mut reject = Reject::None;
         let mu = self.w.members.row(u)[0] as usize;
-        for &v in &nu {
+        for (&v, &cost) in nu.iter().zip(&costs) {
             if kind == VertexKind::Border && self.edge_faces(u, v) != 1 {
                 reject = Reject::Border;
                 continue;
@@ -387,7 +377,6 @@ impl Builder<'_> {
                 weight_difference(&m.joints[mu], &m.weights[mu], &m.joints[mv], &m.weights[mv])
             };
             let weight_broken = difference > self.options.weight_threshold;
-            let cost = self.cost.cost(&self.live, u, v);
             let cost = if cost.is_finite() { cost } else { f64::MAX };
             cands.push((u8::from(weight_broken), cost, v, weight_broken, false));
         }
@@ -436,6 +425,7 @@ impl Builder<'_> {
         }
         self.scratch_u = nu;
         self.scratch_c = cands;
+        self.scratch_cost = costs;
         if found.is_none() {
             self.reject[u as usize] = if reject == Reject::None {
                 Reject::Topology
@@ -457,6 +447,7 @@ impl Builder<'_> {
     /// The neighbours of `u` into `out` (unsorted, each once), stamped in `mark_u`.
     fn stamp_neighbours(&mut self, u: u32, out: &mut Vec<u32>) {
         out.clear();
+        self.stamped = u32::MAX;
         self.stamp_u = self.stamp_u.wrapping_add(1);
         if self.stamp_u == 0 {
             self.mark_u.fill(0);
@@ -666,6 +657,157 @@ impl Builder<'_> {
                     }
                 }
                 self.vertex_tris[target as usize].push(t);
+            }
+        }
+    }
+}
+
+/// An indexed binary min-heap of points by (key, point), one entry per point, with the position of
+/// each point so that an entry is updated or removed in place. The lazy heap it replaces held a
+/// stale entry for every re-evaluation (the bunny: 123k pops for 35k collapses); the order of the
+/// points that come out is the same, as (key, point) orders them totally.
+mod queue {
+    /// See the module.
+    pub struct Queue {
+        /// The heap: `(key, point)`, smallest first.
+        heap: Vec<(u64, u32)>,
+        /// Index of each point in `heap`, `u32::MAX` when absent.
+        pos: Vec<u32>,
+    }
+
+    impl Queue {
+        /// An empty queue for points `0..points`.
+        pub fn new(points: usize) -> Queue {
+            Queue {
+                heap: Vec::with_capacity(points),
+                pos: vec![u32::MAX; points],
+            }
+        }
+
+        /// The point with the smallest (key, point).
+        pub fn peek(&self) -> Option<u32> {
+            self.heap.first().map(|e| e.1)
+        }
+
+        /// Puts `g` in with `key`, or changes its key.
+        pub fn set(&mut self, g: u32, key: u64) {
+            let i = self.pos[g as usize];
+            if i == u32::MAX {
+                self.heap.push((key, g));
+                let i = self.heap.len() - 1;
+                self.pos[g as usize] = i as u32;
+                self.up(i);
+            } else {
+                let i = i as usize;
+                let old = self.heap[i].0;
+                self.heap[i].0 = key;
+                if key < old {
+                    self.up(i);
+                } else if key > old {
+                    self.down(i);
+                }
+            }
+        }
+
+        /// Takes `g` out (nothing when it is not in).
+        pub fn remove(&mut self, g: u32) {
+            let i = self.pos[g as usize];
+            if i == u32::MAX {
+                return;
+            }
+            let i = i as usize;
+            self.pos[g as usize] = u32::MAX;
+            let last = self.heap.len() - 1;
+            if i == last {
+                self.heap.pop();
+                return;
+            }
+            let moved = self.heap[last];
+            self.heap.pop();
+            self.heap[i] = moved;
+            self.pos[moved.1 as usize] = i as u32;
+            if i > 0 && moved < self.heap[(i - 1) / 2] {
+                self.up(i);
+            } else {
+                self.down(i);
+            }
+        }
+
+        fn up(&mut self, mut i: usize) {
+            let e = self.heap[i];
+            while i > 0 {
+                let p = (i - 1) / 2;
+                if e < self.heap[p] {
+                    self.heap[i] = self.heap[p];
+                    self.pos[self.heap[i].1 as usize] = i as u32;
+                    i = p;
+                } else {
+                    break;
+                }
+            }
+            self.heap[i] = e;
+            self.pos[e.1 as usize] = i as u32;
+        }
+
+        fn down(&mut self, mut i: usize) {
+            let e = self.heap[i];
+            let n = self.heap.len();
+            loop {
+                let l = 2 * i + 1;
+                if l >= n {
+                    break;
+                }
+                let r = l + 1;
+                let c = if r < n && self.heap[r] < self.heap[l] {
+                    r
+                } else {
+                    l
+                };
+                if self.heap[c] < e {
+                    self.heap[i] = self.heap[c];
+                    self.pos[self.heap[i].1 as usize] = i as u32;
+                    i = c;
+                } else {
+                    break;
+                }
+            }
+            self.heap[i] = e;
+            self.pos[e.1 as usize] = i as u32;
+        }
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::Queue;
+
+        /// Against a sorted list under random sets and removes: the same points come out in the
+        /// same order.
+        #[test]
+        fn matches_a_sorted_list() {
+            let mut q = Queue::new(64);
+            let mut model: Vec<Option<u64>> = vec![None; 64];
+            let mut x: u64 = 12345;
+            let mut rnd = || {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                x
+            };
+            for _ in 0..5000 {
+                let g = (rnd() % 64) as u32;
+                if rnd() % 4 == 0 {
+                    q.remove(g);
+                    model[g as usize] = None;
+                } else {
+                    let k = rnd() % 16;
+                    q.set(g, k);
+                    model[g as usize] = Some(k);
+                }
+                let best = (0..64u32)
+                    .filter_map(|g| model[g as usize].map(|k| (k, g)))
+                    .min()
+                    .map(|e| e.1);
+                assert_eq!(q.peek(), best);
             }
         }
     }

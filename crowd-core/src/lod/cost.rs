@@ -14,6 +14,11 @@ const BORDER_WEIGHT: f64 = 10.0;
 pub trait CollapseCost {
     /// The cost of collapsing `u` onto `v` in the current mesh.
     fn cost(&self, mesh: &Live, u: u32, v: u32) -> f64;
+    /// The costs of collapsing `u` onto each of `vs`, appended to `out` (one call per evaluation
+    /// instead of one per candidate; the same values as [`CollapseCost::cost`]).
+    fn costs(&self, mesh: &Live, u: u32, vs: &[u32], out: &mut Vec<f64>) {
+        out.extend(vs.iter().map(|&v| self.cost(mesh, u, v)));
+    }
     /// Called once `u` has been collapsed onto `v` (the faces of `mesh` already updated).
     fn collapsed(&mut self, mesh: &Live, u: u32, v: u32);
     /// True when the cost of `a -> b` changes only when `a` or `b` takes part in a collapse (not when
@@ -115,6 +120,10 @@ pub fn group_quadrics(w: &Welded, positions: &[Vec3]) -> Vec<Quadric> {
         .enumerate()
         .flat_map(|(f, face)| (0..3).map(move |k| (f as u32, face[k], face[(k + 1) % 3])));
     for (f, a, b) in border {
+        if w.kinds[a as usize] == super::topology::VertexKind::Manifold {
+            // Every edge of a manifold point has two faces.
+            continue;
+        }
         // A border edge has one face: the faces around `a` holding `b` (a short list; an edge map
         // was a tenth of the order's set-up).
         let on_edge = w
@@ -176,6 +185,11 @@ impl CollapseCost for QuadricCost {
         // u's accumulated planes at v (meshoptimizer's choice; adding v's own accumulated error made
         // the measured Hausdorff distance worse on spot.obj).
         self.quadrics[u as usize].mean(p)
+    }
+
+    fn costs(&self, mesh: &Live, u: u32, vs: &[u32], out: &mut Vec<f64>) {
+        let q = &self.quadrics[u as usize];
+        out.extend(vs.iter().map(|&v| q.mean(mesh.positions[v as usize])));
     }
 
     fn collapsed(&mut self, _mesh: &Live, u: u32, v: u32) {
