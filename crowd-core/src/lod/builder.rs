@@ -4,7 +4,7 @@
 
 use super::cost::CollapseCost;
 use super::options::{LodOptions, StopReasons};
-use super::topology::{Live, VertexKind, Welded};
+use super::topology::{Fans, Live, Rows, VertexKind, Welded};
 use crate::mesh::SourceMesh;
 use queue::Queue;
 
@@ -78,7 +78,9 @@ struct Builder<'a> {
     /// Current corners (source vertices) of every source triangle.
     corners: Vec<[u32; 3]>,
     /// Source triangles that currently use each source vertex (may hold dead ones).
-    vertex_tris: Vec<Vec<u32>>,
+    vertex_tris: Fans,
+    /// Scratch for [`Builder::move_members`].
+    scratch_t: Vec<u32>,
     best: Vec<Option<Best>>,
     reject: Vec<Reject>,
     /// The point's neighbourhood changed since its entry was made: re-evaluate it when it is popped.
@@ -130,14 +132,14 @@ pub fn order(
     cost: Box<dyn CollapseCost + '_>,
     options: &LodOptions,
 ) -> Order {
-    let mut vertex_tris = vec![Vec::new(); mesh.vertex_count()];
-    for (t, tri) in mesh.triangles.iter().enumerate() {
-        if w.triangle_face[t] != u32::MAX {
-            for &i in tri {
-                vertex_tris[i as usize].push(t as u32);
-            }
-        }
-    }
+    let pairs: Vec<(u32, u32)> = mesh
+        .triangles
+        .iter()
+        .enumerate()
+        .filter(|&(t, _)| w.triangle_face[t] != u32::MAX)
+        .flat_map(|(t, tri)| tri.iter().map(move |&i| (i, t as u32)))
+        .collect();
+    let vertex_tris = Fans::new(&Rows::from_pairs(mesh.vertex_count(), &pairs));
     let groups = w.group_count();
     let mut b = Builder {
         mesh,
@@ -147,6 +149,7 @@ pub fn order(
         options,
         corners: mesh.triangles.clone(),
         vertex_tris,
+        scratch_t: Vec::new(),
         best: vec![None; groups],
         reject: vec![Reject::None; groups],
         dirty: vec![false; groups],
@@ -454,7 +457,7 @@ impl Builder<'_> {
             self.stamp_u = 1;
         }
         let live = &self.live;
-        for &f in &live.group_faces[u as usize] {
+        for &f in live.group_faces.row(u) {
             if !live.face_alive[f as usize] {
                 continue;
             }
@@ -478,7 +481,7 @@ impl Builder<'_> {
             self.stamp_v = 1;
         }
         let mut common = 0;
-        for &f in &self.live.group_faces[v as usize] {
+        for &f in self.live.group_faces.row(v) {
             if !self.live.face_alive[f as usize] {
                 continue;
             }
@@ -562,7 +565,7 @@ impl Builder<'_> {
         w.members.row(u).iter().all(|&a| {
             let mat = m.vertex_materials[a as usize];
             vs.iter().any(|&b| m.vertex_materials[b as usize] == mat)
-                || self.vertex_tris[a as usize].iter().any(|&t| {
+                || self.vertex_tris.row(a).iter().any(|&t| {
                     self.live.face_alive[w.triangle_face[t as usize] as usize]
                         && self.corners[t as usize]
                             .iter()
@@ -583,7 +586,7 @@ impl Builder<'_> {
         if let ([a], [b]) = (w.members.row(u), vs) {
             // One copy each (most points): the copy of v is the target if it shares a live triangle
             // with u's copy (always, for neighbours), as the general rule below would find.
-            let shares = self.vertex_tris[*a as usize].iter().any(|&t| {
+            let shares = self.vertex_tris.row(*a).iter().any(|&t| {
                 self.live.face_alive[w.triangle_face[t as usize] as usize]
                     && self.corners[t as usize].contains(b)
             });
@@ -596,7 +599,7 @@ impl Builder<'_> {
         let mut votes: Vec<(u32, u32)> = Vec::new();
         for &a in w.members.row(u) {
             votes.clear();
-            for &t in &self.vertex_tris[a as usize] {
+            for &t in self.vertex_tris.row(a) {
                 let f = w.triangle_face[t as usize];
                 if !self.live.face_alive[f as usize] {
                     continue;
@@ -628,7 +631,9 @@ impl Builder<'_> {
                     .map(|&b| (b, attr(b)))
                     .min_by(|x, y| x.1.total_cmp(&y.1))?;
                 // Only a copy that has triangles of its own can show a seam.
-                let has_faces = self.vertex_tris[a as usize]
+                let has_faces = self
+                    .vertex_tris
+                    .row(a)
                     .iter()
                     .any(|&t| self.live.face_alive[w.triangle_face[t as usize] as usize]);
                 if has_faces && d > 1e-10 {
@@ -644,8 +649,13 @@ impl Builder<'_> {
     /// Moves every copy of `u` onto its target in the source triangles.
     fn move_members(&mut self, _u: u32, v: u32, members: &[(u32, u32)]) {
         for &(a, target) in members {
-            let tris = std::mem::take(&mut self.vertex_tris[a as usize]);
-            for t in tris {
+            let mut tris = std::mem::take(&mut self.scratch_t);
+            tris.clear();
+            tris.extend_from_slice(self.vertex_tris.row(a));
+            self.vertex_tris.clear(a);
+            let kept = tris.len();
+            for k in 0..kept {
+                let t = tris[k];
                 let f = self.w.triangle_face[t as usize];
                 if !self.live.face_alive[f as usize] || self.live.faces[f as usize].contains(&v) {
                     // Dead, or about to die in this collapse.
@@ -656,8 +666,10 @@ impl Builder<'_> {
                         *c = target;
                     }
                 }
-                self.vertex_tris[target as usize].push(t);
+                tris.push(t);
             }
+            self.vertex_tris.extend(target, &tris[kept..]);
+            self.scratch_t = tris;
         }
     }
 }

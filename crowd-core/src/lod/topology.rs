@@ -385,7 +385,7 @@ pub struct Live {
     /// Whether each face is still there.
     pub face_alive: Vec<bool>,
     /// Faces around each group; may hold dead faces until [`Live::tidy`] runs.
-    pub group_faces: Vec<Vec<u32>>,
+    pub group_faces: Fans,
     /// Whether each group is still there.
     pub group_alive: Vec<bool>,
 }
@@ -398,9 +398,7 @@ impl Live {
             positions,
             faces: w.faces.clone(),
             face_alive: vec![true; w.faces.len()],
-            group_faces: (0..groups as u32)
-                .map(|g| w.group_faces.row(g).to_vec())
-                .collect(),
+            group_faces: Fans::new(&w.group_faces),
             group_alive: vec![true; groups],
         }
     }
@@ -408,12 +406,13 @@ impl Live {
     /// Drops dead faces from `g`'s list.
     pub fn tidy(&mut self, g: u32) {
         let alive = &self.face_alive;
-        self.group_faces[g as usize].retain(|&f| alive[f as usize]);
+        self.group_faces.retain(g, |f| alive[f as usize]);
     }
 
     /// The live faces around `g`.
     pub fn faces_of(&self, g: u32) -> impl Iterator<Item = u32> + '_ {
-        self.group_faces[g as usize]
+        self.group_faces
+            .row(g)
             .iter()
             .copied()
             .filter(|&f| self.face_alive[f as usize])
@@ -453,8 +452,7 @@ impl Live {
     pub fn collapse(&mut self, u: u32, v: u32, dead: &mut Vec<u32>, changed: &mut Vec<u32>) {
         dead.clear();
         changed.clear();
-        let fs = std::mem::take(&mut self.group_faces[u as usize]);
-        for &f in &fs {
+        for &f in self.group_faces.row(u) {
             if !self.face_alive[f as usize] {
                 continue;
             }
@@ -471,7 +469,80 @@ impl Live {
                 changed.push(f);
             }
         }
-        self.group_faces[v as usize].extend_from_slice(changed);
+        self.group_faces.clear(u);
+        self.group_faces.extend(v, changed);
         self.group_alive[u as usize] = false;
+    }
+}
+
+/// Growable rows in one array: each row has a span `[start, len, capacity]` in `items`, and a row
+/// that outgrows its capacity moves to the end. A `Vec` per point was a separate allocation per
+/// point, its header and items in two places; here a point's faces are one read away from its
+/// span, and the rows of nearby points lie together as in the [`Rows`] they start from.
+#[derive(Clone, Debug, Default)]
+pub struct Fans {
+    span: Vec<[u32; 3]>,
+    items: Vec<u32>,
+}
+
+impl Fans {
+    /// The rows of `rows`, each with room for a few more items.
+    pub fn new(rows: &Rows) -> Fans {
+        let n = rows.len();
+        let mut span = Vec::with_capacity(n);
+        let mut items = Vec::with_capacity(rows.items.len() + 4 * n);
+        for r in 0..n as u32 {
+            let row = rows.row(r);
+            let cap = row.len() + 4;
+            span.push([items.len() as u32, row.len() as u32, cap as u32]);
+            items.extend_from_slice(row);
+            items.resize(items.len() + 4, 0);
+        }
+        Fans { span, items }
+    }
+
+    /// Row `r`.
+    #[inline]
+    pub fn row(&self, r: u32) -> &[u32] {
+        let [start, len, _] = self.span[r as usize];
+        &self.items[start as usize..(start + len) as usize]
+    }
+
+    /// Keeps the items of row `r` for which `keep` is true, in their order.
+    pub fn retain(&mut self, r: u32, mut keep: impl FnMut(u32) -> bool) {
+        let [start, len, _] = self.span[r as usize];
+        let row = &mut self.items[start as usize..(start + len) as usize];
+        let mut n = 0;
+        for k in 0..row.len() {
+            let x = row[k];
+            if keep(x) {
+                row[n] = x;
+                n += 1;
+            }
+        }
+        self.span[r as usize][1] = n as u32;
+    }
+
+    /// Empties row `r` (its room is not reused).
+    pub fn clear(&mut self, r: u32) {
+        self.span[r as usize][1] = 0;
+    }
+
+    /// Appends `more` to row `r`, moving the row to the end when it has no room.
+    pub fn extend(&mut self, r: u32, more: &[u32]) {
+        let [start, len, cap] = self.span[r as usize];
+        let need = len as usize + more.len();
+        if need > cap as usize {
+            let new_start = self.items.len();
+            let new_cap = (2 * need).max(8);
+            self.items
+                .extend_from_within(start as usize..(start + len) as usize);
+            self.items.resize(new_start + new_cap, 0);
+            self.span[r as usize] = [new_start as u32, len, new_cap as u32];
+        }
+        let [start, len, _] = self.span[r as usize];
+        let at = (start + len) as usize;
+        self.items[at..at + more.len()].copy_from_slice(more);
+        self.span[r as usize][1] = need as u32;
     }
 }
