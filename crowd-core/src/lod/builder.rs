@@ -92,8 +92,8 @@ struct Builder<'a> {
     scratch_u: Vec<u32>,
     scratch_c: Vec<Cand>,
     scratch_cost: Vec<f64>,
-    /// The point whose neighbours `scratch_u` holds, stamped in `mark_u`, when the next
-    /// [`Builder::evaluate`] may use them as they are (`u32::MAX`: none).
+    /// The point whose neighbours `scratch_u` holds, stamped in `mark_u` (`u32::MAX`: none; every
+    /// collapse resets it).
     stamped: u32,
     /// Per-group stamps for neighbour sets without sorting: `mark_u[g] == stamp_u` while g is a
     /// neighbour of the point being evaluated; `mark_v` likewise for one candidate's neighbours.
@@ -216,9 +216,7 @@ pub fn order(
             // The cheapest collapse by cost, its legality not checked yet (most entries go stale
             // before they come up, so checking them all when they are made was two thirds of the
             // checks): check it now; if it is illegal, find the cheapest legal one.
-            let mut nu = std::mem::take(&mut b.scratch_u);
-            b.stamp_neighbours(g, &mut nu);
-            b.scratch_u = nu;
+            b.stamp(g);
             if b.legal(g, v) != Reject::None {
                 b.refresh(g, true);
                 continue;
@@ -233,14 +231,10 @@ pub fn order(
         b.apply(g, v, best, members.0, &mut out, &mut dead, &mut changed);
         // The order in which the neighbours are refreshed does not matter (each evaluation reads
         // only the mesh, and the heap orders by cost and point), so they need no sort.
-        let mut nu = std::mem::take(&mut b.scratch_u);
-        b.stamp_neighbours(v, &mut nu);
+        b.stamp(v);
         nbrs.clear();
-        nbrs.extend_from_slice(&nu);
-        b.scratch_u = nu;
-        b.stamped = v;
+        nbrs.extend_from_slice(&b.scratch_u);
         b.refresh(v, false);
-        b.stamped = u32::MAX;
         let pairwise = b.cost.pairwise();
         for &n in &nbrs {
             // With a pairwise cost, a neighbour whose best collapse still exists keeps its place in
@@ -305,6 +299,7 @@ impl Builder<'_> {
         changed: &mut Vec<u32>,
     ) {
         let step = out.steps.len() as u32;
+        self.stamped = u32::MAX;
         self.move_members(g, v, &members);
         self.live.collapse(g, v, dead, changed);
         for &f in dead.iter() {
@@ -353,13 +348,10 @@ impl Builder<'_> {
             self.reject[u as usize] = Reject::Locked;
             return None;
         }
-        let mut nu = std::mem::take(&mut self.scratch_u);
+        self.stamp(u);
+        let nu = std::mem::take(&mut self.scratch_u);
         let mut cands = std::mem::take(&mut self.scratch_c);
         let mut costs = std::mem::take(&mut self.scratch_cost);
-        if self.stamped != u {
-            self.stamp_neighbours(u, &mut nu);
-        }
-        self.stamped = u32::MAX;
         costs.clear();
         self.cost.costs(&self.live, u, &nu, &mut costs);
         cands.clear();
@@ -447,10 +439,15 @@ impl Builder<'_> {
             .count()
     }
 
-    /// The neighbours of `u` into `out` (unsorted, each once), stamped in `mark_u`.
-    fn stamp_neighbours(&mut self, u: u32, out: &mut Vec<u32>) {
+    /// The neighbours of `u` into `scratch_u` (unsorted, each once), stamped in `mark_u`; nothing
+    /// to do when they are there already (the point at the top of the queue is mostly the one
+    /// just evaluated).
+    fn stamp(&mut self, u: u32) {
+        if self.stamped == u {
+            return;
+        }
+        let mut out = std::mem::take(&mut self.scratch_u);
         out.clear();
-        self.stamped = u32::MAX;
         self.stamp_u = self.stamp_u.wrapping_add(1);
         if self.stamp_u == 0 {
             self.mark_u.fill(0);
@@ -468,10 +465,12 @@ impl Builder<'_> {
                 }
             }
         }
+        self.scratch_u = out;
+        self.stamped = u;
     }
 
     /// Checks everything but the order: link condition, a face left, no flip, materials. `u`'s
-    /// neighbours must be stamped ([`Builder::stamp_neighbours`]).
+    /// neighbours must be stamped ([`Builder::stamp`]).
     fn legal(&mut self, u: u32, v: u32) -> Reject {
         let shared = self.edge_faces(u, v);
         // Link condition: the points next to both are exactly the opposite corners of the shared faces.
