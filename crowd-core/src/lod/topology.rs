@@ -192,8 +192,14 @@ impl Welded {
                 dropped += 1;
                 continue;
             }
-            let mut key = g;
-            key.sort_unstable();
+            let (lo, hi) = (g[0].min(g[1]), g[0].max(g[1]));
+            let key = if g[2] < lo {
+                [g[2], lo, hi]
+            } else if g[2] < hi {
+                [lo, g[2], hi]
+            } else {
+                [lo, hi, g[2]]
+            };
             let next = faces_seam.len() as u32;
             let key = ((u64::from(key[0]) << 32) | u64::from(key[1]), key[2]);
             let f = *face_of_key.entry(key).or_insert_with(|| {
@@ -310,34 +316,41 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
     let mut kinds = vec![VertexKind::Complex; groups];
     let mut nbrs: Vec<u32> = Vec::new();
     let mut parent: Vec<usize> = Vec::new();
+    // While g is classified: for each neighbour n, the faces on edge (g, n) (faces are distinct
+    // triples, so the faces of g that hold n) and n's index in `nbrs`. Reset after each g; a sort
+    // of the neighbours and a map of all edges did the same work at several times the cost.
+    let mut on_edge = vec![0u8; groups];
+    let mut local = vec![0u32; groups];
     for g in 0..groups as u32 {
         nbrs.clear();
         let fs = group_faces.row(g);
         for &f in fs {
             for &c in &faces[f as usize] {
                 if c != g {
-                    nbrs.push(c);
+                    let n = &mut on_edge[c as usize];
+                    if *n == 0 {
+                        local[c as usize] = nbrs.len() as u32;
+                        nbrs.push(c);
+                    }
+                    *n = n.saturating_add(1);
                 }
             }
         }
-        // Faces are distinct triples, so the faces on edge (g, n) are the times n occurs here.
-        nbrs.sort_unstable();
         let mut border = 0;
         let mut non_manifold = false;
-        let mut k = 0;
-        while k < nbrs.len() {
-            let run = nbrs[k..].iter().take_while(|&&n| n == nbrs[k]).count();
-            match run {
+        for &n in &nbrs {
+            match on_edge[n as usize] {
                 1 => border += 1,
                 2 => {}
                 _ => non_manifold = true,
             }
-            k += run;
+        }
+        for &n in &nbrs {
+            on_edge[n as usize] = 0;
         }
         if non_manifold || !(border == 0 || border == 2) {
             continue;
         }
-        nbrs.dedup();
         // Components of the link graph by union-find on the (few) neighbours.
         parent.clear();
         parent.extend(0..nbrs.len());
@@ -354,7 +367,7 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
             let mut others = face
                 .iter()
                 .filter(|&&c| c != g)
-                .map(|c| nbrs.binary_search(c).unwrap_or(0));
+                .map(|&c| local[c as usize] as usize);
             let (Some(a), Some(b)) = (others.next(), others.next()) else {
                 continue;
             };
