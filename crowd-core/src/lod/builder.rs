@@ -584,11 +584,18 @@ impl Builder<'_> {
         let vs = w.members.row(v);
         if let ([a], [b]) = (w.members.row(u), vs) {
             // One copy each (most points): the copy of v is the target if it shares a live triangle
-            // with u's copy (always, for neighbours), as the general rule below would find.
-            let shares = self.vertex_tris.row(*a).iter().any(|&t| {
-                self.live.face_alive[w.triangle_face[t as usize] as usize]
-                    && self.corners[t as usize].contains(b)
-            });
+            // with u's copy (always, for neighbours), as the general rule below would find. With
+            // one copy each, a live triangle holds a and b exactly when a live face holds u and v
+            // (the corners of a live face's triangles are copies of its points), and u's faces
+            // are in cache where its triangles are not.
+            let shares = self.edge_faces(u, v) > 0;
+            debug_assert_eq!(
+                shares,
+                self.vertex_tris.row(*a).iter().any(|&t| {
+                    self.live.face_alive[w.triangle_face[t as usize] as usize]
+                        && self.corners[t as usize].contains(b)
+                })
+            );
             if shares {
                 return Some((vec![(*a, *b)], false));
             }
