@@ -301,6 +301,19 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
     g.run("allocate", || {
         let _ = crowd_core::plan::allocate(&input, &levels, inst.len(), u64::MAX, &mut plan);
     });
+    // The same plan on every thread (what `paper` and over-budget frames use), beside the
+    // sequential one above.
+    let mut allocate_scratch = crowd_cpu::frame::allocate::AllocateScratch::default();
+    g.run("allocate-parallel", || {
+        let _ = crowd_cpu::frame::allocate::allocate(
+            &input,
+            &levels,
+            inst.len(),
+            u64::MAX,
+            &mut plan,
+            &mut allocate_scratch,
+        );
+    });
     // The three stages one after the other (the peer of the fused pass below).
     g.run("cull+select+allocate", || {
         cull(&mut margins, &mut counts, &mut scratch, &mut cands);
@@ -421,6 +434,29 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
             TIME,
             &mut vertices,
         )
+    });
+    // Peer of `skin`: the same instances skinned on one thread into one reused block that stays in
+    // the caches (each instance over the last), so the difference to `skin` on one thread
+    // (RAYON_NUM_THREADS=1) is what writing the frame's vertices to memory costs.
+    let mut block = vec![crowd_core::frame::FrameVertex::default(); 4096];
+    let mut palette_scratch = crowd_cpu::skin::PaletteScratch::default();
+    g.run("skin-in-cache-1-thread", || {
+        for (slot, e) in plan.instances.iter().enumerate() {
+            let n = (e.n as usize).min(block.len());
+            stages::skin_instance(
+                pool,
+                None,
+                SkinMethod::Linear,
+                &inst[e.id as usize],
+                &crowd_core::frame::PlannedInstance { n: n as u32, ..*e },
+                slot as u32,
+                eye,
+                TIME,
+                &mut palette_scratch,
+                &mut block[..n],
+            );
+        }
+        std::hint::black_box(&block);
     });
     let config = CpuConfig {
         max_vertices: u64::MAX,

@@ -143,5 +143,57 @@ fn frames(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, frames);
+/// `DepthPyramid::max_over` on 10,000 random rectangles of 1 to 256 pixels a side over a 1280x720 depth
+/// image, against its peer, the plain scan of the same rectangles' pixels at level 0 (what the
+/// pyramid saves; the pyramid answers at most 2 x 2 texels of one coarser level, so its answer is
+/// at least the scan's).
+fn max_over(c: &mut Criterion) {
+    use crowd_core::occlusion::{DepthPyramid, PixelRect};
+    use crowd_core::scene::rng::SplitMix64;
+    let (w, h) = (1280u32, 720u32);
+    let mut rng = SplitMix64::new(7);
+    let depth: Vec<f32> = (0..w * h).map(|_| rng.next_f32()).collect();
+    let mut pyramid = DepthPyramid::new();
+    assert!(pyramid.rebuild(w, h, &depth));
+    let rects: Vec<PixelRect> = (0..10_000)
+        .map(|_| {
+            let side = 1 + rng.below(256) as u32;
+            let x0 = rng.below((w - side) as usize) as u32;
+            let y0 = rng.below((h - side.min(h - 1)) as usize) as u32;
+            PixelRect {
+                x0,
+                y0,
+                x1: x0 + side - 1,
+                y1: (y0 + side - 1).min(h - 1),
+            }
+        })
+        .collect();
+    let mut g = c.benchmark_group("max_over-10000");
+    g.throughput(criterion::Throughput::Elements(rects.len() as u64));
+    g.bench_function("pyramid", |b| {
+        b.iter(|| rects.iter().map(|&r| pyramid.max_over(r)).sum::<f32>())
+    });
+    // The scan takes about 90 us a rectangle: the first 100 only, per-element throughput alike.
+    let few = &rects[..100];
+    g.throughput(criterion::Throughput::Elements(few.len() as u64));
+    g.bench_function("level-0-scan", |b| {
+        b.iter(|| {
+            few.iter()
+                .map(|r| {
+                    let mut m = 0.0f32;
+                    for y in r.y0..=r.y1 {
+                        let row = &depth[(y * w) as usize..][..w as usize];
+                        for &d in &row[r.x0 as usize..=r.x1 as usize] {
+                            m = m.max(d);
+                        }
+                    }
+                    m
+                })
+                .sum::<f32>()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, frames, max_over);
 criterion_main!(benches);
