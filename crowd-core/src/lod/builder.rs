@@ -64,6 +64,91 @@ struct Best {
     seam_break: bool,
 }
 
+/// Each point's state in the loop, 32 bytes: its best collapse, its flags and the read-only facts
+/// that an evaluation reads of every neighbour. These were nine arrays, so that a point's first
+/// touch cost up to nine cache misses (the loop is bound by them: LOD.md, "Speed").
+#[derive(Clone, Copy, Debug)]
+struct Point {
+    /// The best collapse's cost (when `onto != NO_BEST`).
+    cost: f64,
+    /// The best collapse's target, [`NO_BEST`] when there is none.
+    onto: u32,
+    /// Points whose first members have bit-identical joints and weights share a class.
+    weight_class: u32,
+    /// The point's first member (source vertex).
+    first: u32,
+    /// [`weight_difference`] of the first member with itself.
+    self_difference: f32,
+    /// Stamp: equal to `Builder::stamp_u` while this point is a neighbour of the stamped point.
+    mark: u32,
+    /// The best collapse's tier.
+    tier: u8,
+    kind: VertexKind,
+    /// Why the last evaluation found no legal collapse.
+    reject: Reject,
+    /// [`F_WEIGHT`], [`F_SEAM`], [`F_DIRTY`], [`F_CHECKED`], [`F_ALIVE`], [`F_ONE_COPY`].
+    flags: u8,
+}
+
+const _: () = assert!(std::mem::size_of::<Point>() == 32);
+
+/// [`Point::onto`] of a point with no collapse.
+const NO_BEST: u32 = u32::MAX;
+/// The best collapse breaks the weight limit.
+const F_WEIGHT: u8 = 1;
+/// The best collapse leaves a seam.
+const F_SEAM: u8 = 2;
+/// The point's neighbourhood changed since its entry was made: re-evaluate it when it comes up.
+const F_DIRTY: u8 = 4;
+/// The point's entry was checked legal when it was made (see [`Builder::refresh`]).
+const F_CHECKED: u8 = 8;
+/// The point has not collapsed.
+const F_ALIVE: u8 = 16;
+/// The point has one member.
+const F_ONE_COPY: u8 = 32;
+
+impl Point {
+    fn best(&self) -> Option<Best> {
+        (self.onto != NO_BEST).then_some(Best {
+            onto: self.onto,
+            tier: self.tier,
+            cost: self.cost,
+            weight_broken: self.flags & F_WEIGHT != 0,
+            seam_break: self.flags & F_SEAM != 0,
+        })
+    }
+
+    fn set_best(&mut self, best: Option<Best>) {
+        self.flags &= !(F_WEIGHT | F_SEAM);
+        match best {
+            Some(b) => {
+                self.onto = b.onto;
+                self.tier = b.tier;
+                self.cost = b.cost;
+                if b.weight_broken {
+                    self.flags |= F_WEIGHT;
+                }
+                if b.seam_break {
+                    self.flags |= F_SEAM;
+                }
+            }
+            None => self.onto = NO_BEST,
+        }
+    }
+
+    fn flag(&self, f: u8) -> bool {
+        self.flags & f != 0
+    }
+
+    fn set_flag(&mut self, f: u8, on: bool) {
+        if on {
+            self.flags |= f;
+        } else {
+            self.flags &= !f;
+        }
+    }
+}
+
 /// A candidate of [`Builder::evaluate`]: tier (1 past the weight limit), cost, target, past the
 /// weight limit, leaves a seam.
 type Cand = (u8, f64, u32, bool, bool);
@@ -81,12 +166,8 @@ struct Builder<'a> {
     vertex_tris: Fans,
     /// Scratch for [`Builder::move_members`].
     scratch_t: Vec<u32>,
-    best: Vec<Option<Best>>,
-    reject: Vec<Reject>,
-    /// The point's neighbourhood changed since its entry was made: re-evaluate it when it is popped.
-    dirty: Vec<bool>,
-    /// The point's entry was checked legal when it was made (see [`Builder::refresh`]).
-    checked: Vec<bool>,
+    /// What the loop reads and writes of each point, in one record (see [`Point`]).
+    pts: Vec<Point>,
     /// Each point's best collapse by (key, point); a point with none is not in it.
     heap: Queue,
     scratch_u: Vec<u32>,
@@ -95,15 +176,9 @@ struct Builder<'a> {
     /// The point whose neighbours `scratch_u` holds, stamped in `mark_u` (`u32::MAX`: none; every
     /// collapse resets it).
     stamped: u32,
-    /// Per-group stamps for neighbour sets without sorting: `mark_u[g] == stamp_u` while g is a
-    /// neighbour of the point being evaluated; `mark_v` likewise for one candidate's neighbours.
-    mark_u: Vec<u32>,
+    /// Per-group stamps for neighbour sets without sorting: `mark_v[g] == stamp_v` while g is a
+    /// neighbour of one candidate (`Point::mark` likewise for the point being evaluated).
     mark_v: Vec<u32>,
-    /// [`weight_difference`] of each point's first member with itself.
-    self_difference: Vec<f32>,
-    /// Points whose first members have bit-identical joints and weights share a class (one small
-    /// array to read instead of the members' joints and weights, scattered in memory).
-    weight_class: Vec<u32>,
     stamp_u: u32,
     stamp_v: u32,
     /// Cost added to a collapse that leaves a seam (see [`SEAM_FLOOR`]).
@@ -150,36 +225,38 @@ pub fn order(
         corners: mesh.triangles.clone(),
         vertex_tris,
         scratch_t: Vec::new(),
-        best: vec![None; groups],
-        reject: vec![Reject::None; groups],
-        dirty: vec![false; groups],
-        checked: vec![false; groups],
+        pts: {
+            let mut ids: super::topology::FastMap<([u16; 4], [u32; 4]), u32> =
+                super::topology::FastMap::default();
+            (0..groups as u32)
+                .map(|g| {
+                    let row = w.members.row(g);
+                    let a = row[0] as usize;
+                    let (j, wt) = (&mesh.joints[a], &mesh.weights[a]);
+                    let key = (*j, wt.map(f32::to_bits));
+                    let next = ids.len() as u32;
+                    let one = if row.len() == 1 { F_ONE_COPY } else { 0 };
+                    Point {
+                        cost: 0.0,
+                        onto: NO_BEST,
+                        weight_class: *ids.entry(key).or_insert(next),
+                        first: a as u32,
+                        self_difference: weight_difference(j, wt, j, wt),
+                        mark: 0,
+                        tier: 0,
+                        kind: w.kinds[g as usize],
+                        reject: Reject::None,
+                        flags: F_ALIVE | one,
+                    }
+                })
+                .collect()
+        },
         heap: Queue::new(groups),
         scratch_u: Vec::new(),
         scratch_c: Vec::new(),
         scratch_cost: Vec::new(),
         stamped: u32::MAX,
-        mark_u: vec![0; groups],
         mark_v: vec![0; groups],
-        self_difference: (0..groups as u32)
-            .map(|g| {
-                let a = w.members.row(g)[0] as usize;
-                let (j, wt) = (&mesh.joints[a], &mesh.weights[a]);
-                weight_difference(j, wt, j, wt)
-            })
-            .collect(),
-        weight_class: {
-            let mut ids: super::topology::FastMap<([u16; 4], [u32; 4]), u32> =
-                super::topology::FastMap::default();
-            (0..groups as u32)
-                .map(|g| {
-                    let a = w.members.row(g)[0] as usize;
-                    let key = (mesh.joints[a], mesh.weights[a].map(f32::to_bits));
-                    let next = ids.len() as u32;
-                    *ids.entry(key).or_insert(next)
-                })
-                .collect()
-        },
         stamp_u: 0,
         stamp_v: 0,
         seam_floor: {
@@ -204,15 +281,15 @@ pub fn order(
     // illegal) updates its entry in place, and mostly it stays at the top (a pairwise cost has
     // not changed), so the old lazy heap's push and pop of each re-evaluation are gone.
     while let Some(g) = b.heap.peek() {
-        if std::mem::take(&mut b.dirty[g as usize]) {
+        if b.pts[g as usize].flag(F_DIRTY) {
             b.refresh(g, false);
             continue;
         }
-        let Some(best) = b.best[g as usize] else {
+        let Some(best) = b.pts[g as usize].best() else {
             continue;
         };
         let v = best.onto;
-        if !b.checked[g as usize] {
+        if !b.pts[g as usize].flag(F_CHECKED) {
             // The cheapest collapse by cost, its legality not checked yet (most entries go stale
             // before they come up, so checking them all when they are made was two thirds of the
             // checks): check it now; if it is illegal, find the cheapest legal one.
@@ -240,8 +317,9 @@ pub fn order(
             // With a pairwise cost, a neighbour whose best collapse still exists keeps its place in
             // the heap (its cost has not changed) and is re-checked when it comes up; the others,
             // and those with no collapse at all (one may have become legal), are re-evaluated now.
-            match b.best[n as usize] {
-                Some(best) if pairwise && best.onto != g => b.dirty[n as usize] = true,
+            let p = &mut b.pts[n as usize];
+            match p.onto {
+                onto if pairwise && onto != NO_BEST && onto != g => p.set_flag(F_DIRTY, true),
                 _ => b.refresh(n, false),
             }
         }
@@ -251,7 +329,7 @@ pub fn order(
             continue;
         }
         let s = &mut out.stop;
-        match b.reject[g] {
+        match b.pts[g].reject {
             Reject::None => {}
             Reject::Locked => s.locked += 1,
             Reject::Border => s.border += 1,
@@ -320,17 +398,20 @@ impl Builder<'_> {
             onto: v,
             members,
         });
-        self.best[g as usize] = None;
+        let p = &mut self.pts[g as usize];
+        p.set_best(None);
+        p.set_flag(F_ALIVE, false);
         self.live.tidy(v);
     }
 
     /// Re-evaluates `g`'s best collapse and puts it in the queue (or takes `g` out); `check`: the
     /// best legal collapse, else the cheapest by cost, checked when it comes up.
     fn refresh(&mut self, g: u32, check: bool) {
-        self.dirty[g as usize] = false;
         let best = self.evaluate(g, check);
-        self.best[g as usize] = best;
-        self.checked[g as usize] = check;
+        let p = &mut self.pts[g as usize];
+        p.set_flag(F_DIRTY, false);
+        p.set_best(best);
+        p.set_flag(F_CHECKED, check);
         match best {
             Some(b) => self.heap.set(g, heap_key(b.tier, b.cost)),
             None => self.heap.remove(g),
@@ -340,12 +421,13 @@ impl Builder<'_> {
     /// The cheapest legal collapse of `u` (with `check`; without, the cheapest that slides a border
     /// point along its border, legal or not), or `None` (recording why in `reject`).
     fn evaluate(&mut self, u: u32, check: bool) -> Option<Best> {
-        if !self.live.group_alive[u as usize] {
+        let pu = self.pts[u as usize];
+        if !pu.flag(F_ALIVE) {
             return None;
         }
-        let kind = self.w.kinds[u as usize];
+        let kind = pu.kind;
         if kind == VertexKind::Complex {
-            self.reject[u as usize] = Reject::Locked;
+            self.pts[u as usize].reject = Reject::Locked;
             return None;
         }
         self.stamp(u);
@@ -356,7 +438,7 @@ impl Builder<'_> {
         self.cost.costs(&self.live, u, &nu, &mut costs);
         cands.clear();
         let mut reject = Reject::None;
-        let mu = self.w.members.row(u)[0] as usize;
+        let mu = pu.first as usize;
         for (&v, &cost) in nu.iter().zip(&costs) {
             if kind == VertexKind::Border && self.edge_faces(u, v) != 1 {
                 reject = Reject::Border;
@@ -365,10 +447,11 @@ impl Builder<'_> {
             let m = self.mesh;
             // Most neighbours carry the very same weights: their difference is that of u with
             // itself, computed once per point (not always 0: a joint listed twice counts twice).
-            let difference = if self.weight_class[u as usize] == self.weight_class[v as usize] {
-                self.self_difference[u as usize]
+            let pv = &self.pts[v as usize];
+            let difference = if pu.weight_class == pv.weight_class {
+                pu.self_difference
             } else {
-                let mv = self.w.members.row(v)[0] as usize;
+                let mv = pv.first as usize;
                 weight_difference(&m.joints[mu], &m.weights[mu], &m.joints[mv], &m.weights[mv])
             };
             let weight_broken = difference > self.options.weight_threshold;
@@ -376,7 +459,7 @@ impl Builder<'_> {
             cands.push((u8::from(weight_broken), cost, v, weight_broken, false));
         }
         // Seams only matter for points with copies; find out before sorting, as they change the cost.
-        if self.w.members.row(u).len() > 1 {
+        if !pu.flag(F_ONE_COPY) {
             for c in cands.iter_mut() {
                 if let Some((_, seam)) = self.member_targets(u, c.2) {
                     if seam && self.options.keep_seams && !self.mesh.flat_shaded {
@@ -422,7 +505,7 @@ impl Builder<'_> {
         self.scratch_c = cands;
         self.scratch_cost = costs;
         if found.is_none() {
-            self.reject[u as usize] = if reject == Reject::None {
+            self.pts[u as usize].reject = if reject == Reject::None {
                 Reject::Topology
             } else {
                 reject
@@ -450,7 +533,9 @@ impl Builder<'_> {
         out.clear();
         self.stamp_u = self.stamp_u.wrapping_add(1);
         if self.stamp_u == 0 {
-            self.mark_u.fill(0);
+            for p in &mut self.pts {
+                p.mark = 0;
+            }
             self.stamp_u = 1;
         }
         let live = &self.live;
@@ -459,8 +544,9 @@ impl Builder<'_> {
                 continue;
             }
             for &c in &live.faces[f as usize] {
-                if c != u && self.mark_u[c as usize] != self.stamp_u {
-                    self.mark_u[c as usize] = self.stamp_u;
+                let p = &mut self.pts[c as usize];
+                if c != u && p.mark != self.stamp_u {
+                    p.mark = self.stamp_u;
                     out.push(c);
                 }
             }
@@ -486,7 +572,7 @@ impl Builder<'_> {
             }
             for &c in &self.live.faces[f as usize] {
                 if c != v
-                    && self.mark_u[c as usize] == self.stamp_u
+                    && self.pts[c as usize].mark == self.stamp_u
                     && self.mark_v[c as usize] != self.stamp_v
                 {
                     self.mark_v[c as usize] = self.stamp_v;
