@@ -330,6 +330,9 @@ fn two_phase_occlusion_is_exact_frame_after_frame() {
             s.occluders + s.second_phase,
             on.plan().instances.len() as u32
         );
+        // The buffers are only grown from frame to frame; what the frame hands out is its own.
+        assert_eq!(on.indices().len() as u64, 3 * on.plan().triangles);
+        assert_eq!(on.vertices().len() as u64, on.plan().vertices);
         // Tested and not hidden means drawn in phase 2 (with the untestable ones, near the eye).
         assert!(s.tested - s.occluded <= s.second_phase, "{s:?}");
     }

@@ -197,7 +197,11 @@ pub struct CpuCrowd {
     /// so that a frame never writes its vertices twice (a default fill, then the skinning).
     vertices: Vec<FrameVertex>,
     vertex_len: usize,
+    /// The frame's indices are `indices[..index_len]`, for the same reason: the two-phase frame
+    /// writes phase 2's after phase 1's, and growing the buffer between them would first fill
+    /// phase 2's part with zeros, 12 bytes per triangle written twice.
     indices: Vec<u32>,
+    index_len: usize,
     levels_cache: stages::LevelCache,
     tints: Vec<[f32; 4]>,
     debug_tints: Vec<[f32; 4]>,
@@ -246,6 +250,7 @@ impl CpuCrowd {
             vertices: Vec::new(),
             vertex_len: 0,
             indices: Vec::new(),
+            index_len: 0,
             levels_cache: stages::LevelCache::default(),
             tints: Vec::new(),
             debug_tints: Vec::new(),
@@ -394,6 +399,7 @@ impl CpuCrowd {
             &mut self.vertices,
         );
         self.vertex_len = self.vertices.len();
+        self.index_len = self.indices.len();
         self.clear_tints();
         self.push_tints(instances, 0);
         self.timings.skin = ms(t);
@@ -403,7 +409,7 @@ impl CpuCrowd {
         if self.config.triangle_culling {
             let input = FrameInput::new(
                 &self.vertices[..self.vertex_len],
-                &self.indices,
+                &self.indices[..self.index_len],
                 &self.pool.materials,
                 &self.pool.textures,
                 &self.tints,
@@ -492,7 +498,7 @@ impl CpuCrowd {
         let indices = if self.config.triangle_culling {
             &self.draw_indices
         } else {
-            &self.indices
+            &self.indices[..self.index_len]
         };
         let mut input = FrameInput::new(
             &self.vertices[..self.vertex_len],
@@ -547,7 +553,7 @@ impl CpuCrowd {
 
     /// The last frame's index buffer.
     pub fn indices(&self) -> &[u32] {
-        &self.indices
+        &self.indices[..self.index_len]
     }
 
     /// Each plan slot's instance tint, linear RGBA.

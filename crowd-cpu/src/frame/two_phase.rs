@@ -48,7 +48,22 @@ impl CpuCrowd {
         );
         self.timings.occlusion = ms(t);
 
-        self.timings.generate = self.generate_plan(instances);
+        // The index buffer is only grown, to the whole plan's size (phase 1 and 2 together use
+        // at most that), so that neither phase's indices are written twice.
+        let t = Instant::now();
+        let most = 3 * self.full_plan.triangles as usize;
+        if self.indices.len() < most {
+            self.indices.resize(most, 0);
+        }
+        self.index_len = 3 * self.plan.triangles as usize;
+        stages::generate_entries(
+            &self.pool,
+            instances,
+            &self.plan.instances,
+            &mut self.levels_cache,
+            &mut self.indices[..self.index_len],
+        );
+        self.timings.generate = ms(t);
         let t = Instant::now();
         self.vertex_len = 0;
         self.skin_from(instances, camera, time, 0);
@@ -100,13 +115,16 @@ impl CpuCrowd {
 
         // Phase 2's indices after phase 1's, in place (phase 1's stay as they were drawn).
         let t = Instant::now();
-        self.indices.resize(3 * self.plan.triangles as usize, 0);
+        self.index_len = 3 * self.plan.triangles as usize;
+        if self.indices.len() < self.index_len {
+            self.indices.resize(self.index_len, 0);
+        }
         stages::generate_entries(
             &self.pool,
             instances,
             &self.plan.instances[start..],
             &mut self.levels_cache,
-            &mut self.indices[phase_two..],
+            &mut self.indices[phase_two..self.index_len],
         );
         self.timings.generate += ms(t);
         let t = Instant::now();
@@ -190,7 +208,7 @@ impl CpuCrowd {
             &self.tints
         };
         let vertices = &self.vertices[..self.vertex_len];
-        let indices = &self.indices[index_from..];
+        let indices = &self.indices[index_from..self.index_len];
         let mut input = FrameInput::new(
             vertices,
             indices,
