@@ -766,11 +766,15 @@ impl Builder<'_> {
     }
 }
 
-/// An indexed binary min-heap of points by (key, point), one entry per point, with the position of
+/// An indexed 4-ary min-heap of points by (key, point), one entry per point, with the position of
 /// each point so that an entry is updated or removed in place. The lazy heap it replaces held a
 /// stale entry for every re-evaluation (the bunny: 123k pops for 35k collapses); the order of the
 /// points that come out is the same, as (key, point) orders them totally.
 mod queue {
+    /// Children per node: four halve the depth that a removal sifts through, and four 16-byte
+    /// entries are one cache line.
+    const ARITY: usize = 4;
+
     /// See the module.
     pub struct Queue {
         /// The heap: `(key, point)`, smallest first.
@@ -830,7 +834,7 @@ mod queue {
             self.heap.pop();
             self.heap[i] = moved;
             self.pos[moved.1 as usize] = i as u32;
-            if i > 0 && moved < self.heap[(i - 1) / 2] {
+            if i > 0 && moved < self.heap[(i - 1) / ARITY] {
                 self.up(i);
             } else {
                 self.down(i);
@@ -840,7 +844,7 @@ mod queue {
         fn up(&mut self, mut i: usize) {
             let e = self.heap[i];
             while i > 0 {
-                let p = (i - 1) / 2;
+                let p = (i - 1) / ARITY;
                 if e < self.heap[p] {
                     self.heap[i] = self.heap[p];
                     self.pos[self.heap[i].1 as usize] = i as u32;
@@ -857,16 +861,16 @@ mod queue {
             let e = self.heap[i];
             let n = self.heap.len();
             loop {
-                let l = 2 * i + 1;
+                let l = ARITY * i + 1;
                 if l >= n {
                     break;
                 }
-                let r = l + 1;
-                let c = if r < n && self.heap[r] < self.heap[l] {
-                    r
-                } else {
-                    l
-                };
+                let mut c = l;
+                for k in l + 1..(l + ARITY).min(n) {
+                    if self.heap[k] < self.heap[c] {
+                        c = k;
+                    }
+                }
                 if self.heap[c] < e {
                     self.heap[i] = self.heap[c];
                     self.pos[self.heap[i].1 as usize] = i as u32;
