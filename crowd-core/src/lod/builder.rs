@@ -4,9 +4,10 @@
 
 use super::cost::CollapseCost;
 use super::options::{LodOptions, StopReasons};
-use super::topology::{Fans, Live, Rows, VertexKind, Welded};
+use super::topology::{Live, VertexKind, Welded};
 use crate::mesh::SourceMesh;
 use queue::Queue;
+use std::cell::Cell;
 
 /// One collapse: welded point `group` onto `onto`, each copy `(vertex, target)` of it onto a copy of
 /// `onto`.
@@ -160,12 +161,11 @@ struct Builder<'a> {
     live: Live,
     cost: Box<dyn CollapseCost + 'a>,
     options: &'a LodOptions,
-    /// Current corners (source vertices) of every source triangle.
-    corners: Vec<[u32; 3]>,
-    /// Source triangles that currently use each source vertex (may hold dead ones).
-    vertex_tris: Fans,
-    /// Scratch for [`Builder::move_members`].
-    scratch_t: Vec<u32>,
+    /// Where each source vertex was moved (itself while it has not): a live source triangle's
+    /// corners now are where its first corners' chains end ([`Builder::current`]). The builder
+    /// kept every triangle's corners and every vertex's triangles up to date at each step; only
+    /// the few points with several copies ever read them.
+    moved_to: Vec<Cell<u32>>,
     /// What the loop reads and writes of each point, in one record (see [`Point`]).
     pts: Vec<Point>,
     /// Each point's best collapse by (key, point); a point with none is not in it.
@@ -207,14 +207,6 @@ pub fn order(
     cost: Box<dyn CollapseCost + '_>,
     options: &LodOptions,
 ) -> Order {
-    let pairs: Vec<(u32, u32)> = mesh
-        .triangles
-        .iter()
-        .enumerate()
-        .filter(|&(t, _)| w.triangle_face[t] != u32::MAX)
-        .flat_map(|(t, tri)| tri.iter().map(move |&i| (i, t as u32)))
-        .collect();
-    let vertex_tris = Fans::new(&Rows::from_pairs(mesh.vertex_count(), &pairs));
     let groups = w.group_count();
     let mut b = Builder {
         mesh,
@@ -222,9 +214,7 @@ pub fn order(
         live: Live::new(w, w.positions.clone()),
         cost,
         options,
-        corners: mesh.triangles.clone(),
-        vertex_tris,
-        scratch_t: Vec::new(),
+        moved_to: (0..mesh.vertex_count() as u32).map(Cell::new).collect(),
         pts: {
             let mut ids: super::topology::FastMap<([u16; 4], [u32; 4]), u32> =
                 super::topology::FastMap::default();
@@ -378,7 +368,7 @@ impl Builder<'_> {
     ) {
         let step = out.steps.len() as u32;
         self.stamped = u32::MAX;
-        self.move_members(g, v, &members);
+        self.move_members(&members);
         self.live.collapse(g, v, dead, changed);
         for &f in dead.iter() {
             out.face_death[f as usize] = step;
@@ -460,8 +450,10 @@ impl Builder<'_> {
         }
         // Seams only matter for points with copies; find out before sorting, as they change the cost.
         if !pu.flag(F_ONE_COPY) {
+            let mut tris = Vec::new();
+            self.live_triangles(u, &mut tris);
             for c in cands.iter_mut() {
-                if let Some((_, seam)) = self.member_targets(u, c.2) {
+                if let Some((_, seam)) = self.member_targets_among(u, c.2, &tris, false) {
                     if seam && self.options.keep_seams && !self.mesh.flat_shaded {
                         c.1 += self.seam_floor;
                     }
@@ -647,15 +639,17 @@ impl Builder<'_> {
         let m = self.mesh;
         let w = self.w;
         let vs = w.members.row(v);
+        let mut tris = Vec::new();
         w.members.row(u).iter().all(|&a| {
             let mat = m.vertex_materials[a as usize];
-            vs.iter().any(|&b| m.vertex_materials[b as usize] == mat)
-                || self.vertex_tris.row(a).iter().any(|&t| {
-                    self.live.face_alive[w.triangle_face[t as usize] as usize]
-                        && self.corners[t as usize]
-                            .iter()
-                            .any(|&c| c != a && w.group_of[c as usize] == v)
+            vs.iter().any(|&b| m.vertex_materials[b as usize] == mat) || {
+                if tris.is_empty() {
+                    self.live_triangles(u, &mut tris);
+                }
+                tris.iter().any(|c| {
+                    c.contains(&a) && c.iter().any(|&c| c != a && w.group_of[c as usize] == v)
                 })
+            }
         })
     }
 
@@ -665,7 +659,6 @@ impl Builder<'_> {
     /// with its material and the nearest UV (and normal, unless flat-shaded). `None` when some copy
     /// has no copy of `v` with its material.
     fn member_targets(&self, u: u32, v: u32) -> Option<(Vec<(u32, u32)>, bool)> {
-        let m = self.mesh;
         let w = self.w;
         let vs = w.members.row(v);
         if let ([a], [b]) = (w.members.row(u), vs) {
@@ -675,37 +668,57 @@ impl Builder<'_> {
             // (the corners of a live face's triangles are copies of its points), and u's faces
             // are in cache where its triangles are not.
             let shares = self.edge_faces(u, v) > 0;
-            debug_assert_eq!(
-                shares,
-                self.vertex_tris.row(*a).iter().any(|&t| {
-                    self.live.face_alive[w.triangle_face[t as usize] as usize]
-                        && self.corners[t as usize].contains(b)
-                })
-            );
+            debug_assert_eq!(shares, {
+                let mut tris = Vec::new();
+                self.live_triangles(u, &mut tris);
+                tris.iter().any(|c| c.contains(a) && c.contains(b))
+            });
             if shares {
                 return Some((vec![(*a, *b)], false));
             }
         }
-        let mut out = Vec::with_capacity(w.members.row(u).len());
+        let mut tris = Vec::new();
+        self.live_triangles(u, &mut tris);
+        self.member_targets_among(u, v, &tris, true)
+    }
+
+    /// [`Builder::member_targets`] by its general rule, with `u`'s live triangles given
+    /// ([`Builder::live_triangles`]); without `list`, the targets are not kept (the list comes
+    /// back empty: only the seam flag and whether every copy has a target).
+    fn member_targets_among(
+        &self,
+        u: u32,
+        v: u32,
+        tris: &[[u32; 3]],
+        list: bool,
+    ) -> Option<(Vec<(u32, u32)>, bool)> {
+        let m = self.mesh;
+        let w = self.w;
+        let vs = w.members.row(v);
+        let mut out = Vec::with_capacity(if list { w.members.row(u).len() } else { 0 });
         let mut seam = false;
-        let mut votes: Vec<(u32, u32)> = Vec::new();
-        for &a in w.members.row(u) {
-            votes.clear();
-            for &t in self.vertex_tris.row(a) {
-                let f = w.triangle_face[t as usize];
-                if !self.live.face_alive[f as usize] {
-                    continue;
-                }
-                for &c in &self.corners[t as usize] {
-                    if c != a && w.group_of[c as usize] == v {
-                        match votes.iter_mut().find(|x| x.0 == c) {
-                            Some(x) => x.1 += 1,
-                            None => votes.push((c, 1)),
-                        }
+        // Votes (copy of u, copy of v, triangles shared), in one pass over the triangles: a live
+        // triangle has exactly one corner in u.
+        let mut votes: Vec<(u32, u32, u32)> = Vec::new();
+        for corners in tris {
+            let Some(&a) = corners.iter().find(|&&c| w.group_of[c as usize] == u) else {
+                continue;
+            };
+            for &c in corners {
+                if w.group_of[c as usize] == v {
+                    match votes.iter_mut().find(|x| x.0 == a && x.1 == c) {
+                        Some(x) => x.2 += 1,
+                        None => votes.push((a, c, 1)),
                     }
                 }
             }
-            let target = if let Some(&(c, _)) = votes.iter().max_by_key(|x| (x.1, u32::MAX - x.0)) {
+        }
+        for &a in w.members.row(u) {
+            let best = votes
+                .iter()
+                .filter(|x| x.0 == a)
+                .max_by_key(|x| (x.2, u32::MAX - x.1));
+            let target = if let Some(&(_, c, _)) = best {
                 c
             } else {
                 let mat = m.vertex_materials[a as usize];
@@ -723,45 +736,49 @@ impl Builder<'_> {
                     .map(|&b| (b, attr(b)))
                     .min_by(|x, y| x.1.total_cmp(&y.1))?;
                 // Only a copy that has triangles of its own can show a seam.
-                let has_faces = self
-                    .vertex_tris
-                    .row(a)
-                    .iter()
-                    .any(|&t| self.live.face_alive[w.triangle_face[t as usize] as usize]);
+                let has_faces = tris.iter().any(|c| c.contains(&a));
                 if has_faces && d > 1e-10 {
                     seam = true;
                 }
                 c
             };
-            out.push((a, target));
+            if list {
+                out.push((a, target));
+            }
         }
         Some((out, seam))
     }
 
     /// Moves every copy of `u` onto its target in the source triangles.
-    fn move_members(&mut self, _u: u32, v: u32, members: &[(u32, u32)]) {
+    fn move_members(&mut self, members: &[(u32, u32)]) {
         for &(a, target) in members {
-            let mut tris = std::mem::take(&mut self.scratch_t);
-            tris.clear();
-            tris.extend_from_slice(self.vertex_tris.row(a));
-            self.vertex_tris.clear(a);
-            let kept = tris.len();
-            for k in 0..kept {
-                let t = tris[k];
-                let f = self.w.triangle_face[t as usize];
-                if !self.live.face_alive[f as usize] || self.live.faces[f as usize].contains(&v) {
-                    // Dead, or about to die in this collapse.
-                    continue;
-                }
-                for c in self.corners[t as usize].iter_mut() {
-                    if *c == a {
-                        *c = target;
-                    }
-                }
-                tris.push(t);
+            self.moved_to[a as usize].set(target);
+        }
+    }
+
+    /// The source vertex at the corner that started as `i` (path halving keeps the chains short).
+    fn current(&self, i: u32) -> u32 {
+        let to = &self.moved_to;
+        let mut x = i;
+        loop {
+            let p = to[x as usize].get();
+            if p == x {
+                return x;
             }
-            self.vertex_tris.extend(target, &tris[kept..]);
-            self.scratch_t = tris;
+            let up = to[p as usize].get();
+            to[x as usize].set(up);
+            x = up;
+        }
+    }
+
+    /// The current corners of the live source triangles around `u` (those of its live faces), into
+    /// `out`: each live triangle with a copy of `u` at a corner, once.
+    fn live_triangles(&self, u: u32, out: &mut Vec<[u32; 3]>) {
+        out.clear();
+        for f in self.live.faces_of(u) {
+            for &t in self.w.face_triangles.row(f) {
+                out.push(self.mesh.triangles[t as usize].map(|i| self.current(i)));
+            }
         }
     }
 }
