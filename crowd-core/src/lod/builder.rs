@@ -722,6 +722,13 @@ impl Builder<'_> {
                 c
             } else {
                 let mat = m.vertex_materials[a as usize];
+                if !list && seam {
+                    // Only whether this copy has a target can still change the answer.
+                    if !vs.iter().any(|&b| m.vertex_materials[b as usize] == mat) {
+                        return None;
+                    }
+                    continue;
+                }
                 let attr = |b: u32| {
                     let (a, b) = (a as usize, b as usize);
                     let mut d = (m.uvs[a] - m.uvs[b]).length_squared();
