@@ -429,6 +429,12 @@ impl Builder<'_> {
         cands.clear();
         let mut reject = Reject::None;
         let mu = pu.first as usize;
+        // Ties by point index (the neighbours are not sorted).
+        let by_rank =
+            |a: &Cand, b: &Cand| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2));
+        // Unchecked and without copies (no seam costs to add), only the cheapest is wanted: keep
+        // it as the candidates come instead of listing them.
+        let running_min = !check && pu.flag(F_ONE_COPY);
         for (&v, &cost) in nu.iter().zip(&costs) {
             if kind == VertexKind::Border && self.edge_faces(u, v) != 1 {
                 reject = Reject::Border;
@@ -446,7 +452,12 @@ impl Builder<'_> {
             };
             let weight_broken = difference > self.options.weight_threshold;
             let cost = if cost.is_finite() { cost } else { f64::MAX };
-            cands.push((u8::from(weight_broken), cost, v, weight_broken, false));
+            let c = (u8::from(weight_broken), cost, v, weight_broken, false);
+            if !running_min || cands.is_empty() {
+                cands.push(c);
+            } else if by_rank(&c, &cands[0]) == std::cmp::Ordering::Less {
+                cands[0] = c;
+            }
         }
         // Seams only matter for points with copies; find out before sorting, as they change the cost.
         if !pu.flag(F_ONE_COPY) {
@@ -461,9 +472,6 @@ impl Builder<'_> {
                 }
             }
         }
-        // Ties by point index (the neighbours are not sorted).
-        let by_rank =
-            |a: &Cand, b: &Cand| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2));
         if check {
             cands.sort_unstable_by(by_rank);
         } else if let Some(k) = (0..cands.len()).min_by(|&a, &b| by_rank(&cands[a], &cands[b])) {
