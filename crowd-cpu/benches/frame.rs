@@ -301,11 +301,11 @@ fn stage_group(c: &mut Criterion, name: &str, scene: &Scene, pool: &CharacterPoo
     g.run("allocate", || {
         let _ = crowd_core::plan::allocate(&input, &levels, inst.len(), u64::MAX, &mut plan);
     });
-    // The same plan on every thread (what `paper` and over-budget frames use), beside the
-    // sequential one above.
+    // The same plan on every thread (what `paper` and over-budget frames use from
+    // `allocate::PARALLEL_FROM_THREADS` threads), beside the sequential one above.
     let mut allocate_scratch = crowd_cpu::frame::allocate::AllocateScratch::default();
     g.run("allocate-parallel", || {
-        let _ = crowd_cpu::frame::allocate::allocate(
+        let _ = crowd_cpu::frame::allocate::allocate_parallel(
             &input,
             &levels,
             inst.len(),

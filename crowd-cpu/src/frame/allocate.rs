@@ -37,8 +37,33 @@ pub struct AllocateScratch {
     starts: Vec<ChunkSums>,
 }
 
-/// [`crowd_core::plan::allocate`] on the rayon pool: the same plan, the same errors.
+/// Threads from which [`allocate`] runs [`allocate_parallel`]. It reads and writes everything
+/// twice (sums, then entries) and is bound by memory, so with two threads it loses to the
+/// sequential loop at every size measured (session 5, `frame` bench rows `allocate` and
+/// `allocate-parallel`, wall: 0.080 against 0.130 ms at 20,000 instances, 0.58 against 0.83 at
+/// 100,000, 4.5 against 5.6 at 1,000,000, on this project's 2-core machine); more threads are
+/// left to it, untimed (`allocate-parallel` times it on another machine).
+pub const PARALLEL_FROM_THREADS: usize = 4;
+
+/// The frame's allocate stage: [`crowd_core::plan::allocate`] on fewer than
+/// [`PARALLEL_FROM_THREADS`] threads, else [`allocate_parallel`]. The same plan and the same
+/// errors either way.
 pub fn allocate(
+    input: &SelectInput<'_>,
+    levels: &[u32],
+    instance_count: usize,
+    max_vertices: u64,
+    plan: &mut FramePlan,
+    scratch: &mut AllocateScratch,
+) -> crowd_core::error::Result<()> {
+    if rayon::current_num_threads() < PARALLEL_FROM_THREADS {
+        return crowd_core::plan::allocate(input, levels, instance_count, max_vertices, plan);
+    }
+    allocate_parallel(input, levels, instance_count, max_vertices, plan, scratch)
+}
+
+/// [`crowd_core::plan::allocate`] on the rayon pool: the same plan, the same errors.
+pub fn allocate_parallel(
     input: &SelectInput<'_>,
     levels: &[u32],
     instance_count: usize,
@@ -181,7 +206,7 @@ mod tests {
             let (mut want, mut got) = (FramePlan::default(), FramePlan::default());
             got.instances.push(PlannedInstance::default()); // stale: must be cleared
             let w = crowd_core::plan::allocate(&input, &levels, instances, max_vertices, &mut want);
-            let g = allocate(
+            let g = allocate_parallel(
                 &input,
                 &levels,
                 instances,
