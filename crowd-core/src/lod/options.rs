@@ -73,7 +73,8 @@ pub struct StopReasons {
     pub locked: usize,
     /// Border points with no legal collapse along their border.
     pub border: usize,
-    /// Collapses rejected because they would change the topology (link condition).
+    /// Collapses rejected because they would change the topology (link condition) or leave two
+    /// faces on one triangle of positions.
     pub topology: usize,
     /// Collapses rejected because a triangle would flip.
     pub flip: usize,
@@ -88,7 +89,7 @@ impl std::fmt::Display for StopReasons {
         let parts = [
             (self.locked, "locked (non-manifold or bow-tie)"),
             (self.border, "border points with no border collapse"),
-            (self.topology, "topology (link condition)"),
+            (self.topology, "topology (link condition, coincident faces)"),
             (self.flip, "would flip a triangle"),
             (self.material, "material boundary"),
             (self.last_face, "last face of a component"),
