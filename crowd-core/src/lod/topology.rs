@@ -272,16 +272,6 @@ impl Welded {
     }
 }
 
-/// Sorted pair key of an undirected edge.
-#[inline]
-pub fn edge_key(a: u32, b: u32) -> (u32, u32) {
-    if a < b {
-        (a, b)
-    } else {
-        (b, a)
-    }
-}
-
 /// Ids renumbered `0..` in order of first occurrence (a table when the ids are small, as a seam
 /// table's are, else a map).
 fn dense_ids(ids: &[u32]) -> Vec<u32> {

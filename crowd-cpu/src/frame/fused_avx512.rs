@@ -126,37 +126,29 @@ fn lanes(f: impl Fn(i32) -> i32) -> __m512i {
     unsafe { _mm512_loadu_si512(a.as_ptr() as *const _) }
 }
 
-/// The lanes of output register `k` of the plan entries' interleave (lane `l` holds field
-/// `(16 k + l) % 5`) whose field is `a` or `b`.
-const fn field_mask(k: usize, a: usize, b: usize) -> __mmask16 {
-    let mut m = 0;
-    let mut l = 0;
-    while l < 16 {
-        let f = (16 * k + l) % 5;
-        if f == a || f == b {
-            m |= 1 << l;
+/// Per output register `k` of the plan entries' interleave (lane `l` holds field
+/// `(16 k + l) % 5`): the lanes whose field is `a` or `b`.
+const fn field_masks(a: usize, b: usize) -> [__mmask16; 5] {
+    let mut masks = [0; 5];
+    let mut k = 0;
+    while k < 5 {
+        let mut l = 0;
+        while l < 16 {
+            let f = (16 * k + l) % 5;
+            if f == a || f == b {
+                masks[k] |= 1 << l;
+            }
+            l += 1;
         }
-        l += 1;
+        k += 1;
     }
-    m
+    masks
 }
 
 /// Per output register: the lanes taking `t` or the vertex offset.
-const M23: [__mmask16; 5] = [
-    field_mask(0, 2, 3),
-    field_mask(1, 2, 3),
-    field_mask(2, 2, 3),
-    field_mask(3, 2, 3),
-    field_mask(4, 2, 3),
-];
+const M23: [__mmask16; 5] = field_masks(2, 3);
 /// Per output register: the lanes taking the index offset.
-const M4: [__mmask16; 5] = [
-    field_mask(0, 4, 4),
-    field_mask(1, 4, 4),
-    field_mask(2, 4, 4),
-    field_mask(3, 4, 4),
-    field_mask(4, 4, 4),
-];
+const M4: [__mmask16; 5] = field_masks(4, 4);
 
 /// Records prefetched ahead of the batch being done (in batches of 16, 1 KB each): the
 /// hardware prefetcher stops at 4 KB pages, and the loop body is too long for the out-of-order

@@ -117,10 +117,6 @@ pub struct OcclusionTimings {
     pub remember: f64,
 }
 
-fn ms_since(t: Instant) -> f64 {
-    t.elapsed().as_secs_f64() * 1e3
-}
-
 /// The occlusion stage's state, kept from frame to frame: the last frame's visibility and the
 /// buffers of the split and the test.
 #[derive(Debug, Default)]
@@ -220,7 +216,7 @@ impl OcclusionPass {
         self.stats.occluders = first.instances.len() as u32;
         self.stats.occluder_vertices = first.vertices;
         self.stats.occluder_triangles = first.triangles;
-        self.stats.ms.first_phase = ms_since(t);
+        self.stats.ms.first_phase = super::ms(t);
     }
 
     /// Phase 2: the entries of `full` not in phase 1 (this frame's [`Self::first_phase`] made
@@ -244,7 +240,7 @@ impl OcclusionPass {
         self.margins.clear();
         self.margins.resize(instances.len(), f32::NAN);
         let built = build_pyramid(&mut self.pyramid, camera.width, camera.height, depth, ids);
-        self.stats.ms.pyramid = ms_since(t);
+        self.stats.ms.pyramid = super::ms(t);
         let t = Instant::now();
         let view = FootprintView::new(camera);
         let eye = camera.position;
@@ -285,7 +281,7 @@ impl OcclusionPass {
                     *m = if m.is_nan() { bm } else { m.max(bm) };
                 }
             });
-        self.stats.ms.tests = ms_since(t);
+        self.stats.ms.tests = super::ms(t);
         let laid = Instant::now();
         let kept = full
             .instances
@@ -304,7 +300,7 @@ impl OcclusionPass {
             }
         }
         self.stats.second_phase = (first.instances.len() - start) as u32;
-        self.stats.ms.second_layout = ms_since(laid);
+        self.stats.ms.second_layout = super::ms(laid);
         start
     }
 
@@ -347,7 +343,7 @@ impl OcclusionPass {
                 self.seen[e.id as usize] = true;
             }
         }
-        self.stats.ms.remember = ms_since(t);
+        self.stats.ms.remember = super::ms(t);
         (covered, ground)
     }
 

@@ -48,21 +48,9 @@ impl CpuCrowd {
         );
         self.timings.occlusion = ms(t);
 
-        // The index buffer is only grown, to the whole plan's size (phase 1 and 2 together use
-        // at most that), so that neither phase's indices are written twice.
         let t = Instant::now();
-        let most = 3 * self.full_plan.triangles as usize;
-        if self.indices.len() < most {
-            self.indices.resize(most, 0);
-        }
-        self.index_len = 3 * self.plan.triangles as usize;
-        stages::generate_entries(
-            &self.pool,
-            instances,
-            &self.plan.instances,
-            &mut self.levels_cache,
-            &mut self.indices[..self.index_len],
-        );
+        self.index_len = 0;
+        self.generate_from(instances, 0);
         self.timings.generate = ms(t);
         let t = Instant::now();
         self.vertex_len = 0;
@@ -115,17 +103,7 @@ impl CpuCrowd {
 
         // Phase 2's indices after phase 1's, in place (phase 1's stay as they were drawn).
         let t = Instant::now();
-        self.index_len = 3 * self.plan.triangles as usize;
-        if self.indices.len() < self.index_len {
-            self.indices.resize(self.index_len, 0);
-        }
-        stages::generate_entries(
-            &self.pool,
-            instances,
-            &self.plan.instances[start..],
-            &mut self.levels_cache,
-            &mut self.indices[phase_two..self.index_len],
-        );
+        self.generate_from(instances, start);
         self.timings.generate += ms(t);
         let t = Instant::now();
         self.skin_from(instances, camera, time, start);
@@ -154,6 +132,25 @@ impl CpuCrowd {
             self.slot_chars.push(i.character);
             self.slot_ids.push(e.id);
         }
+    }
+
+    /// Writes the indices of plan entries `start..` into the index buffer after the others, and
+    /// makes them part of the frame. The buffer is only grown (by what no earlier frame needed),
+    /// never cut: growing it between the phases would zero-fill phase 2's part before its indices
+    /// are written.
+    fn generate_from(&mut self, instances: &[InstanceRecord], start: usize) {
+        let from = self.index_len;
+        self.index_len = 3 * self.plan.triangles as usize;
+        if self.indices.len() < self.index_len {
+            self.indices.resize(self.index_len, 0);
+        }
+        stages::generate_entries(
+            &self.pool,
+            instances,
+            &self.plan.instances[start..],
+            &mut self.levels_cache,
+            &mut self.indices[from..self.index_len],
+        );
     }
 
     /// Skins plan entries `start..` into the vertex buffer after the others, and makes them part
