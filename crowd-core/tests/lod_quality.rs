@@ -69,6 +69,77 @@ impl Fixture {
     }
 }
 
+impl Fixture {
+    /// The welded positions as meshopt reads them.
+    fn adapter(&self) -> meshopt::VertexDataAdapter<'_> {
+        meshopt::VertexDataAdapter::new(bytemuck::cast_slice(&self.w.positions), 12, 0).unwrap()
+    }
+
+    /// Pose `p` (positions per source vertex) at each welded point (its first member's).
+    fn group_pose(&self, p: &[Vec3]) -> Vec<Vec3> {
+        (0..self.w.group_count() as u32)
+            .map(|g| p[self.w.members.row(g)[0] as usize])
+            .collect()
+    }
+
+    /// The measured error, relative to the diagonal, of `l`'s largest level with at most `tris`
+    /// triangles, the mesh in `positions` (per source vertex: the bind pose or a skinned one);
+    /// and that level's triangle count.
+    fn our_error(
+        &self,
+        l: &LodMesh,
+        tris: usize,
+        positions: &[Vec3],
+        samples: usize,
+    ) -> (usize, f32) {
+        let n = level_at_most(l, tris);
+        let mut out = Vec::new();
+        l.extract(n, &mut out);
+        let reordered: Vec<Vec3> = l
+            .vertex_order
+            .iter()
+            .map(|&i| positions[i as usize])
+            .collect();
+        let full = (positions, &self.c.mesh.triangles[..]);
+        (out.len(), hd(full, (&reordered, &out), samples) / self.diag)
+    }
+}
+
+/// The builder's options, with `LOD_NOSEAM=1` (no seam cost) and `LOD_WEIGHT` (the skin-weight
+/// limit) from the environment.
+fn env_options() -> LodOptions {
+    LodOptions {
+        keep_seams: std::env::var_os("LOD_NOSEAM").is_none(),
+        weight_threshold: std::env::var("LOD_WEIGHT")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(LodOptions::default().weight_threshold),
+        ..LodOptions::default()
+    }
+}
+
+/// `meshopt::simplify` of the triangles `indices` towards `target` triangles (no flags, target
+/// error 1.0): its indices, flat.
+fn meshopt_to(
+    indices: &[u32],
+    adapter: &meshopt::VertexDataAdapter<'_>,
+    target: usize,
+) -> Vec<u32> {
+    meshopt::simplify(
+        indices,
+        adapter,
+        target * 3,
+        1.0,
+        meshopt::SimplifyOptions::empty(),
+        None,
+    )
+}
+
+/// Flat indices as triangles.
+fn triangles(flat: &[u32]) -> Vec<[u32; 3]> {
+    flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+}
+
 #[test]
 #[ignore]
 fn quality_against_meshopt() {
@@ -80,19 +151,12 @@ fn quality_against_meshopt() {
         let Some(path) = crowd_core::assets::fixture_for_test(name) else {
             continue;
         };
-        let Fixture { c, w, flat, diag } = Fixture::load(&path, name);
+        let fx = Fixture::load(&path, name);
+        let (c, w, diag) = (&fx.c, &fx.w, fx.diag);
         let m = &c.mesh;
-        let bytes: &[u8] = bytemuck::cast_slice(&w.positions);
-        let adapter = meshopt::VertexDataAdapter::new(bytes, 12, 0).unwrap();
-        let poses = lod::character_poses(&c);
-        let base = LodOptions {
-            keep_seams: std::env::var_os("LOD_NOSEAM").is_none(),
-            weight_threshold: std::env::var("LOD_WEIGHT")
-                .ok()
-                .and_then(|s| s.parse().ok())
-                .unwrap_or(LodOptions::default().weight_threshold),
-            ..LodOptions::default()
-        };
+        let adapter = fx.adapter();
+        let poses = lod::character_poses(c);
+        let base = env_options();
         let (qem, report) = lod::build_with_report(m, &base, name).unwrap();
         eprintln!(
             "{name}: coarsest level {} vertices, {} triangles ({}); order {:.0} ms, bound {:.0} ms",
@@ -109,36 +173,12 @@ fn quality_against_meshopt() {
             )
             .unwrap()
         });
-        let group_pose = |p: &Vec<Vec3>| -> Vec<Vec3> {
-            (0..w.group_count() as u32)
-                .map(|g| p[w.members.row(g)[0] as usize])
-                .collect()
-        };
-        let ours = |l: &LodMesh, tris: usize, positions: &[Vec3]| -> (usize, f32) {
-            let n = level_at_most(l, tris);
-            let mut out = Vec::new();
-            l.extract(n, &mut out);
-            let reordered: Vec<Vec3> = l
-                .vertex_order
-                .iter()
-                .map(|&i| positions[i as usize])
-                .collect();
-            (
-                out.len(),
-                hd((positions, &m.triangles), (&reordered, &out), samples) / diag,
-            )
+        let ours = |l: &LodMesh, tris: usize, positions: &[Vec3]| {
+            fx.our_error(l, tris, positions, samples)
         };
         for ratio in RATIOS {
             let target = (ratio * w.faces.len() as f32) as usize;
-            let mo = meshopt::simplify(
-                &flat,
-                &adapter,
-                target * 3,
-                1.0,
-                meshopt::SimplifyOptions::empty(),
-                None,
-            );
-            let mt: Vec<[u32; 3]> = mo.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+            let mt = triangles(&meshopt_to(&fx.flat, &adapter, target));
             let m_err = hd((&w.positions, &w.faces), (&w.positions, &mt), samples) / diag;
             let (qt, q_err) = ours(&qem, mt.len(), &m.positions);
             let qn = level_at_most(&qem, mt.len());
@@ -148,7 +188,7 @@ fn quality_against_meshopt() {
                 (None, None, None)
             } else {
                 let pm = posed(&|p| {
-                    let gp = group_pose(p);
+                    let gp = fx.group_pose(p);
                     hd((&gp, &w.faces), (&gp, &mt), samples / 4) / diag
                 });
                 let pq = posed(&|p| ours(&qem, mt.len(), p).1);
@@ -264,17 +304,15 @@ fn order_speed() {
         let Some(path) = crowd_core::assets::fixture_for_test(name) else {
             continue;
         };
-        let m = crowd_core::import::load(&path).unwrap().mesh;
-        let w = Welded::new(&m, name).unwrap();
-        let flat: Vec<u32> = w.faces.iter().flatten().copied().collect();
-        let bytes: &[u8] = bytemuck::cast_slice(&w.positions);
-        let adapter = meshopt::VertexDataAdapter::new(bytes, 12, 0).unwrap();
+        let fx = Fixture::load(&path, name);
+        let (m, flat) = (&fx.c.mesh, &fx.flat);
+        let adapter = fx.adapter();
         let (mut ours, mut theirs) = (f64::MAX, f64::MAX);
         for _ in 0..runs {
             let t = std::time::Instant::now();
-            let w = Welded::new(&m, name).unwrap();
+            let w = Welded::new(m, name).unwrap();
             let o = builder::order(
-                &m,
+                m,
                 &w,
                 Box::new(cost::QuadricCost::new(&w)),
                 &LodOptions::default(),
@@ -285,14 +323,7 @@ fn order_speed() {
                 continue;
             }
             let t = std::time::Instant::now();
-            let r = meshopt::simplify(
-                &flat,
-                &adapter,
-                flat.len() / 50,
-                1.0,
-                meshopt::SimplifyOptions::empty(),
-                None,
-            );
+            let r = meshopt_to(flat, &adapter, flat.len() / 3 / 50);
             std::hint::black_box(r);
             theirs = theirs.min(t.elapsed().as_secs_f64());
         }
@@ -326,72 +357,45 @@ fn quick_compare() {
         let Some(path) = crowd_core::assets::fixture_for_test(name) else {
             continue;
         };
-        let Fixture { c, w, flat, diag } = Fixture::load(&path, name);
+        let fx = Fixture::load(&path, name);
+        let (c, w, diag) = (&fx.c, &fx.w, fx.diag);
         let m = &c.mesh;
-        let bytes: &[u8] = bytemuck::cast_slice(&w.positions);
-        let adapter = meshopt::VertexDataAdapter::new(bytes, 12, 0).unwrap();
+        let adapter = fx.adapter();
         let poses = if posed_on {
-            lod::character_poses(&c)
+            lod::character_poses(c)
         } else {
             Vec::new()
         };
-        let group_pose = |p: &Vec<Vec3>| -> Vec<Vec3> {
-            (0..w.group_count() as u32)
-                .map(|g| p[w.members.row(g)[0] as usize])
-                .collect()
-        };
-        let options = LodOptions {
-            keep_seams: std::env::var_os("LOD_NOSEAM").is_none(),
-            weight_threshold: std::env::var("LOD_WEIGHT")
-                .ok()
-                .and_then(|s| s.parse().ok())
-                .unwrap_or(LodOptions::default().weight_threshold),
-            ..LodOptions::default()
-        };
+        let options = env_options();
         let make = |cst: Box<dyn cost::CollapseCost + '_>| {
-            let o = builder::order(m, &w, cst, &options);
+            let o = builder::order(m, w, cst, &options);
             let b = vec![0.0; o.steps.len()];
             (
-                assemble::assemble(m, &w, &o, &b),
+                assemble::assemble(m, w, &o, &b),
                 o.stop.clone(),
                 o.weight_limit_broken,
             )
         };
         let t = std::time::Instant::now();
-        let (qem, stop, wb) = make(Box::new(cost::QuadricCost::new(&w)));
+        let (qem, stop, wb) = make(Box::new(cost::QuadricCost::new(w)));
         let ms = t.elapsed().as_secs_f64() * 1e3;
-        let gposes: Vec<Vec<Vec3>> = poses.iter().map(group_pose).collect();
-        let pose = (!poses.is_empty()).then(|| make(Box::new(cost::PoseCost::new(&w, &gposes))).0);
-        let ours = |l: &LodMesh, tris: usize, positions: &[Vec3], s: usize| -> f32 {
-            let n = level_at_most(l, tris);
-            let mut out = Vec::new();
-            l.extract(n, &mut out);
-            let reordered: Vec<Vec3> = l
-                .vertex_order
-                .iter()
-                .map(|&i| positions[i as usize])
-                .collect();
-            hd((positions, &m.triangles), (&reordered, &out), s) / diag
+        let gposes: Vec<Vec<Vec3>> = poses.iter().map(|p| fx.group_pose(p)).collect();
+        let pose = (!poses.is_empty()).then(|| make(Box::new(cost::PoseCost::new(w, &gposes))).0);
+        let ours = |l: &LodMesh, tris: usize, positions: &[Vec3], s: usize| {
+            fx.our_error(l, tris, positions, s).1
         };
         let mut line = format!("{name:20} ({ms:.0} ms, wb {wb}, stop {stop})");
         let mut pline = String::from("   posed:");
         // LOD_CHAINED=1: each ratio simplified from meshoptimizer's previous result, so that its
         // levels are nested as ours must be (a progressive mesh is one order for every ratio).
         let chained = std::env::var_os("LOD_CHAINED").is_some();
-        let mut from = flat.clone();
+        let mut from = fx.flat.clone();
         for ratio in RATIOS {
             let target = (ratio * w.faces.len() as f32) as usize;
-            let mo = meshopt::simplify(
-                &from,
-                &adapter,
-                target * 3,
-                1.0,
-                meshopt::SimplifyOptions::empty(),
-                None,
-            );
-            let mt: Vec<[u32; 3]> = mo.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+            let mo = meshopt_to(&from, &adapter, target);
+            let mt = triangles(&mo);
             if chained {
-                from = mo.clone();
+                from = mo;
             }
             let m_err = hd((&w.positions, &w.faces), (&w.positions, &mt), samples) / diag;
             let q_err = ours(&qem, mt.len(), &m.positions, samples);
