@@ -592,7 +592,9 @@ fn gpu_matches_cpu_on_the_ground_far_from_the_origin() {
 }
 
 /// The case CI found at session 4's end: a 155-degree camera inside a sphere, 3.7 km from the
-/// origin, where one instance's colours differed over a third of its pixels.
+/// origin, where every one of a greenman instance's 549 pixels differed in colour: its 3-vertex
+/// level had two double-sided faces back to back, which the LOD builder no longer makes
+/// (`Builder::makes_coincident_faces`).
 #[test]
 fn gpu_matches_cpu_inside_a_sphere_far_from_the_origin() {
     let Some(pool) = fixtures() else { return };

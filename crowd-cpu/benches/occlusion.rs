@@ -143,10 +143,10 @@ fn frames(c: &mut Criterion) {
     }
 }
 
-/// `DepthPyramid::max_over` on 10,000 random rectangles of 1 to 256 pixels a side over a 1280x720 depth
-/// image, against its peer, the plain scan of the same rectangles' pixels at level 0 (what the
-/// pyramid saves; the pyramid answers at most 2 x 2 texels of one coarser level, so its answer is
-/// at least the scan's).
+/// `DepthPyramid::max_over` on 10,000 random rectangles of 1 to 256 pixels a side over a
+/// 1280x720 depth image, against its peer, the plain scan of the same rectangles' pixels at level
+/// 0 (what the pyramid saves). The pyramid answers from at most 2 x 2 texels of one coarser level,
+/// so its answer is at least the scan's: checked on the scanned rectangles before timing.
 fn max_over(c: &mut Criterion) {
     use crowd_core::occlusion::{DepthPyramid, PixelRect};
     use crowd_core::scene::rng::SplitMix64;
@@ -173,24 +173,24 @@ fn max_over(c: &mut Criterion) {
     g.bench_function("pyramid", |b| {
         b.iter(|| rects.iter().map(|&r| pyramid.max_over(r)).sum::<f32>())
     });
-    // The scan takes about 90 us a rectangle: the first 100 only, per-element throughput alike.
+    // The scan takes 70 to 80 us a rectangle: the first 100 only, per-element throughput alike.
     let few = &rects[..100];
+    let scan = |r: &PixelRect| {
+        let mut m = 0.0f32;
+        for y in r.y0..=r.y1 {
+            let row = &depth[(y * w) as usize..][..w as usize];
+            for &d in &row[r.x0 as usize..=r.x1 as usize] {
+                m = m.max(d);
+            }
+        }
+        m
+    };
+    for r in few {
+        assert!(pyramid.max_over(*r) >= scan(r), "{r:?}");
+    }
     g.throughput(criterion::Throughput::Elements(few.len() as u64));
     g.bench_function("level-0-scan", |b| {
-        b.iter(|| {
-            few.iter()
-                .map(|r| {
-                    let mut m = 0.0f32;
-                    for y in r.y0..=r.y1 {
-                        let row = &depth[(y * w) as usize..][..w as usize];
-                        for &d in &row[r.x0 as usize..=r.x1 as usize] {
-                            m = m.max(d);
-                        }
-                    }
-                    m
-                })
-                .sum::<f32>()
-        })
+        b.iter(|| few.iter().map(scan).sum::<f32>())
     });
     g.finish();
 }
