@@ -474,3 +474,57 @@ fn weight_differences() {
         println!("{name}: {} vertices, {rigid} rigid, {} joints; edge weight-difference histogram (0..1 by 0.1): {hist:?}", m.vertex_count(), c.skeleton.names.len());
     }
 }
+
+/// How tight the stored bound is on the default scene's characters (the `pose` cost, the bound over
+/// the clips' poses, as the frame builds them): per level, the stored bound against the measured
+/// error in the bind pose and the worst over the sampled poses, all relative to the diagonal.
+/// `cargo test --release -p crowd-core --test lod_quality bound_tightness -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn bound_tightness() {
+    use crowd_core::scene::default::DEFAULT_CHARACTERS;
+    let samples = samples() / 4;
+    for (kind, detail) in DEFAULT_CHARACTERS {
+        let c = crowd_core::procedural::generate(kind, detail).unwrap();
+        let options = LodOptions {
+            cost: CostKind::Pose,
+            ..LodOptions::default()
+        };
+        let l = lod::build_for_character(&c, &options).unwrap();
+        let poses = lod::character_poses(&c);
+        let m = &c.mesh;
+        let diag = measure::diagonal(measure::Surface {
+            positions: &m.positions,
+            triangles: &m.triangles,
+        });
+        println!("{kind:?} {detail}: {} poses", poses.len());
+        for ratio in [0.75, 0.5, 0.35, 0.25, 0.15, 0.1, 0.05] {
+            let target = (ratio * m.triangles.len() as f32) as usize;
+            let n = level_at_most(&l, target);
+            let mut out = Vec::new();
+            l.extract(n, &mut out);
+            let err = |positions: &[Vec3]| {
+                let reordered: Vec<Vec3> = l
+                    .vertex_order
+                    .iter()
+                    .map(|&i| positions[i as usize])
+                    .collect();
+                hd((positions, &m.triangles), (&reordered, &out), samples) / diag
+            };
+            let bind = err(&m.positions);
+            let (mut worst, mut worst_i) = (0.0f32, 0);
+            for (i, p) in poses.iter().enumerate() {
+                let e = err(p);
+                if e > worst {
+                    (worst, worst_i) = (e, i);
+                }
+            }
+            let bound = l.error[n as usize] / diag;
+            println!(
+                "  {ratio}: n {n} tris {} bound {bound:.5} bind {bind:.5} posed {worst:.5} (pose {worst_i}) bound/posed {:.1}",
+                out.len(),
+                bound / worst.max(1e-9)
+            );
+        }
+    }
+}
