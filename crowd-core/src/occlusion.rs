@@ -223,6 +223,85 @@ pub fn box_footprint(
     // The sphere's paddings, in model units: rounding of the placement and the projection.
     let pad = Vec3::splat((hi - lo).max_element() * RADIUS_PAD_REL + RADIUS_PAD_ABS / scale);
     let (lo, hi) = (lo - pad, hi + pad);
+    // The eight corners as lanes (x from bit 0 of the corner's number, y bit 1, z bit 2), each
+    // step a plain loop over them that the compiler vectorizes: the same products and sums, in
+    // the same order, as placing and projecting one corner at a time
+    // ([`box_footprint_by_corner`], the tests' peer), so the same bits, at a quarter of the
+    // instructions (this runs for most instances the occlusion stage tests).
+    let pick = |k: usize, bit: usize, a: f32, b: f32| if k & bit == 0 { a } else { b };
+    let mut px = [0.0f32; 8];
+    let mut py = [0.0f32; 8];
+    let mut pz = [0.0f32; 8];
+    for k in 0..8 {
+        let (mx, my, mz) = (
+            pick(k, 1, lo.x, hi.x) * scale,
+            pick(k, 2, lo.y, hi.y) * scale,
+            pick(k, 4, lo.z, hi.z) * scale,
+        );
+        px[k] = origin.x + (cos * mx + sin * mz);
+        py[k] = origin.y + my;
+        pz[k] = origin.z + (-sin * mx + cos * mz);
+    }
+    // `Mat4::transform_vector3`: x_axis * x, then y_axis * y added to it, then z_axis * z.
+    let (xa, ya, za) = (v.view.x_axis, v.view.y_axis, v.view.z_axis);
+    let mut cx = [0.0f32; 8];
+    let mut cy = [0.0f32; 8];
+    let mut z = [0.0f32; 8];
+    for k in 0..8 {
+        cx[k] = za.x * pz[k] + (ya.x * py[k] + xa.x * px[k]);
+        cy[k] = za.y * pz[k] + (ya.y * py[k] + xa.y * px[k]);
+        z[k] = -(za.z * pz[k] + (ya.z * py[k] + xa.z * px[k]));
+    }
+    // NaN fails the comparison: not finite means not testable.
+    let testable = (0..8).all(|k| {
+        !z[k].is_nan()
+            && z[k] > v.near
+            && cx[k].is_finite()
+            && cy[k].is_finite()
+            && z[k].is_finite()
+    });
+    if !testable {
+        return None;
+    }
+    let (w, h) = (v.width as f32, v.height as f32);
+    let (xs, ys) = (0.5 * v.x_scale, 0.5 * v.y_scale);
+    let mut x = [0.0f32; 8];
+    let mut y = [0.0f32; 8];
+    for k in 0..8 {
+        x[k] = (0.5 + xs * cx[k] / z[k]) * w;
+        y[k] = (0.5 - ys * cy[k] / z[k]) * h;
+    }
+    let (mut x_lo, mut x_hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    let (mut y_lo, mut y_hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    let mut nearest = f32::INFINITY;
+    for k in 0..8 {
+        (x_lo, x_hi) = (x_lo.min(x[k]), x_hi.max(x[k]));
+        (y_lo, y_hi) = (y_lo.min(y[k]), y_hi.max(y[k]));
+        nearest = nearest.min(z[k]);
+    }
+    let Some(rect) = centre_rect(v, x_lo, x_hi, y_lo, y_hi) else {
+        return Some(SphereFootprint::EMPTY);
+    };
+    Some(SphereFootprint {
+        rect,
+        depth: footprint_depth(v, nearest),
+    })
+}
+
+/// [`box_footprint`] one corner at a time through glam: the plain form of the same arithmetic,
+/// kept as the peer the tests hold the lane-wise one to, bit for bit.
+#[cfg(test)]
+fn box_footprint_by_corner(
+    v: &FootprintView,
+    origin: Vec3,
+    (sin, cos): (f32, f32),
+    scale: f32,
+    lo: Vec3,
+    hi: Vec3,
+) -> Option<SphereFootprint> {
+    // The sphere's paddings, in model units: rounding of the placement and the projection.
+    let pad = Vec3::splat((hi - lo).max_element() * RADIUS_PAD_REL + RADIUS_PAD_ABS / scale);
+    let (lo, hi) = (lo - pad, hi + pad);
     let (mut x_lo, mut x_hi) = (f32::INFINITY, f32::NEG_INFINITY);
     let (mut y_lo, mut y_hi) = (f32::INFINITY, f32::NEG_INFINITY);
     let mut nearest = f32::INFINITY;
@@ -381,9 +460,27 @@ pub fn reduce_row(src: &PyramidLevel, y: usize, out: &mut [f32]) {
     let (sw, sh) = (src.width as usize, src.height as usize);
     let r0 = &src.texels[2 * y * sw..][..sw];
     let r1 = &src.texels[(2 * y + 1).min(sh - 1) * sw..][..sw];
-    for (x, o) in out.iter_mut().enumerate() {
-        let (a, b) = (2 * x, (2 * x + 1).min(sw - 1));
-        *o = r0[a].max(r0[b]).max(r1[a]).max(r1[b]);
+    reduce_rows(r0, r1, out);
+}
+
+/// The 2 x 2 max reduction of two rows of equal width (the same row twice for an odd level's
+/// last) into `out` (`ceil(width / 2)` texels): each texel the largest of the up to four above
+/// it, as `r0[a].max(r0[b]).max(r1[a]).max(r1[b])`. Pairs first, in a loop without index
+/// clamps so that it vectorizes; an odd width's last texel on its own.
+pub fn reduce_rows(r0: &[f32], r1: &[f32], out: &mut [f32]) {
+    let pairs = r0.len() / 2;
+    let (body, tail) = out.split_at_mut(pairs.min(out.len()));
+    for ((o, a), b) in body
+        .iter_mut()
+        .zip(r0.chunks_exact(2))
+        .zip(r1.chunks_exact(2))
+    {
+        *o = a[0].max(a[1]).max(b[0]).max(b[1]);
+    }
+    if let (Some(o), Some(&a), Some(&b)) = (tail.first_mut(), r0.last(), r1.last()) {
+        if r0.len() % 2 == 1 {
+            *o = a.max(a).max(b).max(b);
+        }
     }
 }
 
@@ -555,6 +652,35 @@ mod tests {
             });
             assert!(hits > 0);
         }
+    }
+
+    #[test]
+    fn box_footprint_lane_wise_gives_the_bits_of_one_corner_at_a_time() {
+        let cam = camera();
+        let v = FootprintView::new(&cam);
+        let mut rng = crate::scene::rng::SplitMix64::new(11);
+        let mut r = |a: f32, b: f32| a + (b - a) * rng.next_f32();
+        let (mut some, mut none) = (0, 0);
+        for _ in 0..20_000 {
+            let origin = Vec3::new(r(-40.0, 40.0), r(-3.0, 1.0), r(-80.0, 2.0));
+            let (sin, cos) = r(-7.0, 7.0).sin_cos();
+            let scale = r(0.2, 3.0);
+            let lo = Vec3::new(r(-1.0, 0.0), r(-0.5, 0.5), r(-1.0, 0.0));
+            let hi = lo + Vec3::new(r(0.0, 2.0), r(0.0, 2.5), r(0.0, 2.0));
+            let a = box_footprint(&v, origin, (sin, cos), scale, lo, hi);
+            let b = box_footprint_by_corner(&v, origin, (sin, cos), scale, lo, hi);
+            match (a, b) {
+                (Some(a), Some(b)) => {
+                    assert_eq!(a.rect, b.rect);
+                    assert_eq!(a.depth.to_bits(), b.depth.to_bits());
+                    some += 1;
+                }
+                (None, None) => none += 1,
+                (a, b) => panic!("{a:?} against {b:?} at {origin} {scale} {lo} {hi}"),
+            }
+        }
+        // Both kinds of answer were exercised.
+        assert!(some > 1000 && none > 100, "{some} {none}");
     }
 
     #[test]

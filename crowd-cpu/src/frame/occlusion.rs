@@ -17,7 +17,7 @@
 
 use crowd_core::frame::{FramePlan, InstanceRecord, PlannedInstance};
 use crowd_core::occlusion::{
-    box_footprint, occlusion_margin, reduce_row, sphere_footprint, DepthPyramid, FootprintView,
+    box_footprint, occlusion_margin, reduce_rows, sphere_footprint, DepthPyramid, FootprintView,
     OcclusionSettings,
 };
 use crowd_core::pool::CharacterPool;
@@ -52,25 +52,29 @@ fn build_pyramid(
     let w = width as usize;
     let (first, rest) = pyramid.levels.split_at_mut(1);
     let level0 = &mut first[0];
-    level0
-        .texels
-        .par_chunks_mut(w)
-        .zip(depth.par_chunks(w).zip(ids.par_chunks(w)))
-        .for_each(|(t, (d, i))| {
-            for ((t, &d), &i) in t.iter_mut().zip(d).zip(i) {
-                *t = if i == GROUND_ID { 1.0 } else { d };
-            }
-        });
+    let fill = |t: &mut [f32], d: &[f32], i: &[u32]| {
+        for ((t, &d), &i) in t.iter_mut().zip(d).zip(i) {
+            *t = if i == GROUND_ID { 1.0 } else { d };
+        }
+    };
     let Some(level1) = rest.first_mut() else {
+        fill(&mut level0.texels, depth, ids);
         return true;
     };
+    // Level 0 and level 1 in one pass over pairs of rows, each pair reduced while it is in cache
+    // (the separate passes read level 0 back from memory: 1.4 to 2.1 ms of the stage at
+    // 1280x720 in session 5).
     let w1 = level1.width as usize;
-    let level0 = &*level0;
-    level1
+    level0
         .texels
-        .par_chunks_mut(w1)
-        .enumerate()
-        .for_each(|(y, row)| reduce_row(level0, y, row));
+        .par_chunks_mut(2 * w)
+        .zip(level1.texels.par_chunks_mut(w1))
+        .zip(depth.par_chunks(2 * w).zip(ids.par_chunks(2 * w)))
+        .for_each(|((t, row1), (d, i))| {
+            fill(t, d, i);
+            let (r0, r1) = t.split_at(w.min(t.len()));
+            reduce_rows(r0, if r1.is_empty() { r0 } else { r1 }, row1);
+        });
     pyramid.reduce_from(1);
     true
 }
@@ -361,5 +365,46 @@ impl OcclusionPass {
     /// The phase-1 depth pyramid of the last frame (ground left out), `None` before a frame.
     pub fn pyramid(&self) -> Option<&DepthPyramid> {
         (!self.pyramid.levels.is_empty()).then_some(&self.pyramid)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crowd_core::scene::rng::SplitMix64;
+
+    /// The fused build (level 0 and 1 in one pass, on the threads) gives the pyramid that
+    /// `DepthPyramid::rebuild` gives over the depth with the ground at the far plane, at even and
+    /// odd sizes, one row and one column included.
+    #[test]
+    fn fused_pyramid_build_matches_the_plain_one() {
+        let mut rng = SplitMix64::new(5);
+        for (w, h) in [(1280u32, 720u32), (13, 7), (1, 1), (1, 9), (9, 1), (6, 3), (31, 32)] {
+            let n = (w * h) as usize;
+            let depth: Vec<f32> = (0..n).map(|_| rng.next_f32()).collect();
+            let ids: Vec<u32> = (0..n)
+                .map(|_| match rng.below(4) {
+                    0 => GROUND_ID,
+                    1 => EMPTY_ID,
+                    k => k as u32,
+                })
+                .collect();
+            let mapped: Vec<f32> = depth
+                .iter()
+                .zip(&ids)
+                .map(|(&d, &i)| if i == GROUND_ID { 1.0 } else { d })
+                .collect();
+            let mut plain = DepthPyramid::new();
+            assert!(plain.rebuild(w, h, &mapped));
+            let mut fused = DepthPyramid::new();
+            // Twice: the second build reuses the first one's buffers, stale texels and all.
+            for _ in 0..2 {
+                assert!(build_pyramid(&mut fused, w, h, &depth, &ids));
+                assert_eq!(fused, plain, "{w}x{h}");
+            }
+        }
+        let mut p = DepthPyramid::new();
+        assert!(!build_pyramid(&mut p, 4, 4, &[0.0; 15], &[0; 16]));
+        assert!(p.levels.is_empty());
     }
 }
