@@ -107,6 +107,11 @@ const F_CHECKED: u8 = 8;
 const F_ALIVE: u8 = 16;
 /// The point has one member.
 const F_ONE_COPY: u8 = 32;
+/// The point lost a neighbour that no step told it of (its only faces with both points of a
+/// collapse died, so it is not next to the point kept): its best collapse and [`Builder::second`]
+/// may name a point that is no longer a neighbour, so it is not [`Builder::simple`] until its next
+/// evaluation.
+const F_STALE: u8 = 64;
 
 impl Point {
     fn best(&self) -> Option<Best> {
@@ -150,9 +155,63 @@ impl Point {
     }
 }
 
+/// Where a neighbour of the point kept by a collapse was before it, for [`Builder::update_simple`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Was {
+    /// Not next to the point removed: its candidates did not change.
+    NotNextToG,
+    /// Next to the point removed only: it loses that one and gains the point kept.
+    NextToG,
+    /// On a face with both (it dies): it loses the point removed.
+    NextToBoth,
+}
+
 /// A candidate of [`Builder::evaluate`]: tier (1 past the weight limit), cost, target, past the
 /// weight limit, leaves a seam.
 type Cand = (u8, f64, u32, bool, bool);
+
+/// The order of candidates: tier, cost, then point index (the neighbours are not sorted), a total
+/// order on the candidates of one point.
+fn by_rank(a: &Cand, b: &Cand) -> std::cmp::Ordering {
+    a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2))
+}
+
+/// A one-copy candidate's rank as one integer, in [`by_rank`]'s order: the tier over the cost's
+/// bits mapped to their total order ([`f64::total_cmp`]'s map, made unsigned) over the target.
+/// One comparison instead of three; the evaluation's loop is most of the order's time.
+type Key = u128;
+
+/// No candidate.
+const NO_KEY: Key = Key::MAX;
+
+/// The [`Key`] of tier `tier`, cost `cost` and target `v`.
+#[inline(always)]
+fn key_of(tier: u8, cost: f64, v: u32) -> Key {
+    let b = cost.to_bits();
+    let ord = (b ^ ((((b as i64) >> 63) as u64) >> 1)) ^ (1 << 63);
+    (Key::from(tier) << 96) | (Key::from(ord) << 32) | Key::from(v)
+}
+
+/// The candidate of a [`Key`] (one copy: no seam).
+#[inline(always)]
+fn unkey(k: Key) -> Best {
+    let tier = (k >> 96) as u8;
+    let ord = ((k >> 32) as u64) ^ (1 << 63);
+    let b = ord ^ ((((ord as i64) >> 63) as u64) >> 1);
+    Best {
+        onto: k as u32,
+        tier,
+        cost: f64::from_bits(b),
+        weight_broken: tier != 0,
+        seam_break: false,
+    }
+}
+
+/// The target of a [`Key`] ([`NO_BEST`] for [`NO_KEY`]).
+#[inline(always)]
+fn key_onto(k: Key) -> u32 {
+    k as u32
+}
 
 /// Builder state: the welded mesh as it shrinks, and the source vertices' triangles as they move.
 struct Builder<'a> {
@@ -170,6 +229,10 @@ struct Builder<'a> {
     pts: Vec<Point>,
     /// Each point's best collapse by (key, point); a point with none is not in it.
     heap: Queue,
+    /// Each point's second-best candidate from its last unchecked evaluation, kept up to date while
+    /// the point is [`Builder::simple`] (target [`NO_BEST`]: not known). When a point's best target
+    /// is removed, the new best is this or the new neighbour, with no evaluation (see `order`).
+    second: Vec<Key>,
     scratch_u: Vec<u32>,
     scratch_c: Vec<Cand>,
     scratch_cost: Vec<f64>,
@@ -183,6 +246,8 @@ struct Builder<'a> {
     stamp_v: u32,
     /// Cost added to a collapse that leaves a seam (see [`SEAM_FLOOR`]).
     seam_floor: f64,
+    /// [`CollapseCost::pairwise`] of `cost`.
+    pairwise: bool,
 }
 
 /// A collapse that leaves a seam costs its geometric cost plus that of a deviation of this fraction
@@ -212,6 +277,7 @@ pub fn order(
         mesh,
         w,
         live: Live::new(w, w.positions.clone()),
+        pairwise: cost.pairwise(),
         cost,
         options,
         moved_to: (0..mesh.vertex_count() as u32).map(Cell::new).collect(),
@@ -242,6 +308,7 @@ pub fn order(
                 .collect()
         },
         heap: Queue::new(groups),
+        second: vec![NO_KEY; groups],
         scratch_u: Vec::new(),
         scratch_c: Vec::new(),
         scratch_cost: Vec::new(),
@@ -278,6 +345,9 @@ pub fn order(
         let Some(best) = b.pts[g as usize].best() else {
             continue;
         };
+        if b.simple(&b.pts[g as usize]) {
+            b.debug_check(g);
+        }
         let v = best.onto;
         if !b.pts[g as usize].flag(F_CHECKED) {
             // The cheapest collapse by cost, its legality not checked yet (most entries go stale
@@ -295,21 +365,54 @@ pub fn order(
             continue;
         };
         b.heap.remove(g);
+        // g's neighbours before the collapse, in `mark_v` (the stamp of v below overwrites
+        // `Point::mark`): of v's neighbours after it, only these lose a candidate (g) and may
+        // gain one (v).
+        b.stamp(g);
+        let next_to_g = b.next_stamp_v();
+        for &c in &b.scratch_u {
+            b.mark_v[c as usize] = next_to_g;
+        }
         b.apply(g, v, best, members.0, &mut out, &mut dead, &mut changed);
         // The order in which the neighbours are refreshed does not matter (each evaluation reads
         // only the mesh, and the heap orders by cost and point), so they need no sort.
         b.stamp(v);
+        // The third corners of the dead faces were next to v already: they gain no candidate.
+        // And a point loses g or v without being told (it is not next to v now) only when all
+        // its faces with them died: it is one of these.
+        let next_to_both = b.next_stamp_v();
+        for &f in &dead {
+            for c in b.live.faces[f as usize] {
+                if c != g && c != v {
+                    b.mark_v[c as usize] = next_to_both;
+                    if b.pts[c as usize].mark != b.stamp_u {
+                        b.pts[c as usize].set_flag(F_STALE, true);
+                    }
+                }
+            }
+        }
         nbrs.clear();
         nbrs.extend_from_slice(&b.scratch_u);
         b.refresh(v, false);
-        let pairwise = b.cost.pairwise();
         for &n in &nbrs {
+            let p = b.pts[n as usize];
+            if p.onto != NO_BEST && b.simple(&p) {
+                let mark = b.mark_v[n as usize];
+                let was = match mark {
+                    m if m == next_to_g => Was::NextToG,
+                    m if m == next_to_both => Was::NextToBoth,
+                    _ => Was::NotNextToG,
+                };
+                b.update_simple(n, g, v, was);
+                continue;
+            }
             // With a pairwise cost, a neighbour whose best collapse still exists keeps its place in
             // the heap (its cost has not changed) and is re-checked when it comes up; the others,
             // and those with no collapse at all (one may have become legal), are re-evaluated now.
-            let p = &mut b.pts[n as usize];
             match p.onto {
-                onto if pairwise && onto != NO_BEST && onto != g => p.set_flag(F_DIRTY, true),
+                onto if b.pairwise && onto != NO_BEST && onto != g => {
+                    b.pts[n as usize].set_flag(F_DIRTY, true)
+                }
                 _ => b.refresh(n, false),
             }
         }
@@ -354,6 +457,91 @@ fn weight_difference(ja: &[u16; 4], wa: &[f32; 4], jb: &[u16; 4], wb: &[f32; 4])
 }
 
 impl Builder<'_> {
+    /// After `g` collapsed onto `v`: brings the [`Builder::simple`] point `n`, a neighbour of `v`,
+    /// up to date as its re-evaluation would, without one where the answer is known. Its
+    /// candidates are those it had, less `g`, plus `v` when `v` is new to it (each at the cost it
+    /// had: pairwise): a point that was not next to `g` lost and gained nothing; one whose best
+    /// was `g` takes the better of its second and `v`; one whose best stays keeps it unless `v`
+    /// beats it (then it is re-evaluated when it comes up, as before, so that its place in the
+    /// queue is the same).
+    #[inline]
+    fn update_simple(&mut self, n: u32, g: u32, v: u32, was: Was) {
+        let p = self.pts[n as usize];
+        let second = self.second[n as usize];
+        if was == Was::NotNextToG {
+            if p.onto == g {
+                // Cannot happen (its best is a neighbour); evaluate rather than trust it.
+                self.refresh(n, false);
+            }
+            return;
+        }
+        // v was a candidate already when n shared a dead face with g and v.
+        let new = if was == Was::NextToG {
+            let cost = self.cost.cost(&self.live, n, v);
+            self.candidate_key(&p, v, cost)
+        } else {
+            NO_KEY
+        };
+        if p.onto == g {
+            if second == NO_KEY {
+                self.refresh(n, false);
+                return;
+            }
+            let (best, next) = if new < second {
+                (new, second)
+            } else {
+                (second, NO_KEY)
+            };
+            self.second[n as usize] = next;
+            let b = unkey(best);
+            self.pts[n as usize].set_best(Some(b));
+            self.heap.set(n, heap_key(b.tier, b.cost));
+            self.debug_check(n);
+            return;
+        }
+        let gone = key_onto(second) == g;
+        if gone {
+            // Its second is gone; the next one is not known.
+            self.second[n as usize] = NO_KEY;
+        }
+        // A new candidate that does not beat the second changes nothing (the best is cheaper).
+        if new < second && key_onto(new) != p.onto {
+            if new < key_of(p.tier, p.cost, p.onto) {
+                self.pts[n as usize].set_flag(F_DIRTY, true);
+            } else if second != NO_KEY && !gone {
+                self.second[n as usize] = new;
+            }
+        }
+    }
+
+    /// In debug builds, that the [`Builder::simple`] point `n`'s best collapse and second are
+    /// what its evaluation finds.
+    fn debug_check(&mut self, n: u32) {
+        if cfg!(debug_assertions) {
+            let p = self.pts[n as usize];
+            let (best, second) = self.evaluate(n, false);
+            let best = best.map(|b| (b.tier, b.cost.to_bits(), b.onto, b.weight_broken));
+            let kept = p
+                .best()
+                .map(|b| (b.tier, b.cost.to_bits(), b.onto, b.weight_broken));
+            assert_eq!(best, kept, "point {n}: kept best");
+            let known = self.second[n as usize];
+            if known != NO_KEY {
+                assert_eq!(second, known, "point {n}: kept second");
+            }
+        }
+    }
+
+    /// A fresh stamp for `mark_v`.
+    fn next_stamp_v(&mut self) -> u32 {
+        self.stamp_v = self.stamp_v.wrapping_add(1);
+        if self.stamp_v == 0 {
+            self.mark_v.fill(0);
+            self.stamp_v = 1;
+        }
+        self.stamp_v
+    }
+
     /// Makes the collapse of `g` onto `v` and records it as the next step.
     #[allow(clippy::too_many_arguments)]
     fn apply(
@@ -397,9 +585,10 @@ impl Builder<'_> {
     /// Re-evaluates `g`'s best collapse and puts it in the queue (or takes `g` out); `check`: the
     /// best legal collapse, else the cheapest by cost, checked when it comes up.
     fn refresh(&mut self, g: u32, check: bool) {
-        let best = self.evaluate(g, check);
+        let (best, second) = self.evaluate(g, check);
+        self.second[g as usize] = second;
         let p = &mut self.pts[g as usize];
-        p.set_flag(F_DIRTY, false);
+        p.set_flag(F_DIRTY | F_STALE, false);
         p.set_best(best);
         p.set_flag(F_CHECKED, check);
         match best {
@@ -408,56 +597,131 @@ impl Builder<'_> {
         }
     }
 
+    /// Whether `p`'s best collapse is the cheapest of its candidates as they are now, and
+    /// [`Builder::second`] the next one (or not known), kept so by `order` as its neighbourhood
+    /// changes: a manifold point (no border test, which depends on the fan) with one copy (no seam
+    /// test) whose last evaluation was unchecked, with a pairwise cost (a candidate's cost depends
+    /// only on the two points, and the point's quadric changes only when a point collapses onto it,
+    /// which re-evaluates it), and no change since that it was not told of.
+    fn simple(&self, p: &Point) -> bool {
+        p.kind == VertexKind::Manifold
+            && p.flags & (F_ONE_COPY | F_CHECKED | F_DIRTY | F_STALE) == F_ONE_COPY
+            && self.pairwise
+    }
+
+    /// The candidate collapse of `u` (record `pu`) onto its neighbour `v` at `cost`, as
+    /// [`Builder::evaluate`] ranks it (before seam costs).
+    #[inline(always)]
+    fn candidate(&self, pu: &Point, v: u32, cost: f64) -> Cand {
+        let m = self.mesh;
+        // Most neighbours carry the very same weights: their difference is that of u with
+        // itself, computed once per point (not always 0: a joint listed twice counts twice).
+        let pv = &self.pts[v as usize];
+        let difference = if pu.weight_class == pv.weight_class {
+            pu.self_difference
+        } else {
+            let (mu, mv) = (pu.first as usize, pv.first as usize);
+            weight_difference(&m.joints[mu], &m.weights[mu], &m.joints[mv], &m.weights[mv])
+        };
+        let weight_broken = difference > self.options.weight_threshold;
+        let cost = if cost.is_finite() { cost } else { f64::MAX };
+        (u8::from(weight_broken), cost, v, weight_broken, false)
+    }
+
+    /// [`Builder::candidate`] as a [`Key`].
+    #[inline(always)]
+    fn candidate_key(&self, pu: &Point, v: u32, cost: f64) -> Key {
+        let c = self.candidate(pu, v, cost);
+        key_of(c.0, c.1, c.2)
+    }
+
     /// The cheapest legal collapse of `u` (with `check`; without, the cheapest that slides a border
-    /// point along its border, legal or not), or `None` (recording why in `reject`).
-    fn evaluate(&mut self, u: u32, check: bool) -> Option<Best> {
+    /// point along its border, legal or not), or `None` (recording why in `reject`); and, unchecked
+    /// for a point with one copy, the second cheapest (else [`NO_KEY`]).
+    fn evaluate(&mut self, u: u32, check: bool) -> (Option<Best>, Key) {
         let pu = self.pts[u as usize];
         if !pu.flag(F_ALIVE) {
-            return None;
+            return (None, NO_KEY);
         }
         let kind = pu.kind;
         if kind == VertexKind::Complex {
             self.pts[u as usize].reject = Reject::Locked;
-            return None;
+            return (None, NO_KEY);
         }
         self.stamp(u);
         let nu = std::mem::take(&mut self.scratch_u);
-        let mut cands = std::mem::take(&mut self.scratch_c);
         let mut costs = std::mem::take(&mut self.scratch_cost);
         costs.clear();
         self.cost.costs(&self.live, u, &nu, &mut costs);
-        cands.clear();
-        let mut reject = Reject::None;
-        let mu = pu.first as usize;
-        // Ties by point index (the neighbours are not sorted).
-        let by_rank =
-            |a: &Cand, b: &Cand| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2));
-        // Unchecked and without copies (no seam costs to add), only the cheapest is wanted: keep
-        // it as the candidates come instead of listing them.
-        let running_min = !check && pu.flag(F_ONE_COPY);
-        for (&v, &cost) in nu.iter().zip(&costs) {
-            if kind == VertexKind::Border && self.edge_faces(u, v) != 1 {
+        let (found, second, reject) = if !check && pu.flag(F_ONE_COPY) {
+            self.cheapest_two(u, &pu, &nu, &costs)
+        } else {
+            (
+                self.evaluate_all(u, &pu, &nu, &costs, check),
+                NO_KEY,
+                Reject::None,
+            )
+        };
+        self.scratch_u = nu;
+        self.scratch_cost = costs;
+        if found.is_none() && reject != Reject::None {
+            self.pts[u as usize].reject = reject;
+        }
+        (found, second)
+    }
+
+    /// Unchecked, for a point with one copy (no seam costs to add): only the cheapest two
+    /// candidates are wanted, kept as they come. Returns them and, when there is none, why.
+    #[inline(always)]
+    fn cheapest_two(
+        &self,
+        u: u32,
+        pu: &Point,
+        nu: &[u32],
+        costs: &[f64],
+    ) -> (Option<Best>, Key, Reject) {
+        let (mut best, mut second) = (NO_KEY, NO_KEY);
+        let mut reject = Reject::Topology;
+        let border = pu.kind == VertexKind::Border;
+        for (&v, &cost) in nu.iter().zip(costs) {
+            if border && self.edge_faces(u, v) != 1 {
                 reject = Reject::Border;
                 continue;
             }
-            let m = self.mesh;
-            // Most neighbours carry the very same weights: their difference is that of u with
-            // itself, computed once per point (not always 0: a joint listed twice counts twice).
-            let pv = &self.pts[v as usize];
-            let difference = if pu.weight_class == pv.weight_class {
-                pu.self_difference
-            } else {
-                let mv = pv.first as usize;
-                weight_difference(&m.joints[mu], &m.weights[mu], &m.joints[mv], &m.weights[mv])
-            };
-            let weight_broken = difference > self.options.weight_threshold;
-            let cost = if cost.is_finite() { cost } else { f64::MAX };
-            let c = (u8::from(weight_broken), cost, v, weight_broken, false);
-            if !running_min || cands.is_empty() {
-                cands.push(c);
-            } else if by_rank(&c, &cands[0]) == std::cmp::Ordering::Less {
-                cands[0] = c;
+            let k = self.candidate_key(pu, v, cost);
+            if k < best {
+                second = best;
+                best = k;
+            } else if k < second {
+                second = k;
             }
+        }
+        if best == NO_KEY {
+            (None, NO_KEY, reject)
+        } else {
+            (Some(unkey(best)), second, Reject::None)
+        }
+    }
+
+    /// [`Builder::evaluate`] by the general rule: every candidate listed, seam costs added for a
+    /// point with copies, the cheapest (unchecked) or the cheapest legal one (`check`).
+    fn evaluate_all(
+        &mut self,
+        u: u32,
+        pu: &Point,
+        nu: &[u32],
+        costs: &[f64],
+        check: bool,
+    ) -> Option<Best> {
+        let mut cands = std::mem::take(&mut self.scratch_c);
+        cands.clear();
+        let mut reject = Reject::None;
+        for (&v, &cost) in nu.iter().zip(costs) {
+            if pu.kind == VertexKind::Border && self.edge_faces(u, v) != 1 {
+                reject = Reject::Border;
+                continue;
+            }
+            cands.push(self.candidate(pu, v, cost));
         }
         // Seams only matter for points with copies; find out before sorting, as they change the cost.
         if !pu.flag(F_ONE_COPY) {
@@ -501,9 +765,7 @@ impl Builder<'_> {
             });
             break;
         }
-        self.scratch_u = nu;
         self.scratch_c = cands;
-        self.scratch_cost = costs;
         if found.is_none() {
             self.pts[u as usize].reject = if reject == Reject::None {
                 Reject::Topology
@@ -560,11 +822,7 @@ impl Builder<'_> {
     fn legal(&mut self, u: u32, v: u32) -> Reject {
         let shared = self.edge_faces(u, v);
         // Link condition: the points next to both are exactly the opposite corners of the shared faces.
-        self.stamp_v = self.stamp_v.wrapping_add(1);
-        if self.stamp_v == 0 {
-            self.mark_v.fill(0);
-            self.stamp_v = 1;
-        }
+        self.next_stamp_v();
         let mut common = 0;
         for &f in self.live.group_faces.row(v) {
             if !self.live.face_alive[f as usize] {
