@@ -705,9 +705,8 @@ pub fn skin_range_stores(
                 }
             };
         }
-        // The AVX-512 kernels take the multiple of 16, the AVX2 ones what is left of 8.
-        #[allow(unused_mut)]
-        let (mut src, mut dst) = (src, dst);
+        // The AVX-512 kernels take every vertex (the last `n % 16` as one padded block); the
+        // palettes they do not take go to the AVX2 ones, eight at a time, and the portable loop.
         #[cfg(crowd_avx512)]
         if matches!(kernel, Kernel::Avx512 | Kernel::Avx512Gather) {
             let n16 = n & !15;
@@ -716,32 +715,35 @@ pub fn skin_range_stores(
                 kernel == Kernel::Avx512 && (1..=avx512_table::MAX_JOINTS).contains(&len)
             };
             // SAFETY: the CPU has AVX-512F, AVX2 and FMA (`kernel.available()`); `src` and `dst`
-            // hold `n >= n16` vertices; the table kernels get 1 to MAX_JOINTS joints, the gather
-            // kernel a non-empty palette and its last index, and every kernel clamps each joint
-            // index to the last; streaming only where `dst` is 16-byte aligned.
-            let done = unsafe {
+            // hold `n >= n16` vertices, and the padded tails copy only the `n - n16` past them;
+            // the table kernels get 1 to MAX_JOINTS joints, the gather kernel a non-empty palette
+            // and its last index, and every kernel clamps each joint index to the last; streaming
+            // only where `dst` is 16-byte aligned.
+            unsafe {
                 match palette {
                     Palette::Linear(pal) if table(pal.len()) => {
-                        with_stores!(avx512_table::lbs(pal, s, d, n16, slot));
-                        true
+                        with_stores!(avx512_table::lbs(pal, s, d, n, slot));
+                        return;
                     }
                     Palette::Linear(pal) if !pal.is_empty() => {
                         let last = (pal.len() - 1).min(u32::MAX as usize) as u32;
                         with_stores!(avx512::lbs(pal.as_ptr(), last, s, d, n16, slot));
-                        true
+                        // The tail as one padded block too, so that both AVX-512 LBS kernels give
+                        // every vertex the same bits.
+                        avx512::padded_tail(s, d, n16, n, |s, d| {
+                            avx512::lbs::<false>(pal.as_ptr(), last, s, d, 16, slot)
+                        });
+                        return;
                     }
                     Palette::DualQuat {
                         joints,
                         uniform_scale: Some(scale),
                     } if table(joints.len()) => {
-                        with_stores!(avx512_table::dqs_uniform(joints, scale, s, d, n16, slot));
-                        true
+                        with_stores!(avx512_table::dqs_uniform(joints, scale, s, d, n, slot));
+                        return;
                     }
-                    _ => false,
+                    _ => {}
                 }
-            };
-            if done {
-                (src, dst) = (&src[n16..], &mut dst[n16..]);
             }
         }
         let n = src.len();

@@ -297,8 +297,12 @@ fn frame_jobs_write_their_ranges_and_reject_bad_layouts() {
     }
     let (mut p, mut n) = (vec![[0.0; 3]; 4530], vec![[0.0; 3]; 4530]);
     skin_frame_soa(&jobs, &mut p, &mut n).unwrap();
-    assert_eq!(p[4519], out[4519].position);
-    assert_eq!(n[4529], out[4529].normal);
+    // The SoA path has no AVX-512 kernel: the same vertices within rounding (on an AVX-512 CPU
+    // the frame path's blocks and padded tails round differently from the AVX2 build).
+    for (k, v) in out.iter().enumerate().filter(|(k, _)| !(10..20).contains(k)) {
+        assert!(Vec3::from(p[k]).distance(Vec3::from(v.position)) <= 1e-5 * 8.0, "{k}");
+        assert!(Vec3::from(n[k]).distance(Vec3::from(v.normal)) <= 1e-5, "{k}");
+    }
 
     let mut streamed = vec![sentinel; 4530];
     skin_frame_stores(&jobs, &mut streamed, Stores::Streaming).unwrap();

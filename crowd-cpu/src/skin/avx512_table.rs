@@ -17,8 +17,8 @@
 
 use super::avx512::PREFETCH;
 use super::avx512::{
-    blended_to_frame, cross, load_front, load_half, normalize, put_vertex, store_vertices,
-    vertex_rows,
+    blended_to_frame, cross, load_front, load_half, normalize, padded_tail, put_vertex,
+    store_vertices, vertex_rows,
 };
 use super::DqJoint;
 use crowd_core::frame::FrameVertex;
@@ -119,7 +119,7 @@ unsafe fn blend4(w: &[__m512; 4], x: [__m512; 4]) -> __m512 {
     _mm512_fmadd_ps(w[3], x[3], a)
 }
 
-/// Linear blend skinning of `n` vertices (`n` a multiple of 16).
+/// Linear blend skinning of `n` vertices, sixteen at a time, the last `n % 16` as one padded block.
 ///
 /// # Safety
 /// AVX-512F, AVX2 and FMA must be available; `src` and `dst` must hold `n` vertices; `pal` must
@@ -164,33 +164,49 @@ unsafe fn lbs_loop<const STREAM: bool, const N: usize>(
     let last = _mm512_set1_epi32(last as i32);
     let mut base = 0;
     while base + 16 <= n {
-        let s = src.add(base);
-        let (idx, w) = influences(s, last);
-        // Column-wise blend: component c of the 16 blended matrices.
-        let m = [
-            blend4(&w, look4!(t, 0, idx)),
-            blend4(&w, look4!(t, 1, idx)),
-            blend4(&w, look4!(t, 2, idx)),
-            blend4(&w, look4!(t, 3, idx)),
-            blend4(&w, look4!(t, 4, idx)),
-            blend4(&w, look4!(t, 5, idx)),
-            blend4(&w, look4!(t, 6, idx)),
-            blend4(&w, look4!(t, 7, idx)),
-            blend4(&w, look4!(t, 8, idx)),
-            blend4(&w, look4!(t, 9, idx)),
-            blend4(&w, look4!(t, 10, idx)),
-            blend4(&w, look4!(t, 11, idx)),
-        ];
-        blended_to_frame!(STREAM, m, s, dst.add(base), slot_v);
+        lbs_block::<STREAM, N>(t, last, slot_v, src.add(base), dst.add(base));
         base += 16;
     }
     if STREAM {
         // Non-temporal stores are weakly ordered: fence them before anyone reads the output.
         _mm_sfence();
     }
+    // The stack block with ordinary stores: its lines are read back at once.
+    padded_tail(src, dst, base, n, |s, d| {
+        lbs_block::<false, N>(t, last, slot_v, s, d)
+    });
 }
 
-/// Dual-quaternion skinning of `n` vertices (`n` a multiple of 16) with a palette whose stretches
+/// Sixteen vertices from `s` to `d`.
+#[inline]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn lbs_block<const STREAM: bool, const N: usize>(
+    t: &Tables<12, N>,
+    last: __m512i,
+    slot_v: __m512,
+    s: *const PoolVertex,
+    d: *mut FrameVertex,
+) {
+    let (idx, w) = influences(s, last);
+    // Column-wise blend: component c of the 16 blended matrices.
+    let m = [
+        blend4(&w, look4!(t, 0, idx)),
+        blend4(&w, look4!(t, 1, idx)),
+        blend4(&w, look4!(t, 2, idx)),
+        blend4(&w, look4!(t, 3, idx)),
+        blend4(&w, look4!(t, 4, idx)),
+        blend4(&w, look4!(t, 5, idx)),
+        blend4(&w, look4!(t, 6, idx)),
+        blend4(&w, look4!(t, 7, idx)),
+        blend4(&w, look4!(t, 8, idx)),
+        blend4(&w, look4!(t, 9, idx)),
+        blend4(&w, look4!(t, 10, idx)),
+        blend4(&w, look4!(t, 11, idx)),
+    ];
+    blended_to_frame!(STREAM, m, s, d, slot_v);
+}
+
+/// Dual-quaternion skinning of `n` vertices (as [`lbs`], a padded last block) with a palette whose stretches
 /// are all `scale * I` (the uniform fast path): the AVX2 kernel's formulas, sixteen wide.
 ///
 /// # Safety
@@ -227,108 +243,119 @@ unsafe fn dqs_loop<const STREAM: bool, const N: usize>(
     let slot_v = _mm512_castsi512_ps(_mm512_set1_epi32(slot as i32));
     let last = _mm512_set1_epi32(last as i32);
     let scale_v = _mm512_set1_ps(scale);
-    let sign_bit = _mm512_set1_epi32(i32::MIN);
     let mut base = 0;
     while base + 16 <= n {
-        let s = src.add(base);
-        let (idx, w) = influences(s, last);
-        // Rotation parts of the four influences, [component][influence].
-        let r = [
-            look4!(t, 0, idx),
-            look4!(t, 1, idx),
-            look4!(t, 2, idx),
-            look4!(t, 3, idx),
-        ];
-        // Antipodality against the first influence: flip weight k where r0 . rk < 0 (its sign bit,
-        // as the AVX2 kernel does).
-        let dot = |k: usize| {
-            _mm512_fmadd_ps(
-                r[0][0],
-                r[0][k],
-                _mm512_fmadd_ps(
-                    r[1][0],
-                    r[1][k],
-                    _mm512_fmadd_ps(r[2][0], r[2][k], _mm512_mul_ps(r[3][0], r[3][k])),
-                ),
-            )
-        };
-        let flip = |w: __m512, d: __m512| {
-            let sign = _mm512_and_si512(_mm512_castps_si512(d), sign_bit);
-            _mm512_castsi512_ps(_mm512_xor_si512(_mm512_castps_si512(w), sign))
-        };
-        let w = [
-            w[0],
-            flip(w[1], dot(1)),
-            flip(w[2], dot(2)),
-            flip(w[3], dot(3)),
-        ];
-        let [rx, ry, rz, rw] = [
-            blend4(&w, r[0]),
-            blend4(&w, r[1]),
-            blend4(&w, r[2]),
-            blend4(&w, r[3]),
-        ];
-        let [dx, dy, dz, dw] = [
-            blend4(&w, look4!(t, 4, idx)),
-            blend4(&w, look4!(t, 5, idx)),
-            blend4(&w, look4!(t, 6, idx)),
-            blend4(&w, look4!(t, 7, idx)),
-        ];
-        // As the AVX2 kernel: for the blend `(r, rw) + eps (d, dw)`, `n2 = |(r, rw)|^2`, the unit
-        // dual quaternion moves `p` to `p + k (r x (r x p + rw p) + rw d - dw r + r x d)` with
-        // `k = 2 / n2`; where the blend vanished (`n2` tiny or not finite): the scaled vertex.
-        let n2 = _mm512_fmadd_ps(
-            rx,
-            rx,
-            _mm512_fmadd_ps(ry, ry, _mm512_fmadd_ps(rz, rz, _mm512_mul_ps(rw, rw))),
-        );
-        let ok = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(n2, _mm512_set1_ps(1e-30))
-            & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(n2, _mm512_set1_ps(f32::INFINITY));
-        let k = _mm512_maskz_div_ps(ok, _mm512_set1_ps(2.0), n2);
-        let [px, py, pz, mat, nx, ny, nz] = load_front(s);
-        let p = (
-            _mm512_mul_ps(px, scale_v),
-            _mm512_mul_ps(py, scale_v),
-            _mm512_mul_ps(pz, scale_v),
-        );
-        let r3 = (rx, ry, rz);
-        let rot_arm = |v: (__m512, __m512, __m512)| {
-            // r x (r x v + rw v)
-            let u = cross(r3, v);
-            let u = (
-                _mm512_fmadd_ps(rw, v.0, u.0),
-                _mm512_fmadd_ps(rw, v.1, u.1),
-                _mm512_fmadd_ps(rw, v.2, u.2),
-            );
-            cross(r3, u)
-        };
-        let e = rot_arm(p);
-        let g = cross(r3, (dx, dy, dz));
-        let bx = _mm512_add_ps(e.0, _mm512_fmadd_ps(rw, dx, _mm512_fnmadd_ps(dw, rx, g.0)));
-        let by = _mm512_add_ps(e.1, _mm512_fmadd_ps(rw, dy, _mm512_fnmadd_ps(dw, ry, g.1)));
-        let bz = _mm512_add_ps(e.2, _mm512_fmadd_ps(rw, dz, _mm512_fnmadd_ps(dw, rz, g.2)));
-        let ox = _mm512_mask_blend_ps(ok, p.0, _mm512_fmadd_ps(k, bx, p.0));
-        let oy = _mm512_mask_blend_ps(ok, p.1, _mm512_fmadd_ps(k, by, p.1));
-        let oz = _mm512_mask_blend_ps(ok, p.2, _mm512_fmadd_ps(k, bz, p.2));
-        // The normal: rotated only (k is 0 where the blend vanished); `normalize` falls back to
-        // the input where this is not finite.
-        let e = rot_arm((nx, ny, nz));
-        let m = (
-            _mm512_fmadd_ps(k, e.0, nx),
-            _mm512_fmadd_ps(k, e.1, ny),
-            _mm512_fmadd_ps(k, e.2, nz),
-        );
-        let (mx, my, mz) = normalize(m, (nx, ny, nz));
-        store_vertices!(
-            STREAM,
-            s,
-            dst.add(base),
-            [ox, oy, oz, slot_v, mx, my, mz, mat]
-        );
+        dqs_block::<STREAM, N>(t, last, scale_v, slot_v, src.add(base), dst.add(base));
         base += 16;
     }
     if STREAM {
         // Non-temporal stores are weakly ordered: fence them before anyone reads the output.
         _mm_sfence();
     }
+    padded_tail(src, dst, base, n, |s, d| {
+        dqs_block::<false, N>(t, last, scale_v, slot_v, s, d)
+    });
+}
+
+/// Sixteen vertices from `s` to `d`.
+#[inline]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn dqs_block<const STREAM: bool, const N: usize>(
+    t: &Tables<8, N>,
+    last: __m512i,
+    scale_v: __m512,
+    slot_v: __m512,
+    s: *const PoolVertex,
+    d: *mut FrameVertex,
+) {
+    let sign_bit = _mm512_set1_epi32(i32::MIN);
+    let (idx, w) = influences(s, last);
+    // Rotation parts of the four influences, [component][influence].
+    let r = [
+        look4!(t, 0, idx),
+        look4!(t, 1, idx),
+        look4!(t, 2, idx),
+        look4!(t, 3, idx),
+    ];
+    // Antipodality against the first influence: flip weight k where r0 . rk < 0 (its sign bit,
+    // as the AVX2 kernel does).
+    let dot = |k: usize| {
+        _mm512_fmadd_ps(
+            r[0][0],
+            r[0][k],
+            _mm512_fmadd_ps(
+                r[1][0],
+                r[1][k],
+                _mm512_fmadd_ps(r[2][0], r[2][k], _mm512_mul_ps(r[3][0], r[3][k])),
+            ),
+        )
+    };
+    let flip = |w: __m512, d: __m512| {
+        let sign = _mm512_and_si512(_mm512_castps_si512(d), sign_bit);
+        _mm512_castsi512_ps(_mm512_xor_si512(_mm512_castps_si512(w), sign))
+    };
+    let w = [
+        w[0],
+        flip(w[1], dot(1)),
+        flip(w[2], dot(2)),
+        flip(w[3], dot(3)),
+    ];
+    let [rx, ry, rz, rw] = [
+        blend4(&w, r[0]),
+        blend4(&w, r[1]),
+        blend4(&w, r[2]),
+        blend4(&w, r[3]),
+    ];
+    let [dx, dy, dz, dw] = [
+        blend4(&w, look4!(t, 4, idx)),
+        blend4(&w, look4!(t, 5, idx)),
+        blend4(&w, look4!(t, 6, idx)),
+        blend4(&w, look4!(t, 7, idx)),
+    ];
+    // As the AVX2 kernel: for the blend `(r, rw) + eps (d, dw)`, `n2 = |(r, rw)|^2`, the unit
+    // dual quaternion moves `p` to `p + k (r x (r x p + rw p) + rw d - dw r + r x d)` with
+    // `k = 2 / n2`; where the blend vanished (`n2` tiny or not finite): the scaled vertex.
+    let n2 = _mm512_fmadd_ps(
+        rx,
+        rx,
+        _mm512_fmadd_ps(ry, ry, _mm512_fmadd_ps(rz, rz, _mm512_mul_ps(rw, rw))),
+    );
+    let ok = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(n2, _mm512_set1_ps(1e-30))
+        & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(n2, _mm512_set1_ps(f32::INFINITY));
+    let k = _mm512_maskz_div_ps(ok, _mm512_set1_ps(2.0), n2);
+    let [px, py, pz, mat, nx, ny, nz] = load_front(s);
+    let p = (
+        _mm512_mul_ps(px, scale_v),
+        _mm512_mul_ps(py, scale_v),
+        _mm512_mul_ps(pz, scale_v),
+    );
+    let r3 = (rx, ry, rz);
+    let rot_arm = |v: (__m512, __m512, __m512)| {
+        // r x (r x v + rw v)
+        let u = cross(r3, v);
+        let u = (
+            _mm512_fmadd_ps(rw, v.0, u.0),
+            _mm512_fmadd_ps(rw, v.1, u.1),
+            _mm512_fmadd_ps(rw, v.2, u.2),
+        );
+        cross(r3, u)
+    };
+    let e = rot_arm(p);
+    let g = cross(r3, (dx, dy, dz));
+    let bx = _mm512_add_ps(e.0, _mm512_fmadd_ps(rw, dx, _mm512_fnmadd_ps(dw, rx, g.0)));
+    let by = _mm512_add_ps(e.1, _mm512_fmadd_ps(rw, dy, _mm512_fnmadd_ps(dw, ry, g.1)));
+    let bz = _mm512_add_ps(e.2, _mm512_fmadd_ps(rw, dz, _mm512_fnmadd_ps(dw, rz, g.2)));
+    let ox = _mm512_mask_blend_ps(ok, p.0, _mm512_fmadd_ps(k, bx, p.0));
+    let oy = _mm512_mask_blend_ps(ok, p.1, _mm512_fmadd_ps(k, by, p.1));
+    let oz = _mm512_mask_blend_ps(ok, p.2, _mm512_fmadd_ps(k, bz, p.2));
+    // The normal: rotated only (k is 0 where the blend vanished); `normalize` falls back to
+    // the input where this is not finite.
+    let e = rot_arm((nx, ny, nz));
+    let m = (
+        _mm512_fmadd_ps(k, e.0, nx),
+        _mm512_fmadd_ps(k, e.1, ny),
+        _mm512_fmadd_ps(k, e.2, nz),
+    );
+    let (mx, my, mz) = normalize(m, (nx, ny, nz));
+    store_vertices!(STREAM, s, d, [ox, oy, oz, slot_v, mx, my, mz, mat]);
 }
