@@ -801,18 +801,24 @@ impl Builder<'_> {
             self.stamp_u = 1;
         }
         let live = &self.live;
-        for &f in live.group_faces.row(u) {
+        let row = live.group_faces.row(u);
+        // Room for every corner (written by index: no capacity check per push).
+        out.resize(3 * row.len(), 0);
+        let (stamp, mut n) = (self.stamp_u, 0);
+        for &f in row {
             if !live.face_alive[f as usize] {
                 continue;
             }
-            for &c in &live.faces[f as usize] {
+            for c in live.faces[f as usize] {
                 let p = &mut self.pts[c as usize];
-                if c != u && p.mark != self.stamp_u {
-                    p.mark = self.stamp_u;
-                    out.push(c);
+                if c != u && p.mark != stamp {
+                    p.mark = stamp;
+                    out[n] = c;
+                    n += 1;
                 }
             }
         }
+        out.truncate(n);
         self.scratch_u = out;
         self.stamped = u;
     }
@@ -820,15 +826,48 @@ impl Builder<'_> {
     /// Checks everything but the order: link condition, a face left, no flip, materials. `u`'s
     /// neighbours must be stamped ([`Builder::stamp`]).
     fn legal(&mut self, u: u32, v: u32) -> Reject {
-        let shared = self.edge_faces(u, v);
-        // Link condition: the points next to both are exactly the opposite corners of the shared faces.
-        self.next_stamp_v();
-        let mut common = 0;
-        for &f in self.live.group_faces.row(v) {
-            if !self.live.face_alive[f as usize] {
+        // One pass over u's faces: those shared with v, the others' count and whether one of them
+        // flips (a turn of more than about 75 degrees) or is squashed to nothing. The reasons are
+        // given in the order they were checked in when each had a pass of its own.
+        let live = &self.live;
+        let pv = live.positions[v as usize];
+        let (mut shared, mut faces_u, mut flip) = (0usize, 0usize, false);
+        for &f in live.group_faces.row(u) {
+            if !live.face_alive[f as usize] {
                 continue;
             }
-            for &c in &self.live.faces[f as usize] {
+            faces_u += 1;
+            let face = live.faces[f as usize];
+            if face.contains(&v) {
+                shared += 1;
+                continue;
+            }
+            if flip {
+                continue;
+            }
+            // As `Live::face_normal` and `Live::face_normal_moved`, on positions read once.
+            let c = face.map(|g| live.positions[g as usize]);
+            let before = (c[1] - c[0]).cross(c[2] - c[0]);
+            let m = [0, 1, 2].map(|k| if face[k] == u { pv } else { c[k] });
+            let after = (m[1] - m[0]).cross(m[2] - m[0]);
+            let lb = before.length();
+            if lb <= f32::MIN_POSITIVE {
+                continue;
+            }
+            let la = after.length();
+            flip = la <= 1e-6 * lb || before.dot(after) <= FLIP_COS * la * lb;
+        }
+        // Link condition: the points next to both are exactly the opposite corners of the shared
+        // faces (counting v's faces on the way).
+        self.next_stamp_v();
+        let live = &self.live;
+        let (mut common, mut faces_v) = (0, 0usize);
+        for &f in live.group_faces.row(v) {
+            if !live.face_alive[f as usize] {
+                continue;
+            }
+            faces_v += 1;
+            for &c in &live.faces[f as usize] {
                 if c != v
                     && self.pts[c as usize].mark == self.stamp_u
                     && self.mark_v[c as usize] != self.stamp_v
@@ -844,26 +883,11 @@ impl Builder<'_> {
         if self.makes_coincident_faces(u, v) {
             return Reject::Topology;
         }
-        let faces_u = self.live.faces_of(u).count();
-        let faces_v = self.live.faces_of(v).count();
         if faces_u + faces_v - 2 * shared == 0 {
             return Reject::LastFace;
         }
-        for f in self.live.faces_of(u) {
-            if self.live.faces[f as usize].contains(&v) {
-                continue;
-            }
-            let before = self.live.face_normal(f);
-            let after = self.live.face_normal_moved(f, u, v);
-            let lb = before.length();
-            if lb <= f32::MIN_POSITIVE {
-                continue;
-            }
-            let la = after.length();
-            // A flip (or a turn of more than about 75 degrees), or a face squashed to nothing.
-            if la <= 1e-6 * lb || before.dot(after) <= FLIP_COS * la * lb {
-                return Reject::Flip;
-            }
+        if flip {
+            return Reject::Flip;
         }
         if !self.has_targets(u, v) {
             return Reject::Material;
