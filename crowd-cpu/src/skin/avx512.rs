@@ -358,11 +358,23 @@ pub(super) unsafe fn padded_tail(
     if rest == 0 {
         return;
     }
+    // Vertex by vertex in registers (64 bytes in, 48 out): `copy_nonoverlapping` of a variable
+    // count became a call to `memmove`.
     let mut s = [*src.add(n - 1); 16];
-    std::ptr::copy_nonoverlapping(src.add(base), s.as_mut_ptr(), rest);
+    for i in 0..rest {
+        let v = _mm512_loadu_ps(src.add(base + i) as *const f32);
+        _mm512_storeu_ps(s.as_mut_ptr().add(i) as *mut f32, v);
+    }
     let mut d = [FrameVertex::default(); 16];
     block(s.as_ptr(), d.as_mut_ptr());
-    std::ptr::copy_nonoverlapping(d.as_ptr(), dst.add(base), rest);
+    for i in 0..rest {
+        let (from, to) = (
+            d.as_ptr().add(i) as *const f32,
+            dst.add(base + i) as *mut f32,
+        );
+        _mm256_storeu_ps(to, _mm256_loadu_ps(from));
+        _mm_storeu_ps(to.add(8), _mm_loadu_ps(from.add(8)));
+    }
 }
 
 /// Linear blend skinning of `n` vertices, `n` a multiple of 16.

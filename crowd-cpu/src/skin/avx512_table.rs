@@ -119,6 +119,35 @@ unsafe fn blend4(w: &[__m512; 4], x: [__m512; 4]) -> __m512 {
     _mm512_fmadd_ps(w[3], x[3], a)
 }
 
+/// The `STREAM` of the padded tails' stack blocks: ordinary stores (a literal `false` cannot pass
+/// through the store macros as a const argument).
+const PLAIN: bool = false;
+
+/// Sixteen vertices from `$s` to `$d` with the tables `$t`: a macro, not a function, so that it is
+/// inlined into the loop and the tail (as a function LLVM kept it out of line).
+macro_rules! lbs_block {
+    ($stream:ident, $t:expr, $last:expr, $slot_v:expr, $s:expr, $d:expr) => {{
+        let (t, s, d) = ($t, $s, $d);
+        let (idx, w) = influences(s, $last);
+        // Column-wise blend: component c of the 16 blended matrices.
+        let m = [
+            blend4(&w, look4!(t, 0, idx)),
+            blend4(&w, look4!(t, 1, idx)),
+            blend4(&w, look4!(t, 2, idx)),
+            blend4(&w, look4!(t, 3, idx)),
+            blend4(&w, look4!(t, 4, idx)),
+            blend4(&w, look4!(t, 5, idx)),
+            blend4(&w, look4!(t, 6, idx)),
+            blend4(&w, look4!(t, 7, idx)),
+            blend4(&w, look4!(t, 8, idx)),
+            blend4(&w, look4!(t, 9, idx)),
+            blend4(&w, look4!(t, 10, idx)),
+            blend4(&w, look4!(t, 11, idx)),
+        ];
+        blended_to_frame!($stream, m, s, d, $slot_v);
+    }};
+}
+
 /// Linear blend skinning of `n` vertices, sixteen at a time, the last `n % 16` as one padded block.
 ///
 /// # Safety
@@ -164,7 +193,7 @@ unsafe fn lbs_loop<const STREAM: bool, const N: usize>(
     let last = _mm512_set1_epi32(last as i32);
     let mut base = 0;
     while base + 16 <= n {
-        lbs_block::<STREAM, N>(t, last, slot_v, src.add(base), dst.add(base));
+        lbs_block!(STREAM, t, last, slot_v, src.add(base), dst.add(base));
         base += 16;
     }
     if STREAM {
@@ -173,37 +202,8 @@ unsafe fn lbs_loop<const STREAM: bool, const N: usize>(
     }
     // The stack block with ordinary stores: its lines are read back at once.
     padded_tail(src, dst, base, n, |s, d| {
-        lbs_block::<false, N>(t, last, slot_v, s, d)
+        lbs_block!(PLAIN, t, last, slot_v, s, d)
     });
-}
-
-/// Sixteen vertices from `s` to `d`.
-#[inline]
-#[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn lbs_block<const STREAM: bool, const N: usize>(
-    t: &Tables<12, N>,
-    last: __m512i,
-    slot_v: __m512,
-    s: *const PoolVertex,
-    d: *mut FrameVertex,
-) {
-    let (idx, w) = influences(s, last);
-    // Column-wise blend: component c of the 16 blended matrices.
-    let m = [
-        blend4(&w, look4!(t, 0, idx)),
-        blend4(&w, look4!(t, 1, idx)),
-        blend4(&w, look4!(t, 2, idx)),
-        blend4(&w, look4!(t, 3, idx)),
-        blend4(&w, look4!(t, 4, idx)),
-        blend4(&w, look4!(t, 5, idx)),
-        blend4(&w, look4!(t, 6, idx)),
-        blend4(&w, look4!(t, 7, idx)),
-        blend4(&w, look4!(t, 8, idx)),
-        blend4(&w, look4!(t, 9, idx)),
-        blend4(&w, look4!(t, 10, idx)),
-        blend4(&w, look4!(t, 11, idx)),
-    ];
-    blended_to_frame!(STREAM, m, s, d, slot_v);
 }
 
 /// Dual-quaternion skinning of `n` vertices (as [`lbs`], a padded last block) with a palette whose stretches
