@@ -234,6 +234,9 @@ struct Builder<'a> {
     /// is removed, the new best is this or the new neighbour, with no evaluation (see `order`).
     second: Vec<Key>,
     scratch_u: Vec<u32>,
+    /// How many of `scratch_u` are the stamped point's neighbours (the rest is room, kept so
+    /// that a stamp writes by index without growing or clearing the vector).
+    scratch_n: usize,
     scratch_c: Vec<Cand>,
     scratch_cost: Vec<f64>,
     /// The point whose neighbours `scratch_u` holds, stamped in `mark_u` (`u32::MAX`: none; every
@@ -282,7 +285,8 @@ pub fn order(
         options,
         moved_to: (0..mesh.vertex_count() as u32).map(Cell::new).collect(),
         pts: {
-            let mut ids: super::topology::FastMap<([u16; 4], [u32; 4]), u32> =
+            // Weight class ids and each class's difference with itself (computed once per class).
+            let mut ids: super::topology::FastMap<([u16; 4], [u32; 4]), (u32, f32)> =
                 super::topology::FastMap::default();
             (0..groups as u32)
                 .map(|g| {
@@ -292,12 +296,15 @@ pub fn order(
                     let key = (*j, wt.map(f32::to_bits));
                     let next = ids.len() as u32;
                     let one = if row.len() == 1 { F_ONE_COPY } else { 0 };
+                    let (class, self_difference) = *ids
+                        .entry(key)
+                        .or_insert_with(|| (next, weight_difference(j, wt, j, wt)));
                     Point {
                         cost: 0.0,
                         onto: NO_BEST,
-                        weight_class: *ids.entry(key).or_insert(next),
+                        weight_class: class,
                         first: a as u32,
-                        self_difference: weight_difference(j, wt, j, wt),
+                        self_difference,
                         mark: 0,
                         tier: 0,
                         kind: w.kinds[g as usize],
@@ -310,6 +317,7 @@ pub fn order(
         heap: Queue::new(groups),
         second: vec![NO_KEY; groups],
         scratch_u: Vec::new(),
+        scratch_n: 0,
         scratch_c: Vec::new(),
         scratch_cost: Vec::new(),
         stamped: u32::MAX,
@@ -370,7 +378,7 @@ pub fn order(
         // gain one (v).
         b.stamp(g);
         let next_to_g = b.next_stamp_v();
-        for &c in &b.scratch_u {
+        for &c in &b.scratch_u[..b.scratch_n] {
             b.mark_v[c as usize] = next_to_g;
         }
         b.apply(g, v, best, members.0, &mut out, &mut dead, &mut changed);
@@ -392,7 +400,7 @@ pub fn order(
             }
         }
         nbrs.clear();
-        nbrs.extend_from_slice(&b.scratch_u);
+        nbrs.extend_from_slice(&b.scratch_u[..b.scratch_n]);
         b.refresh(v, false);
         for &n in &nbrs {
             let p = b.pts[n as usize];
@@ -649,20 +657,21 @@ impl Builder<'_> {
             return (None, NO_KEY);
         }
         self.stamp(u);
-        let nu = std::mem::take(&mut self.scratch_u);
+        let scratch = std::mem::take(&mut self.scratch_u);
+        let nu = &scratch[..self.scratch_n];
         let mut costs = std::mem::take(&mut self.scratch_cost);
         costs.clear();
-        self.cost.costs(&self.live, u, &nu, &mut costs);
+        self.cost.costs(&self.live, u, nu, &mut costs);
         let (found, second, reject) = if !check && pu.flag(F_ONE_COPY) {
-            self.cheapest_two(u, &pu, &nu, &costs)
+            self.cheapest_two(u, &pu, nu, &costs)
         } else {
             (
-                self.evaluate_all(u, &pu, &nu, &costs, check),
+                self.evaluate_all(u, &pu, nu, &costs, check),
                 NO_KEY,
                 Reject::None,
             )
         };
-        self.scratch_u = nu;
+        self.scratch_u = scratch;
         self.scratch_cost = costs;
         if found.is_none() && reject != Reject::None {
             self.pts[u as usize].reject = reject;
@@ -792,7 +801,6 @@ impl Builder<'_> {
             return;
         }
         let mut out = std::mem::take(&mut self.scratch_u);
-        out.clear();
         self.stamp_u = self.stamp_u.wrapping_add(1);
         if self.stamp_u == 0 {
             for p in &mut self.pts {
@@ -803,7 +811,9 @@ impl Builder<'_> {
         let live = &self.live;
         let row = live.group_faces.row(u);
         // Room for every corner (written by index: no capacity check per push).
-        out.resize(3 * row.len(), 0);
+        if out.len() < 3 * row.len() {
+            out.resize(3 * row.len(), 0);
+        }
         let (stamp, mut n) = (self.stamp_u, 0);
         for &f in row {
             if !live.face_alive[f as usize] {
@@ -818,8 +828,8 @@ impl Builder<'_> {
                 }
             }
         }
-        out.truncate(n);
         self.scratch_u = out;
+        self.scratch_n = n;
         self.stamped = u;
     }
 
