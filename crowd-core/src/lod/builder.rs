@@ -836,39 +836,9 @@ impl Builder<'_> {
     /// Checks everything but the order: link condition, a face left, no flip, materials. `u`'s
     /// neighbours must be stamped ([`Builder::stamp`]).
     fn legal(&mut self, u: u32, v: u32) -> Reject {
-        // One pass over u's faces: those shared with v, the others' count and whether one of them
-        // flips (a turn of more than about 75 degrees) or is squashed to nothing. The reasons are
-        // given in the order they were checked in when each had a pass of its own.
-        let live = &self.live;
-        let pv = live.positions[v as usize];
-        let (mut shared, mut faces_u, mut flip) = (0usize, 0usize, false);
-        for &f in live.group_faces.row(u) {
-            if !live.face_alive[f as usize] {
-                continue;
-            }
-            faces_u += 1;
-            let face = live.faces[f as usize];
-            if face.contains(&v) {
-                shared += 1;
-                continue;
-            }
-            if flip {
-                continue;
-            }
-            // As `Live::face_normal` and `Live::face_normal_moved`, on positions read once.
-            let c = face.map(|g| live.positions[g as usize]);
-            let before = (c[1] - c[0]).cross(c[2] - c[0]);
-            let m = [0, 1, 2].map(|k| if face[k] == u { pv } else { c[k] });
-            let after = (m[1] - m[0]).cross(m[2] - m[0]);
-            let lb = before.length();
-            if lb <= f32::MIN_POSITIVE {
-                continue;
-            }
-            let la = after.length();
-            flip = la <= 1e-6 * lb || before.dot(after) <= FLIP_COS * la * lb;
-        }
         // Link condition: the points next to both are exactly the opposite corners of the shared
-        // faces (counting v's faces on the way).
+        // faces. The common neighbours are stamped in `mark_v` here (counting v's faces on the
+        // way) and the shared faces counted in the pass over u's faces below.
         self.next_stamp_v();
         let live = &self.live;
         let (mut common, mut faces_v) = (0, 0usize);
@@ -887,12 +857,45 @@ impl Builder<'_> {
                 }
             }
         }
-        if common != shared {
+        // One pass over u's faces: those shared with v, the others' count, whether one of them
+        // would lie on a face of v ([`Builder::makes_coincident_faces`]) and whether one flips
+        // (a turn of more than about 75 degrees) or is squashed to nothing. The reasons are given
+        // in the order they were checked in when each had a pass of its own.
+        let pv = live.positions[v as usize];
+        let (mut shared, mut faces_u) = (0usize, 0usize);
+        let (mut coincident, mut flip) = (false, false);
+        for &f in live.group_faces.row(u) {
+            if !live.face_alive[f as usize] {
+                continue;
+            }
+            faces_u += 1;
+            let face = live.faces[f as usize];
+            if face.contains(&v) {
+                shared += 1;
+                continue;
+            }
+            if !coincident {
+                coincident = self.lands_on_face_of(u, v, face);
+            }
+            if flip {
+                continue;
+            }
+            // As `Live::face_normal` and `Live::face_normal_moved`, on positions read once.
+            let c = face.map(|g| live.positions[g as usize]);
+            let before = (c[1] - c[0]).cross(c[2] - c[0]);
+            let m = [0, 1, 2].map(|k| if face[k] == u { pv } else { c[k] });
+            let after = (m[1] - m[0]).cross(m[2] - m[0]);
+            let lb = before.length();
+            if lb <= f32::MIN_POSITIVE {
+                continue;
+            }
+            let la = after.length();
+            flip = la <= 1e-6 * lb || before.dot(after) <= FLIP_COS * la * lb;
+        }
+        if common != shared || coincident {
             return Reject::Topology;
         }
-        if self.makes_coincident_faces(u, v) {
-            return Reject::Topology;
-        }
+        debug_assert!(!self.makes_coincident_faces(u, v));
         if faces_u + faces_v - 2 * shared == 0 {
             return Reject::LastFace;
         }
@@ -903,6 +906,24 @@ impl Builder<'_> {
             return Reject::Material;
         }
         Reject::None
+    }
+
+    /// Whether `face` of `u` (not holding `v`), (u, a, b), becomes a face that `v` already has when
+    /// `u` moves onto `v`: [`Builder::makes_coincident_faces`] for one face, with the common
+    /// neighbours stamped in `mark_v`.
+    #[inline(always)]
+    fn lands_on_face_of(&self, u: u32, v: u32, face: [u32; 3]) -> bool {
+        let common = |c: u32| c != u && c != v && self.mark_v[c as usize] == self.stamp_v;
+        let mut others = face.into_iter().filter(|&c| c != u);
+        let (Some(a), Some(b)) = (others.next(), others.next()) else {
+            return false;
+        };
+        common(a)
+            && common(b)
+            && self.live.faces_of(v).any(|g| {
+                let h = &self.live.faces[g as usize];
+                h.contains(&a) && h.contains(&b)
+            })
     }
 
     /// Whether moving `u` onto `v` turns a face of `u`, (u, a, b), into one that `v` already has,
