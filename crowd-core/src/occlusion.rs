@@ -23,19 +23,32 @@
 
 use glam::{Mat4, Vec3};
 
-/// How occlusion culling chooses its occluders.
+/// [`OcclusionSettings::test_span`] by default. On the default frame (1280x720, 14,813 instances
+/// tested, `crowd render --json --occlusion-span S`, session 6) spans of 2, 4, 8, 16 and 32
+/// texels found 6,389, 10,238, 11,688, 12,644 and 12,873 of them hidden, leaving 1,223,216,
+/// 842,308, 689,477, 585,389 and 552,378 vertices to skin, for tests of 2.7, 2.3, 3.0, 5.1 and
+/// 9.5 ms (one frame each, load 2.5): past 8 the reads cost more than the vertices they save.
+pub const DEFAULT_TEST_SPAN: u32 = 8;
+
+/// How occlusion culling chooses its occluders and tests the others.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct OcclusionSettings {
     /// On a frame with no last frame to go by (the first, or a new crowd), instances whose bounding
     /// sphere's projected radius is at least this many pixels are drawn first and occlude the
     /// others (which are tested). Smaller: more drawn first, more of the rest removed.
     pub occluder_min_radius_px: f32,
+    /// The most pyramid texels a tested instance's footprint may span each way
+    /// ([`DepthPyramid::max_over_span`]): larger reads more texels per test and finds more
+    /// instances hidden (a coarse texel holds the farthest depth of a wider square, gaps between
+    /// occluders included). At least 2.
+    pub test_span: u32,
 }
 
 impl Default for OcclusionSettings {
     fn default() -> Self {
         OcclusionSettings {
             occluder_min_radius_px: 24.0,
+            test_span: DEFAULT_TEST_SPAN,
         }
     }
 }
@@ -334,10 +347,10 @@ fn box_footprint_by_corner(
 }
 
 /// How far behind the occluders a footprint lies: its depth minus the farthest occluder depth over
-/// its rectangle. The instance is occluded when this is `> 0` (cross-validation uses the margin to
-/// find near ties).
-pub fn occlusion_margin(pyramid: &DepthPyramid, footprint: &SphereFootprint) -> f32 {
-    footprint.depth - pyramid.max_over(footprint.rect)
+/// its rectangle, read at up to `span` x `span` texels ([`DepthPyramid::max_over_span`]). The
+/// instance is occluded when this is `> 0` (cross-validation uses the margin to find near ties).
+pub fn occlusion_margin(pyramid: &DepthPyramid, footprint: &SphereFootprint, span: u32) -> f32 {
+    footprint.depth - pyramid.max_over_span(footprint.rect, span)
 }
 
 /// One level of a [`DepthPyramid`].
@@ -427,20 +440,33 @@ impl DepthPyramid {
 
     /// The largest depth of the pixels in `rect` or of their neighbours: the texels of the finest
     /// level at which `rect` spans at most 2 x 2 of them. 1.0 (the far plane) for an empty pyramid.
+    /// What the triangle culler asks once per triangle; [`Self::max_over_span`] reads more texels
+    /// for a tighter answer.
     pub fn max_over(&self, rect: PixelRect) -> f32 {
+        self.max_over_span(rect, 2)
+    }
+
+    /// [`Self::max_over`] at the finest level at which `rect` spans at most `span` x `span`
+    /// texels (`span` at least 2): never less than the true max of its pixels, and nearer to it
+    /// the more texels it may read, since a coarse texel holds the farthest of a wider square.
+    pub fn max_over_span(&self, rect: PixelRect, span: u32) -> f32 {
         let Some(first) = self.levels.first() else {
             return 1.0;
         };
         let x1 = rect.x1.min(first.width - 1);
         let y1 = rect.y1.min(first.height - 1);
         let (x0, y0) = (rect.x0.min(x1), rect.y0.min(y1));
-        // The finest level k at which the rectangle spans at most 2 texels each way. Spans only
-        // shrink with k, and below floor(log2(extent)) they are at least 2 texels wide, so k is
-        // that or the next level (computed, not searched: this runs once per tested triangle).
+        // The finest level k at which the rectangle spans at most `span` texels each way. Spans
+        // only shrink with k; at level floor(log2(extent / (span - 1))) they are at most `span`
+        // plus one texel wide, so k is that or the next level (computed, not searched: this runs
+        // once per tested triangle).
+        let span = span.max(2);
         let extent = (x1 - x0).max(y1 - y0);
-        let spans = |k: u32| (x1 >> k) - (x0 >> k) > 1 || (y1 >> k) - (y0 >> k) > 1;
-        let mut k = extent.checked_ilog2().unwrap_or(0);
-        k += u32::from(spans(k));
+        let spans = |k: u32| (x1 >> k) - (x0 >> k) >= span || (y1 >> k) - (y0 >> k) >= span;
+        let mut k = (extent / (span - 1)).checked_ilog2().unwrap_or(0);
+        while spans(k) {
+            k += 1;
+        }
         let k = k.min(self.levels.len() as u32 - 1);
         let level = &self.levels[k as usize];
         let mut m = 0.0f32;
@@ -541,21 +567,38 @@ mod tests {
         let (bw, bh) = (70u32, 37u32);
         let bdepth: Vec<f32> = (0..bw * bh).map(|i| ((i * 53) % 97) as f32).collect();
         assert!(big.rebuild(bw, bh, &bdepth));
+        // And with a wider span, the finest level at which it spans at most that many: never
+        // above the narrower span's answer, never below the pixels' own max.
         for (x0, x1) in (0..bw).flat_map(|a| (a..bw).map(move |b| (a, b))) {
             for (y0, y1) in [(0, 0), (3, 4), (5, 9), (0, 36), (17, 33), (30, 36)] {
-                let mut k = 0;
-                while (x1 >> k) - (x0 >> k) > 1 || (y1 >> k) - (y0 >> k) > 1 {
-                    k += 1;
-                }
-                let level = &big.levels[k];
-                let mut want = 0.0f32;
-                for ty in y0 >> k..=y1 >> k {
-                    for tx in x0 >> k..=x1 >> k {
-                        want = want.max(level.texels[(ty * level.width + tx) as usize]);
+                let rect = PixelRect { x0, y0, x1, y1 };
+                let mut truth = 0.0f32;
+                for y in y0..=y1 {
+                    for x in x0..=x1 {
+                        truth = truth.max(bdepth[(y * bw + x) as usize]);
                     }
                 }
-                let rect = PixelRect { x0, y0, x1, y1 };
-                assert_eq!(big.max_over(rect), want, "{rect:?} at level {k}");
+                let mut last = f32::INFINITY;
+                for span in [2u32, 3, 5, 8, 64] {
+                    let mut k = 0;
+                    while (x1 >> k) - (x0 >> k) >= span || (y1 >> k) - (y0 >> k) >= span {
+                        k += 1;
+                    }
+                    let level = &big.levels[k];
+                    let mut want = 0.0f32;
+                    for ty in y0 >> k..=y1 >> k {
+                        for tx in x0 >> k..=x1 >> k {
+                            want = want.max(level.texels[(ty * level.width + tx) as usize]);
+                        }
+                    }
+                    let got = big.max_over_span(rect, span);
+                    assert_eq!(got, want, "{rect:?} span {span} at level {k}");
+                    if span == 2 {
+                        assert_eq!(big.max_over(rect), want, "{rect:?} at level {k}");
+                    }
+                    assert!(truth <= got && got <= last, "{rect:?} span {span}");
+                    last = got;
+                }
             }
         }
         // Sized, level 0 and 1 filled by hand (row by row), reduced from 1: the same pyramid.
@@ -761,7 +804,7 @@ mod tests {
             (160, 160, 89, 89)
         );
         // Hidden by anything, even an empty pyramid.
-        assert!(occlusion_margin(&DepthPyramid::new(), &SphereFootprint::EMPTY) > 0.0);
+        assert!(occlusion_margin(&DepthPyramid::new(), &SphereFootprint::EMPTY, 2) > 0.0);
     }
 
     #[test]
@@ -786,9 +829,13 @@ mod tests {
         p.rebuild(w, h, &depth);
         let far_left = sphere_footprint(&v, Vec3::new(-30.0, 0.0, -60.0), 1.0).unwrap();
         assert!(far_left.depth > 0.5);
-        assert!(occlusion_margin(&p, &far_left) > 0.0);
+        for span in [2, 4, 8, 16] {
+            assert!(occlusion_margin(&p, &far_left, span) > 0.0);
+        }
         let far_right = sphere_footprint(&v, Vec3::new(30.0, 0.0, -60.0), 1.0).unwrap();
-        assert!(occlusion_margin(&p, &far_right) < 0.0);
+        for span in [2, 4, 8, 16] {
+            assert!(occlusion_margin(&p, &far_right, span) < 0.0);
+        }
         let settings = OcclusionSettings::default();
         let k = cam.projection_scale();
         assert!(settings.is_occluder(1.0, 2.0, k, cam.near));

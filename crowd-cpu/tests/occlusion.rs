@@ -196,6 +196,8 @@ fn occlusion_is_exact_with_dqs_and_a_budget() {
     };
     let settings = OcclusionSettings {
         occluder_min_radius_px: 12.0,
+        // The widest span tested: the most texels read, the tightest answers.
+        test_span: 32,
     };
     let r = check_same_image(
         pool,
@@ -239,11 +241,18 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
 
     /// Random cameras inside and around the plaza (inside instances' spheres too), any occluder
-    /// threshold: the image never changes.
+    /// threshold and test span: the image never changes.
     #[test]
-    fn occlusion_never_changes_the_image(camera in camera_strategy(), px in 2.0f32..80.0) {
+    fn occlusion_never_changes_the_image(
+        camera in camera_strategy(),
+        px in 2.0f32..80.0,
+        span in prop::sample::select(vec![2u32, 3, 8, 64]),
+    ) {
         let (scene, pool) = (small_plaza(), &plaza().1);
-        let settings = OcclusionSettings { occluder_min_radius_px: px };
+        let settings = OcclusionSettings {
+            occluder_min_radius_px: px,
+            test_span: span,
+        };
         check_same_image(pool, &scene.instances, &camera, CpuConfig::default(), Some(settings), true);
     }
 }

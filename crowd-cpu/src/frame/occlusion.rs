@@ -138,6 +138,8 @@ pub struct OcclusionPass {
     in_first: Vec<bool>,
     /// Per instance, the last frame's margin (NaN where untested).
     margins: Vec<f32>,
+    /// [`OcclusionSettings::test_span`] of this frame (set by `first_phase`).
+    test_span: u32,
     stats: OcclusionStats,
 }
 
@@ -184,6 +186,7 @@ impl OcclusionPass {
     ) {
         let t = Instant::now();
         self.stats = OcclusionStats::default();
+        self.test_span = settings.test_span;
         if self.seen.len() != instances.len() {
             // Another crowd (or the first frame): no history.
             self.seen.clear();
@@ -249,6 +252,7 @@ impl OcclusionPass {
         let view = FootprintView::new(camera);
         let eye = camera.position;
         let pyramid = &self.pyramid;
+        let span = self.test_span;
         self.tested.clear();
         self.tested.resize(full.instances.len(), f32::NAN);
         let firsts = &self.in_first;
@@ -268,7 +272,7 @@ impl OcclusionPass {
                 let (sin, cos) = heading_sin_cos(inst);
                 let s = sphere_relative_sc(inst, bounds, eye, time, sin, cos);
                 if let Some(fp) = sphere_footprint(&view, s.center, s.radius) {
-                    *m = occlusion_margin(pyramid, &fp);
+                    *m = occlusion_margin(pyramid, &fp, span);
                 }
                 // The box, narrower than the sphere for a standing person, hides more behind a
                 // crowd (default plaza: 6,274 hidden against 3,304 by spheres alone).
@@ -281,7 +285,7 @@ impl OcclusionPass {
                 let (lo, hi) = (Vec3::from_slice(&b[..3]), Vec3::from_slice(&b[3..]));
                 let origin = origin_relative_sc(inst, eye, time, sin, cos);
                 if let Some(fp) = box_footprint(&view, origin, (sin, cos), inst.scale, lo, hi) {
-                    let bm = occlusion_margin(pyramid, &fp);
+                    let bm = occlusion_margin(pyramid, &fp, span);
                     *m = if m.is_nan() { bm } else { m.max(bm) };
                 }
             });
@@ -379,7 +383,15 @@ mod tests {
     #[test]
     fn fused_pyramid_build_matches_the_plain_one() {
         let mut rng = SplitMix64::new(5);
-        for (w, h) in [(1280u32, 720u32), (13, 7), (1, 1), (1, 9), (9, 1), (6, 3), (31, 32)] {
+        for (w, h) in [
+            (1280u32, 720u32),
+            (13, 7),
+            (1, 1),
+            (1, 9),
+            (9, 1),
+            (6, 3),
+            (31, 32),
+        ] {
             let n = (w * h) as usize;
             let depth: Vec<f32> = (0..n).map(|_| rng.next_f32()).collect();
             let ids: Vec<u32> = (0..n)
