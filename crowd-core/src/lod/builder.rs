@@ -569,10 +569,15 @@ impl Builder<'_> {
         for &f in dead.iter() {
             out.face_death[f as usize] = step;
             // The dead face's third corner is the only list besides v's that still holds it (the
-            // lists skip dead faces anyway; this keeps them short).
+            // lists skip dead faces anyway; this keeps them short). Every list holds live faces
+            // only after each step (a face dies only here, and its three lists are cleared or
+            // tidied), so dropping this one face is the whole tidy.
             for c in self.live.faces[f as usize] {
                 if c != g && c != v {
-                    self.live.tidy(c);
+                    self.live.drop_face(c, f);
+                    debug_assert!(
+                        self.live.faces_of(c).count() == self.live.group_faces.row(c).len()
+                    );
                 }
             }
         }
@@ -816,9 +821,8 @@ impl Builder<'_> {
         }
         let (stamp, mut n) = (self.stamp_u, 0);
         for &f in row {
-            if !live.face_alive[f as usize] {
-                continue;
-            }
+            // Every list holds live faces only between steps (see `Builder::apply`).
+            debug_assert!(live.face_alive[f as usize]);
             for c in live.faces[f as usize] {
                 let p = &mut self.pts[c as usize];
                 if c != u && p.mark != stamp {
@@ -843,9 +847,8 @@ impl Builder<'_> {
         let live = &self.live;
         let (mut common, mut faces_v) = (0, 0usize);
         for &f in live.group_faces.row(v) {
-            if !live.face_alive[f as usize] {
-                continue;
-            }
+            // Every list holds live faces only between steps (see `Builder::apply`).
+            debug_assert!(live.face_alive[f as usize]);
             faces_v += 1;
             for &c in &live.faces[f as usize] {
                 if c != v
@@ -865,9 +868,8 @@ impl Builder<'_> {
         let (mut shared, mut faces_u) = (0usize, 0usize);
         let (mut coincident, mut flip) = (false, false);
         for &f in live.group_faces.row(u) {
-            if !live.face_alive[f as usize] {
-                continue;
-            }
+            // Every list holds live faces only between steps (see `Builder::apply`).
+            debug_assert!(live.face_alive[f as usize]);
             faces_u += 1;
             let face = live.faces[f as usize];
             if face.contains(&v) {

@@ -412,6 +412,12 @@ impl Live {
         self.group_faces.retain(g, |f| alive[f as usize]);
     }
 
+    /// Drops face `f` from `g`'s list ([`Live::tidy`] for one face known dead, without reading
+    /// which faces are alive: when every other face in the list is alive, the same list).
+    pub fn drop_face(&mut self, g: u32, f: u32) {
+        self.group_faces.remove(g, f);
+    }
+
     /// The live faces around `g`.
     pub fn faces_of(&self, g: u32) -> impl Iterator<Item = u32> + '_ {
         self.group_faces
@@ -524,6 +530,17 @@ impl Fans {
             }
         }
         self.span[r as usize][1] = n as u32;
+    }
+
+    /// Removes the first `x` from row `r`, keeping the others' order (nothing when it is not there).
+    pub fn remove(&mut self, r: u32, x: u32) {
+        let [start, len, _] = self.span[r as usize];
+        let (start, len) = (start as usize, len as usize);
+        let row = &mut self.items[start..start + len];
+        if let Some(k) = row.iter().position(|&y| y == x) {
+            row.copy_within(k + 1.., k);
+            self.span[r as usize][1] = len as u32 - 1;
+        }
     }
 
     /// Empties row `r` (its room is not reused).
