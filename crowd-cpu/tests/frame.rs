@@ -502,3 +502,49 @@ proptest! {
         }
     }
 }
+
+/// The generate stage keeps its (character, level) lists from call to call: frame after frame, and
+/// after a switch to another pool of the same shape (the full-mesh-only pool has the same records),
+/// its indices are a fresh cache's; a frame whose levels were all seen makes no list.
+#[test]
+fn a_level_cache_kept_across_frames_and_pools_gives_a_fresh_caches_indices() {
+    use crowd_cpu::frame::stages::{generate, LevelCache};
+    let (scene, pool) = default_scene();
+    let full_only = PrepareOptions {
+        full_only: true,
+        ..PrepareOptions::default()
+    };
+    let (flat, _) = prepare_pool(&scene.characters, &full_only).expect("pool");
+    let mut kept = LevelCache::default();
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    let frames = [
+        (pool, 0.0),
+        (pool, 1.0),
+        (pool, 7.5),
+        (pool, 1.0),
+        (&flat, 1.0),
+        (pool, 1.0),
+    ];
+    for (k, &(p, t)) in frames.iter().enumerate() {
+        let mut c = CpuCrowd::new(p.clone(), CpuConfig::default()).unwrap();
+        c.update(&scene.instances, &scene.camera, t).unwrap();
+        generate(p, &scene.instances, c.plan(), &mut kept, &mut a);
+        generate(
+            p,
+            &scene.instances,
+            c.plan(),
+            &mut LevelCache::default(),
+            &mut b,
+        );
+        assert_eq!(a, b, "frame {k}");
+        assert_eq!(a, c.indices(), "frame {k}");
+        match k {
+            // The levels of frame 1 again: all kept.
+            3 => assert_eq!(kept.made(), 0),
+            // Another pool, then back: every list made afresh.
+            4 | 5 => assert_eq!(kept.made(), kept.levels(), "frame {k}"),
+            _ => assert!(kept.made() > 0, "frame {k}"),
+        }
+    }
+    assert!(kept.levels() > 10);
+}

@@ -231,25 +231,92 @@ fn cull_chunk(
     }
 }
 
-/// The instance-local index lists of the (character, level) pairs a frame uses, extracted once per
-/// frame and shared by every instance at that level (most of a crowd shares a few levels per
-/// character). Buffers are reused from frame to frame.
+/// The instance-local index lists of the (character, level) pairs the frames use, each extracted
+/// once and shared by every instance at that level (most of a crowd shares a few levels per
+/// character) and kept from call to call: a crowd's levels change little from one frame to the
+/// next, and the two phases of an occlusion frame use the same ones (the walks of the lists were
+/// most of the generate stage: 170k indices walked for phase 1 of the default frame, 26k to
+/// 87k for the rest). Lists belong to one pool: a call with another pool (other records, or
+/// other collapse and triangle arrays) starts afresh, and past [`LEVEL_CACHE_CAP`] indices the
+/// cache is emptied before the frame's lists are made.
 #[derive(Clone, Debug, Default)]
 pub struct LevelCache {
     /// Per character, per level: where its list starts in `local`, or `NONE`.
     start: Vec<Vec<u32>>,
-    /// The (character, level) pairs of the current frame, in the order of their lists.
+    /// The (character, level) pairs with a list, in the order of their lists.
     keys: Vec<(u32, PlannedInstance)>,
     /// The lists, back to back: triangles `0..t` of the level, each index walked below `n`.
     local: Vec<u32>,
+    /// The pool the lists were made from: its records and its collapse and triangle arrays'
+    /// addresses and lengths.
+    pool: Option<PoolIdentity>,
+    /// Lists made by the last call.
+    made: usize,
 }
+
+/// What tells one pool's lists from another's, without reading the pool's arrays.
+#[derive(Clone, Debug, PartialEq)]
+struct PoolIdentity {
+    records: Vec<crowd_core::pool::CharacterRecord>,
+    collapse: (usize, usize),
+    triangles: (usize, usize),
+}
+
+impl PoolIdentity {
+    fn of(pool: &CharacterPool) -> Self {
+        PoolIdentity {
+            records: pool.characters.clone(),
+            collapse: (pool.collapse.as_ptr() as usize, pool.collapse.len()),
+            triangles: (pool.triangles.as_ptr() as usize, pool.triangles.len()),
+        }
+    }
+}
+
+/// The most indices a [`LevelCache`] keeps (16 MiB): the default frame's levels take under a
+/// tenth of it, and a cache that has grown past it is emptied and refilled with one frame's.
+pub const LEVEL_CACHE_CAP: usize = 4 << 20;
 
 const NONE: u32 = u32::MAX;
 
 impl LevelCache {
-    /// Distinct (character, level) pairs extracted for the last frame.
+    /// Distinct (character, level) pairs the cache holds lists for.
     pub fn levels(&self) -> usize {
         self.keys.len()
+    }
+
+    /// Lists the last call had to make (the rest it found made).
+    pub fn made(&self) -> usize {
+        self.made
+    }
+
+    /// Forgets every list.
+    pub fn clear(&mut self) {
+        for (c, e) in self.keys.drain(..) {
+            self.start[c as usize][e.n as usize] = NONE;
+        }
+        self.local.clear();
+    }
+
+    /// Makes sure the cache holds the lists of `pool` only, sized for its characters.
+    fn for_pool(&mut self, pool: &CharacterPool) {
+        let same = self.pool.as_ref().is_some_and(|p| {
+            p.records == pool.characters
+                && p.collapse == (pool.collapse.as_ptr() as usize, pool.collapse.len())
+                && p.triangles == (pool.triangles.as_ptr() as usize, pool.triangles.len())
+        });
+        if !same {
+            self.keys.clear();
+            self.local.clear();
+            self.start = pool
+                .characters
+                .iter()
+                .map(|r| vec![NONE; r.vertex_count as usize + 1])
+                .collect();
+            self.pool = Some(PoolIdentity::of(pool));
+        }
+        if self.local.len() > LEVEL_CACHE_CAP {
+            self.clear();
+        }
     }
 }
 
@@ -278,20 +345,11 @@ pub fn generate_entries(
     cache: &mut LevelCache,
     out: &mut [u32],
 ) {
-    // Forget last frame's levels; size the tables for this pool.
-    for (c, e) in cache.keys.drain(..) {
-        cache.start[c as usize][e.n as usize] = NONE;
-    }
-    if cache.start.len() != pool.characters.len() {
-        cache.start = pool
-            .characters
-            .iter()
-            .map(|r| vec![NONE; r.vertex_count as usize + 1])
-            .collect();
-    }
-    let p = entries;
-    let mut len = 0usize;
-    for e in p {
+    cache.for_pool(pool);
+    // The lists this call needs and the cache lacks, appended.
+    let (first_key, first_index) = (cache.keys.len(), cache.local.len());
+    let mut len = first_index;
+    for e in entries {
         let c = instances[e.id as usize].character;
         let slot = &mut cache.start[c as usize][e.n as usize];
         if *slot == NONE {
@@ -307,14 +365,22 @@ pub fn generate_entries(
             len += 3 * e.t as usize;
         }
     }
+    cache.made = cache.keys.len() - first_key;
     cache.local.resize(len, 0);
     let keys = &cache.keys[..];
-    let kstart = |g: usize| keys.get(g).map_or(len, |k| k.1.index_offset as usize);
-    for_each_group(&mut cache.local, 0..keys.len(), 1, &kstart, &|g, out| {
-        let (c, e) = &keys[g];
-        write_indices(pool, *c as usize, e, out);
-    });
+    let kstart = |g: usize| keys.get(g).map_or(len, |k| k.1.index_offset as usize) - first_index;
+    for_each_group(
+        &mut cache.local[first_index..],
+        first_key..keys.len(),
+        1,
+        &kstart,
+        &|g, out| {
+            let (c, e) = &keys[g];
+            write_indices(pool, *c as usize, e, out);
+        },
+    );
 
+    let p = entries;
     let base = p.first().map_or(0, |e| e.index_offset as usize);
     let end = base + out.len();
     let start = |g: usize| p.get(g).map_or(end, |e| e.index_offset as usize) - base;
