@@ -199,16 +199,47 @@ pub fn sphere_footprint(v: &FootprintView, center: Vec3, radius: f32) -> Option<
 /// down) widened by [`CENTRE_PAD_PX`], clamped to the image; `None` when there is none.
 fn centre_rect(v: &FootprintView, x_lo: f32, x_hi: f32, y_lo: f32, y_hi: f32) -> Option<PixelRect> {
     let (w, h) = (v.width as f32, v.height as f32);
-    let x0 = (x_lo - 0.5 - CENTRE_PAD_PX).ceil().max(0.0);
-    let x1 = (x_hi - 0.5 + CENTRE_PAD_PX).floor().min(w - 1.0);
-    let y0 = (y_lo - 0.5 - CENTRE_PAD_PX).ceil().max(0.0);
-    let y1 = (y_hi - 0.5 + CENTRE_PAD_PX).floor().min(h - 1.0);
+    let x0 = ceil(x_lo - 0.5 - CENTRE_PAD_PX).max(0.0);
+    let x1 = floor(x_hi - 0.5 + CENTRE_PAD_PX).min(w - 1.0);
+    let y0 = ceil(y_lo - 0.5 - CENTRE_PAD_PX).max(0.0);
+    let y1 = floor(y_hi - 0.5 + CENTRE_PAD_PX).min(h - 1.0);
     (x0 <= x1 && y0 <= y1).then_some(PixelRect {
         x0: x0 as u32,
         y0: y0 as u32,
         x1: x1 as u32,
         y1: y1 as u32,
     })
+}
+
+/// `x.floor()` without the libm call it is on the x86-64 baseline (SSE2 has no rounding
+/// instruction; four of these per footprint were 2% of a million-instance frame's samples): the
+/// same value for every `x` (a zero's sign aside), by truncation where `x` has a fraction.
+#[inline]
+fn floor(x: f32) -> f32 {
+    // From 2^23 on (and for infinities and NaN) every f32 is its own floor.
+    if x.is_nan() || x.abs() >= 8_388_608.0 {
+        return x.floor();
+    }
+    let t = x as i32 as f32;
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
+/// `x.ceil()` as [`floor`] does it.
+#[inline]
+fn ceil(x: f32) -> f32 {
+    if x.is_nan() || x.abs() >= 8_388_608.0 {
+        return x.ceil();
+    }
+    let t = x as i32 as f32;
+    if t < x {
+        t + 1.0
+    } else {
+        t
+    }
 }
 
 /// The depth-buffer value of view distance `d` (wgpu's `far (d - near) / ((far - near) d)`,
@@ -695,6 +726,46 @@ mod tests {
             });
             assert!(hits > 0);
         }
+    }
+
+    #[test]
+    fn floor_and_ceil_without_libm_give_std_values() {
+        let mut rng = crate::scene::rng::SplitMix64::new(3);
+        let special = [
+            0.0f32,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            1.5,
+            -1.5,
+            8_388_607.5,
+            -8_388_607.5,
+            8_388_608.0,
+            -8_388_608.0,
+            1e30,
+            -1e30,
+            f32::MAX,
+            f32::MIN,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            1e-45,
+            -1e-45,
+            0.999_999_94,
+            -0.999_999_94,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        ];
+        let random = (0..200_000).map(|i| {
+            let scale = [1.0f32, 100.0, 1e4, 1e7, 1e9][i % 5];
+            (rng.next_f32() - 0.5) * 2.0 * scale
+        });
+        for x in special.into_iter().chain(random) {
+            assert_eq!(floor(x), x.floor(), "floor {x}");
+            assert_eq!(ceil(x), x.ceil(), "ceil {x}");
+        }
+        assert!(floor(f32::NAN).is_nan() && ceil(f32::NAN).is_nan());
     }
 
     #[test]
