@@ -305,67 +305,74 @@ fn dense_ids(ids: &[u32]) -> Vec<u32> {
 fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<VertexKind> {
     let mut kinds = vec![VertexKind::Complex; groups];
     let mut nbrs: Vec<u32> = Vec::new();
-    let mut parent: Vec<usize> = Vec::new();
+    let mut parent: Vec<u32> = Vec::new();
     // While g is classified: for each neighbour n, the faces on edge (g, n) (faces are distinct
-    // triples, so the faces of g that hold n) and n's index in `nbrs`. Reset after each g; a sort
-    // of the neighbours and a map of all edges did the same work at several times the cost.
-    let mut on_edge = vec![0u8; groups];
-    let mut local = vec![0u32; groups];
+    // triples, so the faces of g that hold n; low byte, saturating) over n's index in `nbrs`, in
+    // one word (one array read per corner). Reset after each g; a sort of the neighbours and a
+    // map of all edges did the same work at several times the cost.
+    let mut on_edge = vec![0u32; groups];
     for g in 0..groups as u32 {
         nbrs.clear();
         let fs = group_faces.row(g);
         for &f in fs {
-            for &c in &faces[f as usize] {
+            for c in faces[f as usize] {
                 if c != g {
                     let n = &mut on_edge[c as usize];
                     if *n == 0 {
-                        local[c as usize] = nbrs.len() as u32;
+                        *n = (nbrs.len() as u32) << 8;
                         nbrs.push(c);
                     }
-                    *n = n.saturating_add(1);
+                    if *n & 0xff != 0xff {
+                        *n += 1;
+                    }
                 }
             }
         }
         let mut border = 0;
         let mut non_manifold = false;
         for &n in &nbrs {
-            match on_edge[n as usize] {
+            match on_edge[n as usize] & 0xff {
                 1 => border += 1,
                 2 => {}
                 _ => non_manifold = true,
             }
         }
-        for &n in &nbrs {
-            on_edge[n as usize] = 0;
-        }
         if non_manifold || !(border == 0 || border == 2) {
+            for &n in &nbrs {
+                on_edge[n as usize] = 0;
+            }
             continue;
         }
         // Components of the link graph by union-find on the (few) neighbours.
         parent.clear();
-        parent.extend(0..nbrs.len());
-        fn find(p: &mut [usize], mut x: usize) -> usize {
-            while p[x] != x {
-                p[x] = p[p[x]];
-                x = p[x];
+        parent.extend(0..nbrs.len() as u32);
+        fn find(p: &mut [u32], mut x: u32) -> u32 {
+            while p[x as usize] != x {
+                p[x as usize] = p[p[x as usize] as usize];
+                x = p[x as usize];
             }
             x
         }
         let mut components = nbrs.len();
         for &f in fs {
-            let face = faces[f as usize];
-            let mut others = face
-                .iter()
-                .filter(|&&c| c != g)
-                .map(|&c| local[c as usize] as usize);
-            let (Some(a), Some(b)) = (others.next(), others.next()) else {
-                continue;
+            // The two corners other than g, by their index in `nbrs`.
+            let [x, y, z] = faces[f as usize];
+            let (a, b) = if x == g {
+                (y, z)
+            } else if y == g {
+                (x, z)
+            } else {
+                (x, y)
             };
+            let (a, b) = (on_edge[a as usize] >> 8, on_edge[b as usize] >> 8);
             let (a, b) = (find(&mut parent, a), find(&mut parent, b));
             if a != b {
-                parent[a] = b;
+                parent[a as usize] = b;
                 components -= 1;
             }
+        }
+        for &n in &nbrs {
+            on_edge[n as usize] = 0;
         }
         if components == 1 {
             kinds[g as usize] = if border == 0 {
