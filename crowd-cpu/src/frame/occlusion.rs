@@ -79,6 +79,33 @@ fn build_pyramid(
     true
 }
 
+/// One band of the finished id image: its pixels covered by a character and by the ground, and
+/// each slot seen in it flagged in `slot_seen`. Two passes over the band (64 KiB, in cache): the
+/// counts in a loop without branches, which vectorizes, then the flags once per run of equal ids
+/// (a slot covers runs of pixels along a row, so the run test is nearly always taken).
+fn scan_band(band: &[u32], slot_seen: &[AtomicBool]) -> (u64, u64) {
+    let (mut ground, mut empty) = (0u64, 0u64);
+    for &s in band {
+        ground += u64::from(s == GROUND_ID);
+        empty += u64::from(s == EMPTY_ID);
+    }
+    let mut last = EMPTY_ID;
+    for &s in band {
+        if s == last {
+            continue;
+        }
+        last = s;
+        // Loaded first: a slot covers many runs, and a store for each would bounce the flag's
+        // cache line between the threads. Ground and empty ids are past every slot.
+        if let Some(f) = slot_seen.get(s as usize) {
+            if !f.load(Ordering::Relaxed) {
+                f.store(true, Ordering::Relaxed);
+            }
+        }
+    }
+    (band.len() as u64 - ground - empty, ground)
+}
+
 /// The animated box of `inst`'s clip (`CharacterPool::clip_boxes`), when the pool has boxes.
 fn clip_box<'a>(pool: &'a CharacterPool, inst: &InstanceRecord) -> Option<&'a [f32; 6]> {
     pool.clip_boxes.get(clip_index(pool, inst)?)
@@ -327,24 +354,7 @@ impl OcclusionPass {
         let slot_seen = &self.slot_seen;
         let (covered, ground) = ids
             .par_chunks(1 << 14)
-            .map(|band| {
-                let (mut covered, mut ground) = (0u64, 0u64);
-                for &s in band {
-                    if s == GROUND_ID {
-                        ground += 1;
-                    } else if s != EMPTY_ID {
-                        covered += 1;
-                        // Loaded first: a slot covers many pixels, and a store per pixel
-                        // would bounce the flag's cache line between the threads.
-                        if let Some(f) = slot_seen.get(s as usize) {
-                            if !f.load(Ordering::Relaxed) {
-                                f.store(true, Ordering::Relaxed);
-                            }
-                        }
-                    }
-                }
-                (covered, ground)
-            })
+            .map(|band| scan_band(band, slot_seen))
             .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
         for (e, f) in plan.instances.iter().zip(&self.slot_seen) {
             if f.load(Ordering::Relaxed) {
@@ -418,5 +428,38 @@ mod tests {
         let mut p = DepthPyramid::new();
         assert!(!build_pyramid(&mut p, 4, 4, &[0.0; 15], &[0; 16]));
         assert!(p.levels.is_empty());
+    }
+    /// The band scan counts and flags what the plain per-pixel loop does.
+    #[test]
+    fn band_scan_matches_the_plain_loop() {
+        let mut rng = SplitMix64::new(9);
+        for slots in [0usize, 1, 7, 300] {
+            // Runs of ids, as an image has them.
+            let mut ids = Vec::new();
+            while ids.len() < 50_000 {
+                let id = match rng.below(5) {
+                    0 => GROUND_ID,
+                    1 => EMPTY_ID,
+                    // Some ids past the slots: a stale id is not flagged.
+                    _ => rng.below(slots + 3) as u32,
+                };
+                ids.extend(std::iter::repeat_n(id, 1 + rng.below(40)));
+            }
+            let flags: Vec<AtomicBool> = (0..slots).map(|_| AtomicBool::new(false)).collect();
+            let (covered, ground) = scan_band(&ids, &flags);
+            let want_ground = ids.iter().filter(|&&s| s == GROUND_ID).count() as u64;
+            let want_covered = ids
+                .iter()
+                .filter(|&&s| s != GROUND_ID && s != EMPTY_ID)
+                .count() as u64;
+            assert_eq!((covered, ground), (want_covered, want_ground));
+            for (k, f) in flags.iter().enumerate() {
+                assert_eq!(
+                    f.load(Ordering::Relaxed),
+                    ids.contains(&(k as u32)),
+                    "slot {k}"
+                );
+            }
+        }
     }
 }
