@@ -1212,12 +1212,22 @@ mod queue {
                 if l >= n {
                     break;
                 }
-                let mut c = l;
-                for k in l + 1..(l + ARITY).min(n) {
-                    if self.heap[k] < self.heap[c] {
-                        c = k;
+                let c = if l + ARITY <= n {
+                    // A full node (all but the last): its children as one slice, one bounds
+                    // check, the smaller of each pair and then of the two.
+                    let h = &self.heap[l..l + ARITY];
+                    let a = if h[1] < h[0] { 1 } else { 0 };
+                    let b = if h[3] < h[2] { 3 } else { 2 };
+                    l + if h[b] < h[a] { b } else { a }
+                } else {
+                    let mut c = l;
+                    for k in l + 1..n {
+                        if self.heap[k] < self.heap[c] {
+                            c = k;
+                        }
                     }
-                }
+                    c
+                };
                 if self.heap[c] < e {
                     self.heap[i] = self.heap[c];
                     self.pos[self.heap[i].1 as usize] = i as u32;
