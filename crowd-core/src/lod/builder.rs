@@ -288,6 +288,7 @@ pub fn order(
             // Weight class ids and each class's difference with itself (computed once per class).
             let mut ids: super::topology::FastMap<([u16; 4], [u32; 4]), (u32, f32)> =
                 super::topology::FastMap::default();
+            let mut last = None;
             (0..groups as u32)
                 .map(|g| {
                     let row = w.members.row(g);
@@ -296,9 +297,15 @@ pub fn order(
                     let key = (*j, wt.map(f32::to_bits));
                     let next = ids.len() as u32;
                     let one = if row.len() == 1 { F_ONE_COPY } else { 0 };
-                    let (class, self_difference) = *ids
-                        .entry(key)
-                        .or_insert_with(|| (next, weight_difference(j, wt, j, wt)));
+                    // Nearby points mostly share their weights (all of an unskinned mesh's do):
+                    // the previous point's class, without hashing, when the key is the same.
+                    let (class, self_difference) = match last {
+                        Some((k, c)) if k == key => c,
+                        _ => *ids
+                            .entry(key)
+                            .or_insert_with(|| (next, weight_difference(j, wt, j, wt))),
+                    };
+                    last = Some((key, (class, self_difference)));
                     Point {
                         cost: 0.0,
                         onto: NO_BEST,
