@@ -23,12 +23,15 @@
 
 use glam::{Mat4, Vec3};
 
-/// [`OcclusionSettings::test_span`] by default. On the default frame (1280x720, 14,813 instances
-/// tested, `crowd render --json --occlusion-span S`, session 6) spans of 2, 4, 8, 16 and 32
-/// texels found 6,389, 10,238, 11,688, 12,644 and 12,873 of them hidden, leaving 1,223,216,
-/// 842,308, 689,477, 585,389 and 552,378 vertices to skin, for tests of 2.7, 2.3, 3.0, 5.1 and
-/// 9.5 ms (one frame each, load 2.5): past 8 the reads cost more than the vertices they save.
-pub const DEFAULT_TEST_SPAN: u32 = 8;
+/// [`OcclusionSettings::test_span`] by default: no limit, so a test refines down to the pixels
+/// where it has to ([`DepthPyramid::occlusion_max`]). On the default frame (1280x720, 14,813
+/// instances tested, `crowd render --json --occlusion-span S`, session 6) spans of 2, 8, 16, 32
+/// and no limit find 6,389, 11,688, 12,644, 12,873 and 12,899 of them hidden, leaving 1,223,216,
+/// 689,477, 585,389, 552,378 and 545,871 vertices to skin. A flat read of every texel
+/// ([`DepthPyramid::max_over_span`]) costs more the wider the span (at 32, 3.2 times the
+/// refinement's time); the refinement costs about the same at any span (1.2 times the flat read
+/// at 8, six alternating runs each under load 3).
+pub const DEFAULT_TEST_SPAN: u32 = u32::MAX;
 
 /// How occlusion culling chooses its occluders and tests the others.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -37,10 +40,10 @@ pub struct OcclusionSettings {
     /// sphere's projected radius is at least this many pixels are drawn first and occlude the
     /// others (which are tested). Smaller: more drawn first, more of the rest removed.
     pub occluder_min_radius_px: f32,
-    /// The most pyramid texels a tested instance's footprint may span each way
-    /// ([`DepthPyramid::max_over_span`]): larger reads more texels per test and finds more
-    /// instances hidden (a coarse texel holds the farthest depth of a wider square, gaps between
-    /// occluders included). At least 2.
+    /// The most pyramid texels a tested instance's footprint may span each way at the finest
+    /// level its test reaches ([`DepthPyramid::occlusion_max`]): larger finds more instances
+    /// hidden (a coarse texel holds the farthest depth of a wider square, gaps between occluders
+    /// included); `u32::MAX` (the default) refines to the pixels. At least 2.
     pub test_span: u32,
 }
 
@@ -66,6 +69,14 @@ impl OcclusionSettings {
     ) -> bool {
         radius * projection_scale >= self.occluder_min_radius_px * distance.max(near)
     }
+}
+
+/// A texel of a [`DepthPyramid`]: level `k`, column `tx`, row `ty`.
+#[derive(Clone, Copy, Debug)]
+struct Texel {
+    k: u32,
+    tx: u32,
+    ty: u32,
 }
 
 /// An inclusive rectangle of pixels, `x0 <= x1`, `y0 <= y1`, rows counted from the top.
@@ -378,10 +389,13 @@ fn box_footprint_by_corner(
 }
 
 /// How far behind the occluders a footprint lies: its depth minus the farthest occluder depth over
-/// its rectangle, read at up to `span` x `span` texels ([`DepthPyramid::max_over_span`]). The
-/// instance is occluded when this is `> 0` (cross-validation uses the margin to find near ties).
+/// its rectangle at up to `span` x `span` texels, as [`DepthPyramid::occlusion_max`] finds it. The
+/// instance is occluded when this is `> 0`, exactly when the flat read of
+/// [`DepthPyramid::max_over_span`] says so; a positive margin is at most that read's, a margin
+/// `<= 0` says only that the footprint is not hidden (cross-validation uses the margin to find
+/// near ties).
 pub fn occlusion_margin(pyramid: &DepthPyramid, footprint: &SphereFootprint, span: u32) -> f32 {
-    footprint.depth - pyramid.max_over_span(footprint.rect, span)
+    footprint.depth - pyramid.occlusion_max(footprint.rect, footprint.depth, span)
 }
 
 /// One level of a [`DepthPyramid`].
@@ -508,6 +522,84 @@ impl DepthPyramid {
             }
         }
         m
+    }
+
+    /// Whether `rect` is hidden behind `depth` at the resolution [`Self::max_over_span`] reads
+    /// with `span`, found by refining from the coarse level down (hierarchical Z): a texel nearer
+    /// than `depth` settles its whole square, only a texel at or past it is looked at in its four
+    /// children, and the first one still at or past `depth` at the finest level ends the search.
+    /// Returns `m` with `depth > m` exactly when `depth > self.max_over_span(rect, span)`: when
+    /// hidden, the largest texel of the squares that settled it (at least the max that
+    /// `max_over_span` reads, so `depth - m` is a lower bound of that margin); when not, the texel
+    /// that showed it (at least `depth`). A hidden footprint costs a few coarse reads where the
+    /// flat read took `span * span` texels, and a visible one stops at its first far texel.
+    pub fn occlusion_max(&self, rect: PixelRect, depth: f32, span: u32) -> f32 {
+        let Some(first) = self.levels.first() else {
+            return 1.0;
+        };
+        let x1 = rect.x1.min(first.width - 1);
+        let y1 = rect.y1.min(first.height - 1);
+        let (x0, y0) = (rect.x0.min(x1), rect.y0.min(y1));
+        let top = self.level_for(x0, y0, x1, y1, 2);
+        let finest = self.level_for(x0, y0, x1, y1, span);
+        let mut settled = 0.0f32;
+        for ty in (y0 >> top)..=(y1 >> top) {
+            for tx in (x0 >> top)..=(x1 >> top) {
+                let at = Texel { k: top, tx, ty };
+                if let Some(far) = self.refine(at, (x0, y0, x1, y1), depth, finest, &mut settled) {
+                    return far;
+                }
+            }
+        }
+        settled
+    }
+
+    /// The finest level at which `x0..=x1` x `y0..=y1` spans at most `span` texels each way
+    /// (`span` at least 2), capped at the coarsest level.
+    fn level_for(&self, x0: u32, y0: u32, x1: u32, y1: u32, span: u32) -> u32 {
+        let span = span.max(2);
+        let extent = (x1 - x0).max(y1 - y0);
+        let spans = |k: u32| (x1 >> k) - (x0 >> k) >= span || (y1 >> k) - (y0 >> k) >= span;
+        let mut k = (extent / (span - 1)).checked_ilog2().unwrap_or(0);
+        while spans(k) {
+            k += 1;
+        }
+        k.min(self.levels.len() as u32 - 1)
+    }
+
+    /// One step of [`Self::occlusion_max`]: `Some(texel)` when a texel at or past `depth` at
+    /// level `finest` lies under `at` (within the rectangle), else `None` with the settling texels'
+    /// max folded into `settled`.
+    fn refine(
+        &self,
+        at: Texel,
+        (x0, y0, x1, y1): (u32, u32, u32, u32),
+        depth: f32,
+        finest: u32,
+        settled: &mut f32,
+    ) -> Option<f32> {
+        let level = &self.levels[at.k as usize];
+        let d = level.texels[(at.ty * level.width + at.tx) as usize];
+        if d < depth {
+            *settled = settled.max(d);
+            return None;
+        }
+        if at.k <= finest {
+            return Some(d);
+        }
+        // The children within the rectangle's texels at the next finer level.
+        let k = at.k - 1;
+        let (cx0, cx1) = ((2 * at.tx).max(x0 >> k), (2 * at.tx + 1).min(x1 >> k));
+        let (cy0, cy1) = ((2 * at.ty).max(y0 >> k), (2 * at.ty + 1).min(y1 >> k));
+        for ty in cy0..=cy1 {
+            for tx in cx0..=cx1 {
+                let child = Texel { k, tx, ty };
+                if let Some(far) = self.refine(child, (x0, y0, x1, y1), depth, finest, settled) {
+                    return Some(far);
+                }
+            }
+        }
+        None
     }
 }
 
@@ -726,6 +818,64 @@ mod tests {
             });
             assert!(hits > 0);
         }
+    }
+
+    /// The refined test decides as the flat read at the same span, on random pyramids,
+    /// rectangles, depths and spans, and its answer is bounded as its doc says.
+    #[test]
+    fn occlusion_max_decides_as_the_flat_read() {
+        let mut rng = crate::scene::rng::SplitMix64::new(21);
+        for (w, h) in [(97u32, 61u32), (128, 128), (5, 300), (1, 1)] {
+            // Depths in blobs (occluders) over a far background, as a frame has them.
+            let depth: Vec<f32> = (0..w * h)
+                .map(|i| {
+                    let (x, y) = ((i % w) as f32, (i / w) as f32);
+                    let blob = ((x * 0.21).sin() * (y * 0.17).cos() > 0.2) as u32 as f32;
+                    1.0 - blob * (0.3 + 0.1 * ((x * 0.05 + y * 0.03).sin()))
+                })
+                .collect();
+            let mut p = DepthPyramid::new();
+            assert!(p.rebuild(w, h, &depth));
+            let (mut hidden, mut shown) = (0, 0);
+            for _ in 0..20_000 {
+                let (xa, xb) = (rng.below(w as usize) as u32, rng.below(w as usize) as u32);
+                let (ya, yb) = (rng.below(h as usize) as u32, rng.below(h as usize) as u32);
+                let rect = PixelRect {
+                    x0: xa.min(xb),
+                    x1: xa.max(xb),
+                    y0: ya.min(yb),
+                    y1: ya.max(yb),
+                };
+                let d = 0.6 + 0.45 * rng.next_f32();
+                let span = [2u32, 3, 4, 8, 16, 4096, u32::MAX][rng.below(7)];
+                let flat = p.max_over_span(rect, span);
+                let m = p.occlusion_max(rect, d, span);
+                assert_eq!(d > m, d > flat, "{rect:?} depth {d} span {span}");
+                if d > flat {
+                    assert!(m >= flat && m <= p.max_over(rect), "{rect:?} {m} {flat}");
+                    hidden += 1;
+                } else {
+                    assert!(m >= d);
+                    shown += 1;
+                }
+            }
+            if w > 1 {
+                assert!(hidden > 1000 && shown > 1000, "{w}x{h}: {hidden} {shown}");
+            }
+        }
+        assert_eq!(
+            DepthPyramid::new().occlusion_max(
+                PixelRect {
+                    x0: 0,
+                    y0: 0,
+                    x1: 3,
+                    y1: 3
+                },
+                0.5,
+                8
+            ),
+            1.0
+        );
     }
 
     #[test]

@@ -246,7 +246,7 @@ proptest! {
     fn occlusion_never_changes_the_image(
         camera in camera_strategy(),
         px in 2.0f32..80.0,
-        span in prop::sample::select(vec![2u32, 3, 8, 64]),
+        span in prop::sample::select(vec![2u32, 3, 8, 64, u32::MAX]),
     ) {
         let (scene, pool) = (small_plaza(), &plaza().1);
         let settings = OcclusionSettings {

@@ -78,10 +78,11 @@ pub struct Args {
     /// way, only the work differs. CPU backend only for now.
     #[arg(long, value_enum, default_value = "on")]
     pub occlusion: Switch,
-    /// The most depth-pyramid texels an instance's occlusion test reads each way (at least 2):
-    /// more finds more instances hidden, for more reads per test. The image is the same at any.
-    #[arg(long, default_value_t = crowd_core::occlusion::DEFAULT_TEST_SPAN, value_parser = clap::value_parser!(u32).range(2..=4096))]
-    pub occlusion_span: u32,
+    /// The most depth-pyramid texels an instance's footprint may span each way at the finest
+    /// level its occlusion test refines to (at least 2; default: no limit, down to the pixels).
+    /// Smaller finds fewer instances hidden. The image is the same at any.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(2..))]
+    pub occlusion_span: Option<u32>,
     /// Frames made before the one shown, 1/60 s apart, as an app's previous frames (CPU backend):
     /// the shown frame's timings are a steady frame's (buffers already grown), and with occlusion
     /// the last frame's visible instances are drawn first and occlude the rest. 0 shows a first
@@ -129,7 +130,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         policy,
         budget,
         occlusion: culling.then_some(OcclusionSettings {
-            test_span: args.occlusion_span,
+            test_span: args
+                .occlusion_span
+                .unwrap_or(crowd_core::occlusion::DEFAULT_TEST_SPAN),
             ..OcclusionSettings::default()
         }),
         triangle_culling: culling,
