@@ -155,11 +155,10 @@ impl Point {
     }
 }
 
-/// Where a neighbour of the point kept by a collapse was before it, for [`Builder::update_simple`].
+/// Where a neighbour of the point kept by a collapse was before it, for [`Builder::update_simple`]
+/// (one that was not next to the point removed has the same candidates as before).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Was {
-    /// Not next to the point removed: its candidates did not change.
-    NotNextToG,
     /// Next to the point removed only: it loses that one and gains the point kept.
     NextToG,
     /// On a face with both (it dies): it loses the point removed.
@@ -410,21 +409,25 @@ pub fn order(
         nbrs.extend_from_slice(&b.scratch_u[..b.scratch_n]);
         b.refresh(v, false);
         for &n in &nbrs {
-            let p = b.pts[n as usize];
-            if p.onto != NO_BEST && b.simple(&p) {
+            let p = &b.pts[n as usize];
+            let onto = p.onto;
+            if onto != NO_BEST && b.simple(p) {
                 let mark = b.mark_v[n as usize];
-                let was = match mark {
-                    m if m == next_to_g => Was::NextToG,
-                    m if m == next_to_both => Was::NextToBoth,
-                    _ => Was::NotNextToG,
-                };
-                b.update_simple(n, g, v, was);
+                if mark == next_to_g {
+                    b.update_simple(n, g, v, Was::NextToG);
+                } else if mark == next_to_both {
+                    b.update_simple(n, g, v, Was::NextToBoth);
+                } else if onto == g {
+                    // Cannot happen (its best is a neighbour and it was not next to g); evaluate
+                    // rather than trust it. Otherwise its candidates did not change.
+                    b.refresh(n, false);
+                }
                 continue;
             }
             // With a pairwise cost, a neighbour whose best collapse still exists keeps its place in
             // the heap (its cost has not changed) and is re-checked when it comes up; the others,
             // and those with no collapse at all (one may have become legal), are re-evaluated now.
-            match p.onto {
+            match onto {
                 onto if b.pairwise && onto != NO_BEST && onto != g => {
                     b.pts[n as usize].set_flag(F_DIRTY, true)
                 }
@@ -472,24 +475,17 @@ fn weight_difference(ja: &[u16; 4], wa: &[f32; 4], jb: &[u16; 4], wb: &[f32; 4])
 }
 
 impl Builder<'_> {
-    /// After `g` collapsed onto `v`: brings the [`Builder::simple`] point `n`, a neighbour of `v`,
-    /// up to date as its re-evaluation would, without one where the answer is known. Its
-    /// candidates are those it had, less `g`, plus `v` when `v` is new to it (each at the cost it
-    /// had: pairwise): a point that was not next to `g` lost and gained nothing; one whose best
-    /// was `g` takes the better of its second and `v`; one whose best stays keeps it unless `v`
-    /// beats it (then it is re-evaluated when it comes up, as before, so that its place in the
-    /// queue is the same).
+    /// After `g` collapsed onto `v`: brings the [`Builder::simple`] point `n`, a neighbour of `v`
+    /// that was next to `g` (`was`: or to both), up to date as its re-evaluation would, without
+    /// one where the answer is known. Its candidates are those it had, less `g`, plus `v` when `v`
+    /// is new to it (each at the cost it had: pairwise); a point that was not next to `g` lost
+    /// and gained nothing (`order` leaves it). One whose best was `g` takes the better of its
+    /// second and `v`; one whose best stays keeps it unless `v` beats it (then it is re-evaluated
+    /// when it comes up, as before, so that its place in the queue is the same).
     #[inline]
     fn update_simple(&mut self, n: u32, g: u32, v: u32, was: Was) {
         let p = self.pts[n as usize];
         let second = self.second[n as usize];
-        if was == Was::NotNextToG {
-            if p.onto == g {
-                // Cannot happen (its best is a neighbour); evaluate rather than trust it.
-                self.refresh(n, false);
-            }
-            return;
-        }
         // v was a candidate already when n shared a dead face with g and v.
         let new = if was == Was::NextToG {
             let cost = self.cost.cost(&self.live, n, v);
