@@ -250,6 +250,9 @@ struct Builder<'a> {
     seam_floor: f64,
     /// [`CollapseCost::pairwise`] of `cost`.
     pairwise: bool,
+    /// The last legality check's pair and its shared faces ([`Builder::edge_faces`]), until the
+    /// next collapse: the target test of the collapse just checked needs the same count.
+    last_shared: (u32, u32, usize),
 }
 
 /// A collapse that leaves a seam costs its geometric cost plus that of a deviation of this fraction
@@ -280,6 +283,7 @@ pub fn order(
         w,
         live: Live::new(w, w.positions.clone()),
         pairwise: cost.pairwise(),
+        last_shared: (u32::MAX, u32::MAX, 0),
         cost,
         options,
         moved_to: (0..mesh.vertex_count() as u32).map(Cell::new).collect(),
@@ -567,6 +571,7 @@ impl Builder<'_> {
     ) {
         let step = out.steps.len() as u32;
         self.stamped = u32::MAX;
+        self.last_shared = (u32::MAX, u32::MAX, 0);
         self.move_members(&members);
         self.live.collapse(g, v, dead, changed);
         for &f in dead.iter() {
@@ -897,6 +902,7 @@ impl Builder<'_> {
             let la = after.length();
             flip = la <= 1e-6 * lb || before.dot(after) <= FLIP_COS * la * lb;
         }
+        self.last_shared = (u, v, shared);
         if common != shared || coincident {
             return Reject::Topology;
         }
@@ -993,7 +999,10 @@ impl Builder<'_> {
             // one copy each, a live triangle holds a and b exactly when a live face holds u and v
             // (the corners of a live face's triangles are copies of its points), and u's faces
             // are in cache where its triangles are not.
-            let shares = self.edge_faces(u, v) > 0;
+            let shares = match self.last_shared {
+                (a, b, n) if (a, b) == (u, v) => n > 0,
+                _ => self.edge_faces(u, v) > 0,
+            };
             debug_assert_eq!(shares, {
                 let mut tris = Vec::new();
                 self.live_triangles(u, &mut tris);
