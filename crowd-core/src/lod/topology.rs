@@ -307,34 +307,35 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
     let mut nbrs: Vec<u32> = Vec::new();
     let mut parent: Vec<u32> = Vec::new();
     // While g is classified: for each neighbour n, the faces on edge (g, n) (faces are distinct
-    // triples, so the faces of g that hold n; low byte, saturating) over n's index in `nbrs`, in
-    // one word (one array read per corner). Reset after each g; a sort of the neighbours and a
-    // map of all edges did the same work at several times the cost.
+    // triples, so the faces of g that hold n; low byte, 1 or 2, a third marks the edge
+    // non-manifold) over n's index in `nbrs`, in one word (one array read per corner). Reset
+    // after each g; a sort of the neighbours and a map of all edges did the same work at several
+    // times the cost.
     let mut on_edge = vec![0u32; groups];
     for g in 0..groups as u32 {
         nbrs.clear();
         let fs = group_faces.row(g);
+        // Border edges (neighbours on one face of g) and non-manifold ones (three or more)
+        // counted as the faces come.
+        let mut border = 0i32;
+        let mut non_manifold = false;
         for &f in fs {
             for c in faces[f as usize] {
                 if c != g {
                     let n = &mut on_edge[c as usize];
-                    if *n == 0 {
-                        *n = (nbrs.len() as u32) << 8;
-                        nbrs.push(c);
-                    }
-                    if *n & 0xff != 0xff {
-                        *n += 1;
+                    match *n & 0xff {
+                        0 => {
+                            *n = ((nbrs.len() as u32) << 8) | 1;
+                            nbrs.push(c);
+                            border += 1;
+                        }
+                        1 => {
+                            *n += 1;
+                            border -= 1;
+                        }
+                        _ => non_manifold = true,
                     }
                 }
-            }
-        }
-        let mut border = 0;
-        let mut non_manifold = false;
-        for &n in &nbrs {
-            match on_edge[n as usize] & 0xff {
-                1 => border += 1,
-                2 => {}
-                _ => non_manifold = true,
             }
         }
         if non_manifold || !(border == 0 || border == 2) {
