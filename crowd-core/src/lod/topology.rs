@@ -89,6 +89,25 @@ impl Rows {
         Rows { start, items }
     }
 
+    /// A [`RowsFill`] for items whose rows are `rows_of` (one per item): put every item, in the
+    /// order that [`Rows::from_pairs`] would have them, then `finish`; the same rows without a
+    /// list of pairs.
+    pub fn counted(rows: usize, rows_of: impl Iterator<Item = u32>) -> RowsFill {
+        let mut start = vec![0u32; rows + 1];
+        for r in rows_of {
+            start[r as usize + 1] += 1;
+        }
+        for i in 0..rows {
+            start[i + 1] += start[i];
+        }
+        let at = start[..rows].to_vec();
+        let items = vec![0u32; start[rows] as usize];
+        RowsFill {
+            rows: Rows { start, items },
+            at,
+        }
+    }
+
     /// Row `r`.
     pub fn row(&self, r: u32) -> &[u32] {
         &self.items[self.start[r as usize] as usize..self.start[r as usize + 1] as usize]
@@ -102,6 +121,32 @@ impl Rows {
     /// True when there are no rows.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+}
+
+/// Rows being filled ([`Rows::counted`]).
+pub struct RowsFill {
+    rows: Rows,
+    /// Where the next item of each row goes.
+    at: Vec<u32>,
+}
+
+impl RowsFill {
+    /// Appends `x` to row `r` (within the counts given).
+    pub fn put(&mut self, r: u32, x: u32) {
+        let at = &mut self.at[r as usize];
+        self.rows.items[*at as usize] = x;
+        *at += 1;
+    }
+
+    /// The rows.
+    pub fn finish(self) -> Rows {
+        debug_assert!(self
+            .at
+            .iter()
+            .zip(&self.rows.start[1..])
+            .all(|(a, e)| a == e));
+        self.rows
     }
 }
 
@@ -217,7 +262,6 @@ impl Welded {
         let mut group_of = vec![u32::MAX; v];
         let mut positions = Vec::new();
         let mut unused = Vec::new();
-        let mut member_pairs = Vec::with_capacity(v);
         for i in 0..v {
             if !used[i] {
                 unused.push(i as u32);
@@ -229,28 +273,40 @@ impl Welded {
                 positions.push(mesh.positions[i]);
             }
             group_of[i] = *d;
-            member_pairs.push((*d, i as u32));
         }
         let groups = positions.len();
-        let members = Rows::from_pairs(groups, &member_pairs);
+        // The used vertices of each group, in vertex order (as a list of pairs would give them).
+        let mut fill = Rows::counted(groups, group_of.iter().copied().filter(|&d| d != u32::MAX));
+        for (i, &d) in group_of.iter().enumerate() {
+            if d != u32::MAX {
+                fill.put(d, i as u32);
+            }
+        }
+        let members = fill.finish();
         let faces: Vec<[u32; 3]> = faces_seam
             .iter()
             .map(|f| f.map(|s| dense[s as usize]))
             .collect();
 
-        let tri_pairs: Vec<(u32, u32)> = triangle_face
-            .iter()
-            .enumerate()
-            .filter(|(_, &f)| f != u32::MAX)
-            .map(|(t, &f)| (f, t as u32))
-            .collect();
-        let face_triangles = Rows::from_pairs(faces.len(), &tri_pairs);
-        let gf_pairs: Vec<(u32, u32)> = faces
-            .iter()
-            .enumerate()
-            .flat_map(|(f, c)| c.iter().map(move |&g| (g, f as u32)))
-            .collect();
-        let group_faces = Rows::from_pairs(groups, &gf_pairs);
+        // Triangles by face and faces by group, counted and filled straight from their sources
+        // (the pair lists they were built from were a tenth of the weld).
+        let mut fill = Rows::counted(
+            faces.len(),
+            triangle_face.iter().copied().filter(|&f| f != u32::MAX),
+        );
+        for (t, &f) in triangle_face.iter().enumerate() {
+            if f != u32::MAX {
+                fill.put(f, t as u32);
+            }
+        }
+        let face_triangles = fill.finish();
+        let mut fill = Rows::counted(groups, faces.iter().flatten().copied());
+        for (f, c) in faces.iter().enumerate() {
+            for &g in c {
+                fill.put(g, f as u32);
+            }
+        }
+        let group_faces = fill.finish();
         let kinds = classify(&faces, &group_faces, groups);
         Ok(Welded {
             positions,
