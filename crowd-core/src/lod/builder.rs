@@ -670,22 +670,21 @@ impl Builder<'_> {
             return (None, NO_KEY);
         }
         self.stamp(u);
-        let scratch = std::mem::take(&mut self.scratch_u);
-        let nu = &scratch[..self.scratch_n];
-        let mut costs = std::mem::take(&mut self.scratch_cost);
-        costs.clear();
-        self.cost.costs(&self.live, u, nu, &mut costs);
+        self.scratch_cost.clear();
+        let nu = &self.scratch_u[..self.scratch_n];
+        self.cost.costs(&self.live, u, nu, &mut self.scratch_cost);
         let (found, second, reject) = if !check && pu.flag(F_ONE_COPY) {
-            self.cheapest_two(u, &pu, nu, &costs)
+            // Reads the scratch lists in place (the general rule below needs `&mut self`).
+            let nu = &self.scratch_u[..self.scratch_n];
+            self.cheapest_two(u, &pu, nu, &self.scratch_cost)
         } else {
-            (
-                self.evaluate_all(u, &pu, nu, &costs, check),
-                NO_KEY,
-                Reject::None,
-            )
+            let scratch = std::mem::take(&mut self.scratch_u);
+            let costs = std::mem::take(&mut self.scratch_cost);
+            let found = self.evaluate_all(u, &pu, &scratch[..self.scratch_n], &costs, check);
+            self.scratch_u = scratch;
+            self.scratch_cost = costs;
+            (found, NO_KEY, Reject::None)
         };
-        self.scratch_u = scratch;
-        self.scratch_cost = costs;
         if found.is_none() && reject != Reject::None {
             self.pts[u as usize].reject = reject;
         }
