@@ -71,6 +71,9 @@ impl OcclusionSettings {
     }
 }
 
+/// Levels above the finest that [`DepthPyramid::occlusion_max`] scans flat instead of opening.
+const FLAT_LEVELS: u32 = 2;
+
 /// A texel of a [`DepthPyramid`]: level `k`, column `tx`, row `ty`.
 #[derive(Clone, Copy, Debug)]
 struct Texel {
@@ -586,6 +589,32 @@ impl DepthPyramid {
         }
         if at.k <= finest {
             return Some(d);
+        }
+        if at.k <= finest + FLAT_LEVELS {
+            // Near the finest level: the texels under `at` there (at most 4 x 4 within the
+            // rectangle) in one scan of their rows, which costs less than opening them level by
+            // level (most opened texels straddle the rectangle's edge, where every level opens
+            // again).
+            let (f, up) = (finest, at.k - finest);
+            let (fx0, fx1) = (
+                (at.tx << up).max(x0 >> f),
+                (((at.tx + 1) << up) - 1).min(x1 >> f),
+            );
+            let (fy0, fy1) = (
+                (at.ty << up).max(y0 >> f),
+                (((at.ty + 1) << up) - 1).min(y1 >> f),
+            );
+            let level = &self.levels[f as usize];
+            for ty in fy0..=fy1 {
+                let row = &level.texels[(ty * level.width) as usize..][..level.width as usize];
+                for &d in &row[fx0 as usize..=fx1 as usize] {
+                    if d >= depth {
+                        return Some(d);
+                    }
+                    *settled = settled.max(d);
+                }
+            }
+            return None;
         }
         // The children within the rectangle's texels at the next finer level.
         let k = at.k - 1;

@@ -134,6 +134,9 @@ fn frames(c: &mut Criterion) {
                 t.raster
             );
         }
+        if n == 20_000 {
+            footprint_tests(&mut g, &scene, &pool, &on);
+        }
         eprintln!(
             "{n} write-floor: {:.1} MB (the off frame's vertex and index buffers)",
             floor_bytes as f64 * 1e-6
@@ -141,6 +144,69 @@ fn frames(c: &mut Criterion) {
         write_floor(&mut g, floor_bytes);
         g.finish();
     }
+}
+
+/// The occlusion test's pyramid reads on the default frame's own data: the sphere footprints of
+/// every instance against a steady two-phase frame's phase-1 pyramid, refined to the pixels
+/// (`occlusion_max`, what the frame does) against its peers, the flat read of every pixel
+/// (`max_over_span` without a limit: the same decisions, checked before timing) and session 5's
+/// flat read of 2 x 2 texels (`max_over`: fewer instances hidden).
+fn footprint_tests(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    scene: &Scene,
+    pool: &crowd_core::CharacterPool,
+    config: &CpuConfig,
+) {
+    use crowd_core::occlusion::{sphere_footprint, FootprintView};
+    use crowd_core::scene::instance::sphere_relative;
+    let mut crowd = CpuCrowd::new(pool.clone(), config.clone()).expect("crowd");
+    for k in 0..2 {
+        crowd
+            .update(&scene.instances, &scene.camera, 1.0 + k as f32 / 60.0)
+            .expect("frame");
+    }
+    let pyramid = crowd.occlusion_pyramid().expect("a pyramid").clone();
+    let view = FootprintView::new(&scene.camera);
+    let eye = scene.camera.position;
+    let footprints: Vec<_> = scene
+        .instances
+        .iter()
+        .filter_map(|inst| {
+            let bounds = crowd_cpu::frame::stages::clip_bounds(pool, inst)?;
+            let s = sphere_relative(inst, bounds, eye, 1.0);
+            sphere_footprint(&view, s.center, s.radius)
+        })
+        .collect();
+    let hidden = |f: &dyn Fn(&crowd_core::occlusion::SphereFootprint) -> f32| {
+        footprints.iter().filter(|fp| fp.depth > f(fp)).count()
+    };
+    let refined = hidden(&|fp| pyramid.occlusion_max(fp.rect, fp.depth, u32::MAX));
+    let flat = hidden(&|fp| pyramid.max_over_span(fp.rect, u32::MAX));
+    let coarse = hidden(&|fp| pyramid.max_over(fp.rect));
+    assert_eq!(refined, flat, "the refined test decides as the flat read");
+    eprintln!(
+        "footprint tests: {} sphere footprints, hidden {refined} refined or flat, {coarse} at 2 x 2",
+        footprints.len()
+    );
+    let time = |g: &mut criterion::BenchmarkGroup<'_, _>,
+                name: &str,
+                f: &dyn Fn(&crowd_core::occlusion::SphereFootprint) -> f32| {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                footprints
+                    .iter()
+                    .map(f)
+                    .fold(0.0f32, |a, m| a.max(std::hint::black_box(m)))
+            })
+        });
+    };
+    time(g, "footprints-refined", &|fp| {
+        pyramid.occlusion_max(fp.rect, fp.depth, u32::MAX)
+    });
+    time(g, "footprints-flat-pixels", &|fp| {
+        pyramid.max_over_span(fp.rect, u32::MAX)
+    });
+    time(g, "footprints-flat-2x2", &|fp| pyramid.max_over(fp.rect));
 }
 
 /// `DepthPyramid::max_over` on 10,000 random rectangles of 1 to 256 pixels a side over a

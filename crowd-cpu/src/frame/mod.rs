@@ -585,6 +585,12 @@ impl CpuCrowd {
         self.occlusion.margins()
     }
 
+    /// The last frame's phase-1 depth pyramid (the ground at the far plane), `None` when
+    /// occlusion is off or before a frame: what its tests read, for benchmarks and tools.
+    pub fn occlusion_pyramid(&self) -> Option<&crowd_core::occlusion::DepthPyramid> {
+        self.occlusion.pyramid()
+    }
+
     /// What triangle culling did in the last frame (all zero when it is off).
     pub fn triangle_stats(&self) -> &TriangleCullStats {
         &self.triangle_stats

@@ -80,30 +80,35 @@ fn build_pyramid(
 }
 
 /// One band of the finished id image: its pixels covered by a character and by the ground, and
-/// each slot seen in it flagged in `slot_seen`. Two passes over the band (64 KiB, in cache): the
-/// counts in a loop without branches, which vectorizes, then the flags once per run of equal ids
-/// (a slot covers runs of pixels along a row, so the run test is nearly always taken).
+/// each slot seen in it flagged in `slot_seen`. Counted run by run (a slot, the ground and the sky
+/// cover runs of pixels along a row), so a pixel costs one comparison with the last.
 fn scan_band(band: &[u32], slot_seen: &[AtomicBool]) -> (u64, u64) {
-    let (mut ground, mut empty) = (0u64, 0u64);
-    for &s in band {
-        ground += u64::from(s == GROUND_ID);
-        empty += u64::from(s == EMPTY_ID);
-    }
-    let mut last = EMPTY_ID;
-    for &s in band {
-        if s == last {
-            continue;
-        }
-        last = s;
-        // Loaded first: a slot covers many runs, and a store for each would bounce the flag's
-        // cache line between the threads. Ground and empty ids are past every slot.
-        if let Some(f) = slot_seen.get(s as usize) {
-            if !f.load(Ordering::Relaxed) {
-                f.store(true, Ordering::Relaxed);
+    let (mut covered, mut ground) = (0u64, 0u64);
+    let mut close = |id: u32, len: u64| match id {
+        GROUND_ID => ground += len,
+        EMPTY_ID => {}
+        s => {
+            covered += len;
+            // Loaded first: a slot covers many runs, and a store for each would bounce the
+            // flag's cache line between the threads. An id past the slots is not flagged.
+            if let Some(f) = slot_seen.get(s as usize) {
+                if !f.load(Ordering::Relaxed) {
+                    f.store(true, Ordering::Relaxed);
+                }
             }
         }
+    };
+    let (mut last, mut run) = (EMPTY_ID, 0u64);
+    for &s in band {
+        if s == last {
+            run += 1;
+        } else {
+            close(last, run);
+            (last, run) = (s, 1);
+        }
     }
-    (band.len() as u64 - ground - empty, ground)
+    close(last, run);
+    (covered, ground)
 }
 
 /// The animated box of `inst`'s clip (`CharacterPool::clip_boxes`), when the pool has boxes.
