@@ -351,18 +351,16 @@ impl CpuCrowd {
             self.timings.cull = ms(t);
         }
 
-        let t = Instant::now();
-        let input = SelectInput::new(&self.pool, view, &self.candidates);
-        self.levels.resize(self.candidates.len(), 0);
+        self.timings.occlusion = 0.0;
         if !fused {
+            // The fused pass made its own input; the stages need theirs.
+            let t = Instant::now();
+            let input = SelectInput::new(&self.pool, view, &self.candidates);
+            self.levels.resize(self.candidates.len(), 0);
             self.policy.select(&input, &RayonExec, &mut self.levels);
             self.timings.select = ms(t);
-        }
 
-        self.timings.occlusion = 0.0;
-
-        let t = Instant::now();
-        if !fused {
+            let t = Instant::now();
             let alloc = allocate::allocate(
                 &input,
                 &self.levels,

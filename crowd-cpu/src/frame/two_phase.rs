@@ -224,6 +224,11 @@ impl CpuCrowd {
             TintMode::Multiply
         };
         let (w, h) = (camera.width, camera.height);
+        // Everything this draw does beyond the triangle culler's own pass is the draw's: its
+        // input, the kept list's copy for `render` (measured: 0.4 to 0.6 ms untimed for phase 1
+        // of the default frame before it was counted).
+        let draw_start = Instant::now();
+        let triangles_before = self.timings.triangles;
         let mut part = std::mem::take(&mut self.part_indices);
         if self.config.triangle_culling {
             let t = Instant::now();
@@ -238,13 +243,12 @@ impl CpuCrowd {
             input.indices = &part;
             input.projection = self.culler.projection(&input, w, h);
         }
-        let t = Instant::now();
         let stats = self.rasterizer.draw(image, &input);
-        self.timings.raster += ms(t);
         if self.config.triangle_culling {
             self.draw_indices.extend_from_slice(&part);
         }
         self.part_indices = part;
+        self.timings.raster += ms(draw_start) - (self.timings.triangles - triangles_before);
         Ok(stats?)
     }
 
