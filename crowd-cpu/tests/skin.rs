@@ -299,9 +299,19 @@ fn frame_jobs_write_their_ranges_and_reject_bad_layouts() {
     skin_frame_soa(&jobs, &mut p, &mut n).unwrap();
     // The SoA path has no AVX-512 kernel: the same vertices within rounding (on an AVX-512 CPU
     // the frame path's blocks and padded tails round differently from the AVX2 build).
-    for (k, v) in out.iter().enumerate().filter(|(k, _)| !(10..20).contains(k)) {
-        assert!(Vec3::from(p[k]).distance(Vec3::from(v.position)) <= 1e-5 * 8.0, "{k}");
-        assert!(Vec3::from(n[k]).distance(Vec3::from(v.normal)) <= 1e-5, "{k}");
+    for (k, v) in out
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| !(10..20).contains(k))
+    {
+        assert!(
+            Vec3::from(p[k]).distance(Vec3::from(v.position)) <= 1e-5 * 8.0,
+            "{k}"
+        );
+        assert!(
+            Vec3::from(n[k]).distance(Vec3::from(v.normal)) <= 1e-5,
+            "{k}"
+        );
     }
 
     let mut streamed = vec![sentinel; 4530];
