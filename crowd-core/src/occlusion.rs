@@ -200,13 +200,30 @@ pub fn sphere_footprint(v: &FootprintView, center: Vec3, radius: f32) -> Option<
     if [x_lo, x_hi, y_lo, y_hi].iter().any(|b| b.is_nan()) {
         return None;
     }
-    let Some(rect) = centre_rect(v, x_lo, x_hi, y_lo, y_hi) else {
-        return Some(SphereFootprint::EMPTY);
-    };
-    Some(SphereFootprint {
-        rect,
-        depth: footprint_depth(v, nearest),
-    })
+    Some(bounds_footprint(v, (x_lo, x_hi, y_lo, y_hi), nearest))
+}
+
+/// The model-space box `lo..hi` grown by the sphere's paddings, in model units (`scale` turns
+/// them from world units): rounding of the placement and the projection.
+fn padded_box(lo: Vec3, hi: Vec3, scale: f32) -> (Vec3, Vec3) {
+    let pad = Vec3::splat((hi - lo).max_element() * RADIUS_PAD_REL + RADIUS_PAD_ABS / scale);
+    (lo - pad, hi + pad)
+}
+
+/// The footprint of projected bounds `(x_lo, x_hi, y_lo, y_hi)` (pixels, rows down) whose nearest
+/// point is `nearest` from the eye: [`SphereFootprint::EMPTY`] when they hold no pixel centre.
+fn bounds_footprint(
+    v: &FootprintView,
+    (x_lo, x_hi, y_lo, y_hi): (f32, f32, f32, f32),
+    nearest: f32,
+) -> SphereFootprint {
+    match centre_rect(v, x_lo, x_hi, y_lo, y_hi) {
+        Some(rect) => SphereFootprint {
+            rect,
+            depth: footprint_depth(v, nearest),
+        },
+        None => SphereFootprint::EMPTY,
+    }
 }
 
 /// The pixels whose centre `i + 0.5` lies within `[x_lo, x_hi] x [y_lo, y_hi]` (pixels, rows
@@ -278,9 +295,7 @@ pub fn box_footprint(
     lo: Vec3,
     hi: Vec3,
 ) -> Option<SphereFootprint> {
-    // The sphere's paddings, in model units: rounding of the placement and the projection.
-    let pad = Vec3::splat((hi - lo).max_element() * RADIUS_PAD_REL + RADIUS_PAD_ABS / scale);
-    let (lo, hi) = (lo - pad, hi + pad);
+    let (lo, hi) = padded_box(lo, hi, scale);
     // The eight corners as lanes (x from bit 0 of the corner's number, y bit 1, z bit 2), each
     // step a plain loop over them that the compiler vectorizes: the same products and sums, in
     // the same order, as placing and projecting one corner at a time
@@ -337,13 +352,7 @@ pub fn box_footprint(
         (y_lo, y_hi) = (y_lo.min(y[k]), y_hi.max(y[k]));
         nearest = nearest.min(z[k]);
     }
-    let Some(rect) = centre_rect(v, x_lo, x_hi, y_lo, y_hi) else {
-        return Some(SphereFootprint::EMPTY);
-    };
-    Some(SphereFootprint {
-        rect,
-        depth: footprint_depth(v, nearest),
-    })
+    Some(bounds_footprint(v, (x_lo, x_hi, y_lo, y_hi), nearest))
 }
 
 /// [`box_footprint`] one corner at a time through glam: the plain form of the same arithmetic,
@@ -357,9 +366,7 @@ fn box_footprint_by_corner(
     lo: Vec3,
     hi: Vec3,
 ) -> Option<SphereFootprint> {
-    // The sphere's paddings, in model units: rounding of the placement and the projection.
-    let pad = Vec3::splat((hi - lo).max_element() * RADIUS_PAD_REL + RADIUS_PAD_ABS / scale);
-    let (lo, hi) = (lo - pad, hi + pad);
+    let (lo, hi) = padded_box(lo, hi, scale);
     let (mut x_lo, mut x_hi) = (f32::INFINITY, f32::NEG_INFINITY);
     let (mut y_lo, mut y_hi) = (f32::INFINITY, f32::NEG_INFINITY);
     let mut nearest = f32::INFINITY;
@@ -382,13 +389,7 @@ fn box_footprint_by_corner(
         (y_lo, y_hi) = (y_lo.min(y), y_hi.max(y));
         nearest = nearest.min(z);
     }
-    let Some(rect) = centre_rect(v, x_lo, x_hi, y_lo, y_hi) else {
-        return Some(SphereFootprint::EMPTY);
-    };
-    Some(SphereFootprint {
-        rect,
-        depth: footprint_depth(v, nearest),
-    })
+    Some(bounds_footprint(v, (x_lo, x_hi, y_lo, y_hi), nearest))
 }
 
 /// How far behind the occluders a footprint lies: its depth minus the farthest occluder depth over
