@@ -499,24 +499,10 @@ impl DepthPyramid {
     /// texels (`span` at least 2): never less than the true max of its pixels, and nearer to it
     /// the more texels it may read, since a coarse texel holds the farthest of a wider square.
     pub fn max_over_span(&self, rect: PixelRect, span: u32) -> f32 {
-        let Some(first) = self.levels.first() else {
+        let Some((x0, y0, x1, y1)) = self.clamped(rect) else {
             return 1.0;
         };
-        let x1 = rect.x1.min(first.width - 1);
-        let y1 = rect.y1.min(first.height - 1);
-        let (x0, y0) = (rect.x0.min(x1), rect.y0.min(y1));
-        // The finest level k at which the rectangle spans at most `span` texels each way. Spans
-        // only shrink with k; at level floor(log2(extent / (span - 1))) they are at most `span`
-        // plus one texel wide, so k is that or the next level (computed, not searched: this runs
-        // once per tested triangle).
-        let span = span.max(2);
-        let extent = (x1 - x0).max(y1 - y0);
-        let spans = |k: u32| (x1 >> k) - (x0 >> k) >= span || (y1 >> k) - (y0 >> k) >= span;
-        let mut k = (extent / (span - 1)).checked_ilog2().unwrap_or(0);
-        while spans(k) {
-            k += 1;
-        }
-        let k = k.min(self.levels.len() as u32 - 1);
+        let k = self.level_for(x0, y0, x1, y1, span);
         let level = &self.levels[k as usize];
         let mut m = 0.0f32;
         for ty in (y0 >> k)..=(y1 >> k) {
@@ -526,6 +512,14 @@ impl DepthPyramid {
             }
         }
         m
+    }
+
+    /// `rect` clamped to level 0, as `(x0, y0, x1, y1)`; `None` for an empty pyramid.
+    fn clamped(&self, rect: PixelRect) -> Option<(u32, u32, u32, u32)> {
+        let first = self.levels.first()?;
+        let x1 = rect.x1.min(first.width - 1);
+        let y1 = rect.y1.min(first.height - 1);
+        Some((rect.x0.min(x1), rect.y0.min(y1), x1, y1))
     }
 
     /// Whether `rect` is hidden behind `depth` at the resolution [`Self::max_over_span`] reads
@@ -538,19 +532,16 @@ impl DepthPyramid {
     /// that showed it (at least `depth`). A hidden footprint costs a few coarse reads where the
     /// flat read took `span * span` texels, and a visible one stops at its first far texel.
     pub fn occlusion_max(&self, rect: PixelRect, depth: f32, span: u32) -> f32 {
-        let Some(first) = self.levels.first() else {
+        let Some((x0, y0, x1, y1)) = self.clamped(rect) else {
             return 1.0;
         };
-        let x1 = rect.x1.min(first.width - 1);
-        let y1 = rect.y1.min(first.height - 1);
-        let (x0, y0) = (rect.x0.min(x1), rect.y0.min(y1));
         let top = self.level_for(x0, y0, x1, y1, 2);
         let finest = self.level_for(x0, y0, x1, y1, span);
         let bounds = (x0, y0, x1, y1);
         let mut settled = 0.0f32;
         // Depth first, on a stack in place of recursion (at most 4 texels at the top and 3
         // siblings waiting per level below it).
-        let mut stack = [Texel { k: 0, tx: 0, ty: 0 }; 64];
+        let mut stack = [Texel::default(); 64];
         let mut len = 0;
         for ty in (y0 >> top)..=(y1 >> top) {
             for tx in (x0 >> top)..=(x1 >> top) {
@@ -591,7 +582,10 @@ impl DepthPyramid {
     }
 
     /// The finest level at which `x0..=x1` x `y0..=y1` spans at most `span` texels each way
-    /// (`span` at least 2), capped at the coarsest level.
+    /// (`span` at least 2), capped at the coarsest level. Spans only shrink with the level; at
+    /// level floor(log2(extent / (span - 1))) they are at most `span` plus one texel wide, so the
+    /// answer is that or the next level (computed, not searched: this runs once per tested
+    /// triangle).
     fn level_for(&self, x0: u32, y0: u32, x1: u32, y1: u32, span: u32) -> u32 {
         let span = span.max(2);
         let extent = (x1 - x0).max(y1 - y0);

@@ -266,14 +266,27 @@ impl PoolIdentity {
     fn of(pool: &CharacterPool) -> Self {
         PoolIdentity {
             records: pool.characters.clone(),
-            collapse: (pool.collapse.as_ptr() as usize, pool.collapse.len()),
-            triangles: (pool.triangles.as_ptr() as usize, pool.triangles.len()),
+            collapse: Self::array(&pool.collapse),
+            triangles: Self::array(&pool.triangles),
         }
+    }
+
+    /// Whether `pool` is the one this was taken of (without cloning its records, as `of` does:
+    /// this runs every call).
+    fn matches(&self, pool: &CharacterPool) -> bool {
+        self.records == pool.characters
+            && self.collapse == Self::array(&pool.collapse)
+            && self.triangles == Self::array(&pool.triangles)
+    }
+
+    fn array<T>(a: &[T]) -> (usize, usize) {
+        (a.as_ptr() as usize, a.len())
     }
 }
 
-/// The most indices a [`LevelCache`] keeps (16 MiB): the default frame's levels take under a
-/// tenth of it, and a cache that has grown past it is emptied and refilled with one frame's.
+/// The most indices a [`LevelCache`] keeps (16 MiB): one default frame's lists were 196k to 250k
+/// indices (its two phases, session 6, before the cache), and a cache that has grown past it is
+/// emptied and refilled with one frame's.
 pub const LEVEL_CACHE_CAP: usize = 4 << 20;
 
 const NONE: u32 = u32::MAX;
@@ -299,12 +312,7 @@ impl LevelCache {
 
     /// Makes sure the cache holds the lists of `pool` only, sized for its characters.
     fn for_pool(&mut self, pool: &CharacterPool) {
-        let same = self.pool.as_ref().is_some_and(|p| {
-            p.records == pool.characters
-                && p.collapse == (pool.collapse.as_ptr() as usize, pool.collapse.len())
-                && p.triangles == (pool.triangles.as_ptr() as usize, pool.triangles.len())
-        });
-        if !same {
+        if !self.pool.as_ref().is_some_and(|p| p.matches(pool)) {
             self.keys.clear();
             self.local.clear();
             self.start = pool
