@@ -157,12 +157,15 @@ fn footprint_tests(
     pool: &crowd_core::CharacterPool,
     config: &CpuConfig,
 ) {
+    use crowd_core::occlusion::DEFAULT_TEST_SPAN;
     use crowd_core::occlusion::{sphere_footprint, FootprintView};
     use crowd_core::scene::instance::sphere_relative;
     let mut crowd = CpuCrowd::new(pool.clone(), config.clone()).expect("crowd");
-    for k in 0..2 {
+    // A steady frame (the second) and its own moment's footprints.
+    let time = 1.0 + 1.0 / 60.0;
+    for t in [1.0, time] {
         crowd
-            .update(&scene.instances, &scene.camera, 1.0 + k as f32 / 60.0)
+            .update(&scene.instances, &scene.camera, t)
             .expect("frame");
     }
     let pyramid = crowd.occlusion_pyramid().expect("a pyramid").clone();
@@ -173,24 +176,24 @@ fn footprint_tests(
         .iter()
         .filter_map(|inst| {
             let bounds = crowd_cpu::frame::stages::clip_bounds(pool, inst)?;
-            let s = sphere_relative(inst, bounds, eye, 1.0);
+            let s = sphere_relative(inst, bounds, eye, time);
             sphere_footprint(&view, s.center, s.radius)
         })
         .collect();
     let hidden = |f: &dyn Fn(&crowd_core::occlusion::SphereFootprint) -> f32| {
         footprints.iter().filter(|fp| fp.depth > f(fp)).count()
     };
-    let refined = hidden(&|fp| pyramid.occlusion_max(fp.rect, fp.depth, u32::MAX));
-    let flat = hidden(&|fp| pyramid.max_over_span(fp.rect, u32::MAX));
+    let refined = hidden(&|fp| pyramid.occlusion_max(fp.rect, fp.depth, DEFAULT_TEST_SPAN));
+    let flat = hidden(&|fp| pyramid.max_over_span(fp.rect, DEFAULT_TEST_SPAN));
     let coarse = hidden(&|fp| pyramid.max_over(fp.rect));
     assert_eq!(refined, flat, "the refined test decides as the flat read");
     eprintln!(
         "footprint tests: {} sphere footprints, hidden {refined} refined or flat, {coarse} at 2 x 2",
         footprints.len()
     );
-    let time = |g: &mut criterion::BenchmarkGroup<'_, _>,
-                name: &str,
-                f: &dyn Fn(&crowd_core::occlusion::SphereFootprint) -> f32| {
+    let bench = |g: &mut criterion::BenchmarkGroup<'_, _>,
+                 name: &str,
+                 f: &dyn Fn(&crowd_core::occlusion::SphereFootprint) -> f32| {
         g.bench_function(name, |b| {
             b.iter(|| {
                 footprints
@@ -200,13 +203,13 @@ fn footprint_tests(
             })
         });
     };
-    time(g, "footprints-refined", &|fp| {
-        pyramid.occlusion_max(fp.rect, fp.depth, u32::MAX)
+    bench(g, "footprints-refined", &|fp| {
+        pyramid.occlusion_max(fp.rect, fp.depth, DEFAULT_TEST_SPAN)
     });
-    time(g, "footprints-flat-pixels", &|fp| {
-        pyramid.max_over_span(fp.rect, u32::MAX)
+    bench(g, "footprints-flat-pixels", &|fp| {
+        pyramid.max_over_span(fp.rect, DEFAULT_TEST_SPAN)
     });
-    time(g, "footprints-flat-2x2", &|fp| pyramid.max_over(fp.rect));
+    bench(g, "footprints-flat-2x2", &|fp| pyramid.max_over(fp.rect));
 }
 
 /// `DepthPyramid::max_over` on 10,000 random rectangles of 1 to 256 pixels a side over a
@@ -240,17 +243,9 @@ fn max_over(c: &mut Criterion) {
         b.iter(|| rects.iter().map(|&r| pyramid.max_over(r)).sum::<f32>())
     });
     // The scan takes 70 to 80 us a rectangle: the first 100 only, per-element throughput alike.
+    // With no span limit the pyramid reads level 0, the image itself: the plain scan.
     let few = &rects[..100];
-    let scan = |r: &PixelRect| {
-        let mut m = 0.0f32;
-        for y in r.y0..=r.y1 {
-            let row = &depth[(y * w) as usize..][..w as usize];
-            for &d in &row[r.x0 as usize..=r.x1 as usize] {
-                m = m.max(d);
-            }
-        }
-        m
-    };
+    let scan = |r: &PixelRect| pyramid.max_over_span(*r, u32::MAX);
     for r in few {
         assert!(pyramid.max_over(*r) >= scan(r), "{r:?}");
     }
