@@ -73,20 +73,11 @@ pub struct Rows {
 impl Rows {
     /// Builds rows from `(row, item)` pairs; items keep their order within a row.
     pub fn from_pairs(rows: usize, pairs: &[(u32, u32)]) -> Rows {
-        let mut start = vec![0u32; rows + 1];
-        for &(r, _) in pairs {
-            start[r as usize + 1] += 1;
-        }
-        for i in 0..rows {
-            start[i + 1] += start[i];
-        }
-        let mut fill = start.clone();
-        let mut items = vec![0u32; pairs.len()];
+        let mut fill = Rows::counted(rows, pairs.iter().map(|&(r, _)| r));
         for &(r, x) in pairs {
-            items[fill[r as usize] as usize] = x;
-            fill[r as usize] += 1;
+            fill.put(r, x);
         }
-        Rows { start, items }
+        fill.finish()
     }
 
     /// A [`RowsFill`] for items whose rows are `rows_of` (one per item): put every item, in the
@@ -628,5 +619,21 @@ impl Fans {
         let at = (start + len) as usize;
         self.items[at..at + more.len()].copy_from_slice(more);
         self.span[r as usize][1] = need as u32;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_from_pairs_keep_each_rows_items_in_order() {
+        let rows = Rows::from_pairs(4, &[(2, 7), (0, 1), (2, 5), (3, 9), (0, 4), (2, 6)]);
+        assert_eq!(rows.len(), 4);
+        assert_eq!(rows.row(0), [1, 4]);
+        assert!(rows.row(1).is_empty());
+        assert_eq!(rows.row(2), [7, 5, 6]);
+        assert_eq!(rows.row(3), [9]);
+        assert!(Rows::from_pairs(0, &[]).is_empty());
     }
 }
