@@ -477,7 +477,8 @@ fn weight_differences() {
 
 /// How tight the stored bound is on the default scene's characters (the `pose` cost, the bound over
 /// the clips' poses, as the frame builds them): per level, the stored bound against the measured
-/// error in the bind pose and the worst over the sampled poses, all relative to the diagonal.
+/// error in the bind pose and the worst over the sampled poses, all relative to the diagonal; fails
+/// where the bound is below either.
 /// `cargo test --release -p crowd-core --test lod_quality bound_tightness -- --ignored --nocapture`.
 #[test]
 #[ignore]
@@ -520,6 +521,12 @@ fn bound_tightness() {
                 }
             }
             let bound = l.error[n as usize] / diag;
+            // The screen policy trusts the bound on moving characters: it must hold in every
+            // sampled pose (and in the bind pose), at this sampling too.
+            assert!(
+                bound >= worst && bound >= bind,
+                "{kind:?} at {ratio}: bound {bound} below the measured {worst} (posed) or {bind}"
+            );
             println!(
                 "  {ratio}: n {n} tris {} bound {bound:.5} bind {bind:.5} posed {worst:.5} (pose {worst_i}) bound/posed {:.1}",
                 out.len(),
