@@ -348,6 +348,9 @@ pub fn order(
         b.refresh(g, false);
     }
     let mut out = Order {
+        // Room for a step per point (at most one each): growing by doubling copied the steps
+        // (about 3 M of the bunny's instructions with the fans' growth, callgrind).
+        steps: Vec::with_capacity(groups),
         face_death: vec![u32::MAX; w.faces.len()],
         ..Order::default()
     };

@@ -79,6 +79,75 @@ impl Quadric {
         }
     }
 
+    /// [`Quadric::mean`] at the points `positions[vs]`, appended to `out`: the same values, bit
+    /// for bit (on x86_64 two points at a time in the two lanes of SSE2 registers, with the same
+    /// operations in the same order as [`Quadric::eval`]; the clamp and the division as there, per
+    /// point). The evaluations' quadric means were a tenth of the collapse order's instructions.
+    pub fn means(&self, positions: &[Vec3], vs: &[u32], out: &mut Vec<f64>) {
+        let start = out.len();
+        out.resize(start + vs.len(), 0.0);
+        // As `mean`: 0 unless the weight is positive (NaN included).
+        if self.w.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+            return;
+        }
+        let out = &mut out[start..];
+        #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+        // SAFETY: the build enables SSE2 (part of every x86_64 target), the one requirement.
+        let (vs, out) = unsafe { self.means_sse2(positions, vs, out) };
+        for (&v, o) in vs.iter().zip(out) {
+            *o = self.eval(positions[v as usize]) / self.w;
+        }
+    }
+
+    /// [`Quadric::means`] of the points of `vs` two by two into `out` (as long); returns the point
+    /// left over and its place (both empty for an even count). `w` must be positive.
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    #[target_feature(enable = "sse2")]
+    fn means_sse2<'v, 'o>(
+        &self,
+        positions: &[Vec3],
+        vs: &'v [u32],
+        out: &'o mut [f64],
+    ) -> (&'v [u32], &'o mut [f64]) {
+        use std::arch::x86_64::{
+            _mm_add_pd as add, _mm_cvtsd_f64, _mm_div_pd, _mm_max_pd, _mm_mul_pd as mul,
+            _mm_set1_pd, _mm_set_pd, _mm_setzero_pd, _mm_unpackhi_pd,
+        };
+        let [a0, a1, a2, a3, a4, a5] = self.a;
+        let (a0, a1, a2) = (_mm_set1_pd(a0), _mm_set1_pd(a1), _mm_set1_pd(a2));
+        let (a3, a4, a5) = (_mm_set1_pd(a3), _mm_set1_pd(a4), _mm_set1_pd(a5));
+        let [b0, b1, b2] = self.b;
+        let (b0, b1, b2) = (_mm_set1_pd(b0), _mm_set1_pd(b1), _mm_set1_pd(b2));
+        let (c, two, w) = (_mm_set1_pd(self.c), _mm_set1_pd(2.0), _mm_set1_pd(self.w));
+        let pairs = vs.len() / 2;
+        let (vs, rest) = vs.split_at(2 * pairs);
+        let (out, out_rest) = out.split_at_mut(2 * pairs);
+        for (pair, o) in vs.chunks_exact(2).zip(out.chunks_exact_mut(2)) {
+            let (p, q) = (positions[pair[0] as usize], positions[pair[1] as usize]);
+            // Lane 0 is the first point. The sums as `eval` groups them.
+            let x = _mm_set_pd(f64::from(q.x), f64::from(p.x));
+            let y = _mm_set_pd(f64::from(q.y), f64::from(p.y));
+            let z = _mm_set_pd(f64::from(q.z), f64::from(p.z));
+            let squares = add(
+                add(mul(mul(a0, x), x), mul(mul(a3, y), y)),
+                mul(mul(a5, z), z),
+            );
+            let cross = add(
+                add(mul(mul(a1, x), y), mul(mul(a2, x), z)),
+                mul(mul(a4, y), z),
+            );
+            let linear = add(add(mul(b0, x), mul(b1, y)), mul(b2, z));
+            let v = add(add(add(squares, mul(two, cross)), mul(two, linear)), c);
+            // `f64::max(v, 0.0)`: maxpd gives its second operand (0) when either is NaN, as
+            // `max` does; the two differ only at v = -0, which `eval` never gives (c is a sum
+            // of non-negative terms starting at +0, and x + (+0) is never -0).
+            let m = _mm_div_pd(_mm_max_pd(v, _mm_setzero_pd()), w);
+            o[0] = _mm_cvtsd_f64(m);
+            o[1] = _mm_cvtsd_f64(_mm_unpackhi_pd(m, m));
+        }
+        (rest, out_rest)
+    }
+
     /// The quadric's value at `p` (clamped at 0 against rounding).
     pub fn eval(&self, p: Vec3) -> f64 {
         let p = p.as_dvec3();
@@ -188,8 +257,7 @@ impl CollapseCost for QuadricCost {
     }
 
     fn costs(&self, mesh: &Live, u: u32, vs: &[u32], out: &mut Vec<f64>) {
-        let q = &self.quadrics[u as usize];
-        out.extend(vs.iter().map(|&v| q.mean(mesh.positions[v as usize])));
+        self.quadrics[u as usize].means(&mesh.positions, vs, out);
     }
 
     fn collapsed(&mut self, _mesh: &Live, u: u32, v: u32) {
@@ -288,5 +356,49 @@ impl CollapseCost for PoseCost {
 
     fn pairwise(&self) -> bool {
         true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `Quadric::means` gives `Quadric::mean`'s values bit for bit (the collapse order depends on
+    /// every bit), for odd and even counts, on sums of random planes, on the empty quadric and on
+    /// points far outside them.
+    #[test]
+    fn means_are_mean_bit_for_bit() {
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut rnd = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let positions: Vec<Vec3> = (0..64)
+            .map(|k| {
+                let s = if k % 7 == 0 { 1e6 } else { 1.0 };
+                Vec3::new(rnd() as f32, rnd() as f32, rnd() as f32) * s
+            })
+            .collect();
+        for planes in 0..12 {
+            let mut q = Quadric::default();
+            for _ in 0..planes {
+                let n = DVec3::new(rnd(), rnd(), rnd()).normalize_or_zero();
+                q.add(&Quadric::plane(n, rnd(), rnd().abs()));
+            }
+            for len in 0..9 {
+                let vs: Vec<u32> = (0..len)
+                    .map(|k| ((k * 13 + planes * 5) % 64) as u32)
+                    .collect();
+                let mut out = vec![-1.0];
+                q.means(&positions, &vs, &mut out);
+                let want: Vec<u64> = std::iter::once(-1.0f64)
+                    .chain(vs.iter().map(|&v| q.mean(positions[v as usize])))
+                    .map(f64::to_bits)
+                    .collect();
+                assert_eq!(out.iter().map(|c| c.to_bits()).collect::<Vec<_>>(), want);
+            }
+        }
     }
 }
