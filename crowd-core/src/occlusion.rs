@@ -45,6 +45,20 @@ pub struct OcclusionSettings {
     /// hidden (a coarse texel holds the farthest depth of a wider square, gaps between occluders
     /// included); `u32::MAX` (the default) refines to the pixels. At least 2.
     pub test_span: u32,
+    /// Which animated box an instance's second test uses, after its clip's sphere.
+    pub boxes: OcclusionBoxes,
+}
+
+/// The animated box an occlusion test reads (both hold every pose the instance can show at that
+/// moment, so the image is the same with either).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum OcclusionBoxes {
+    /// The box of the interval between the two baked frames the instance's pose blends
+    /// (`BakedClip::interval_boxes`): a walker's limbs at this moment, not swept over a stride.
+    #[default]
+    Interval,
+    /// The box of the whole clip (`BakedClip::bounds_box`), as before session 7: kept to compare.
+    Clip,
 }
 
 impl Default for OcclusionSettings {
@@ -52,6 +66,7 @@ impl Default for OcclusionSettings {
         OcclusionSettings {
             occluder_min_radius_px: 24.0,
             test_span: DEFAULT_TEST_SPAN,
+            boxes: OcclusionBoxes::default(),
         }
     }
 }

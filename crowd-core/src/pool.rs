@@ -8,7 +8,7 @@ use crate::error::{CoreError, Result};
 use crate::lod::LodMesh;
 use crate::material::{Texture, WrapMode};
 use bytemuck::{Pod, Zeroable};
-use glam::Mat4;
+use glam::{Mat4, Vec3};
 
 /// One vertex of a character in the pool (64 bytes), in LOD order.
 #[repr(C)]
@@ -184,6 +184,13 @@ pub struct CharacterPool {
     /// model space (`BakedClip::bounds_box`). CPU-side only (occlusion culling); empty in pools
     /// made by hand, where the sphere alone is used.
     pub clip_boxes: Vec<[f32; 6]>,
+    /// Per clip (parallel to `clips`), its first entry in `interval_boxes`; the clip has
+    /// `max(frame_count - 1, 1)` entries there. CPU-side only; empty in pools made by hand.
+    pub clip_interval_first: Vec<u32>,
+    /// The animated box of each interval between two baked frames of every clip
+    /// (`BakedClip::interval_boxes`, laid out as `clip_boxes`): the box of the poses shown
+    /// between those frames. CPU-side only (occlusion culling).
+    pub interval_boxes: Vec<[f32; 6]>,
     /// Skinning matrices of every baked frame of every clip.
     pub palettes: Vec<PaletteMatrix>,
     /// Materials of every character.
@@ -296,8 +303,23 @@ impl CharacterPool {
                 ));
             }
             let b = baked.bounds;
-            let [lo, hi] = baked.bounds_box;
-            self.clip_boxes.push([lo.x, lo.y, lo.z, hi.x, hi.y, hi.z]);
+            let flat = |[lo, hi]: [Vec3; 2]| [lo.x, lo.y, lo.z, hi.x, hi.y, hi.z];
+            self.clip_boxes.push(flat(baked.bounds_box));
+            let intervals = baked.frame_count.saturating_sub(1).max(1) as usize;
+            self.clip_interval_first.push(to_u32(
+                name,
+                "interval boxes",
+                self.interval_boxes.len(),
+            )?);
+            if baked.interval_boxes.len() == intervals {
+                self.interval_boxes
+                    .extend(baked.interval_boxes.iter().copied().map(flat));
+            } else {
+                // A bake made by hand without them (or of another length): the clip's box
+                // holds every interval.
+                self.interval_boxes
+                    .extend(std::iter::repeat_n(flat(baked.bounds_box), intervals));
+            }
             self.clips.push(ClipRecord {
                 palette_offset: to_u32(name, "palette size", self.palettes.len())?,
                 frame_count: baked.frame_count,

@@ -924,6 +924,47 @@ fn plays_inside_its_bounds(name: &str, c: &crowd_core::Character) {
                     );
                 }
             }
+            plays_inside_its_interval_box(name, c, clip, b, t, &m);
+        }
+        let [clo, chi] = b.bounds_box;
+        assert_eq!(
+            b.interval_boxes.len(),
+            b.frame_count.saturating_sub(1).max(1) as usize
+        );
+        for [lo, hi] in &b.interval_boxes {
+            assert!(lo.cmpge(clo).all() && hi.cmple(chi).all() && lo.cmple(*hi).all());
+        }
+    }
+}
+
+/// At clip time `t` (`exact` the exactly sampled palette), the exact and the bake-blended
+/// positions, LBS and DQS, lie in the box of the interval `frame_blend` picks (what occlusion
+/// culling tests).
+fn plays_inside_its_interval_box(
+    name: &str,
+    c: &crowd_core::Character,
+    clip: &crowd_core::clip::Clip,
+    b: &crowd_core::anim::BakedClip,
+    t: f32,
+    exact: &[glam::Mat4],
+) {
+    let (f0, _, _) =
+        crowd_core::anim::frame_blend(b.rate_hz, b.frame_count, clip.duration, clip.looping, t);
+    let [lo, hi] = b.interval_boxes[f0 as usize];
+    let mut blended = vec![];
+    b.palette_at(clip.duration, clip.looping, t, &mut blended);
+    for (palette, which) in [(exact, "exact"), (&blended[..], "blended")] {
+        for method in [SkinMethod::Linear, SkinMethod::DualQuat] {
+            let (mut p, mut n) = (vec![], vec![]);
+            skin_mesh(&c.mesh, palette, method, &mut p, &mut n);
+            for (v, q) in p.iter().enumerate() {
+                assert!(
+                    q.cmpge(lo).all() && q.cmple(hi).all(),
+                    "{name} {} t={t} {which} {method:?} vertex {v} at {q} outside interval \
+                     {f0}'s box {lo}..{hi}",
+                    clip.name
+                );
+            }
         }
     }
 }

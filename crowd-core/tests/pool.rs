@@ -34,6 +34,7 @@ fn placeholder_bake(c: &Character, clip: &Clip, frames: u32) -> BakedClip {
         max_error: 0.001,
         bounds: Sphere::around(c.mesh.positions.iter().copied()),
         bounds_box: [Vec3::splat(-1e3), Vec3::splat(1e3)],
+        interval_boxes: Vec::new(),
     }
 }
 

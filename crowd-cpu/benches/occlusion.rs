@@ -136,6 +136,7 @@ fn frames(c: &mut Criterion) {
         }
         if n == 20_000 {
             footprint_tests(&mut g, &scene, &pool, &on);
+            instance_tests(&mut g, &scene, &pool, &on);
         }
         eprintln!(
             "{n} write-floor: {:.1} MB (the off frame's vertex and index buffers)",
@@ -144,6 +145,24 @@ fn frames(c: &mut Criterion) {
         write_floor(&mut g, floor_bytes);
         g.finish();
     }
+}
+
+/// A crowd after its second frame (a steady one: the first frame's visible instances drawn
+/// first), that frame's phase-1 pyramid and its scene time.
+fn steady_frame(
+    scene: &Scene,
+    pool: &crowd_core::CharacterPool,
+    config: &CpuConfig,
+) -> (CpuCrowd, crowd_core::occlusion::DepthPyramid, f32) {
+    let mut crowd = CpuCrowd::new(pool.clone(), config.clone()).expect("crowd");
+    let time = 1.0 + 1.0 / 60.0;
+    for t in [1.0, time] {
+        crowd
+            .update(&scene.instances, &scene.camera, t)
+            .expect("frame");
+    }
+    let pyramid = crowd.occlusion_pyramid().expect("a pyramid").clone();
+    (crowd, pyramid, time)
 }
 
 /// The occlusion test's pyramid reads on the default frame's own data: the sphere footprints of
@@ -160,15 +179,8 @@ fn footprint_tests(
     use crowd_core::occlusion::DEFAULT_TEST_SPAN;
     use crowd_core::occlusion::{sphere_footprint, FootprintView};
     use crowd_core::scene::instance::sphere_relative;
-    let mut crowd = CpuCrowd::new(pool.clone(), config.clone()).expect("crowd");
     // A steady frame (the second) and its own moment's footprints.
-    let time = 1.0 + 1.0 / 60.0;
-    for t in [1.0, time] {
-        crowd
-            .update(&scene.instances, &scene.camera, t)
-            .expect("frame");
-    }
-    let pyramid = crowd.occlusion_pyramid().expect("a pyramid").clone();
+    let (_, pyramid, time) = steady_frame(scene, pool, config);
     let view = FootprintView::new(&scene.camera);
     let eye = scene.camera.position;
     let footprints: Vec<_> = scene
@@ -210,6 +222,83 @@ fn footprint_tests(
         pyramid.max_over_span(fp.rect, DEFAULT_TEST_SPAN)
     });
     bench(g, "footprints-flat-2x2", &|fp| pyramid.max_over(fp.rect));
+}
+
+/// Phase 2's whole per-instance test (`InstanceTest::margin`: footprints and pyramid reads) on
+/// the instances a steady default frame tested, against its own pyramid, on one thread: with
+/// each interval's box (what the frame does) and with the clip's box (session 6). The hidden
+/// counts of both are printed; the interval boxes hide a superset.
+fn instance_tests(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    scene: &Scene,
+    pool: &crowd_core::CharacterPool,
+    config: &CpuConfig,
+) {
+    use crowd_core::occlusion::{FootprintView, OcclusionBoxes, DEFAULT_TEST_SPAN};
+    use crowd_cpu::frame::occlusion::InstanceTest;
+    let (crowd, pyramid, time) = steady_frame(scene, pool, config);
+    // The instances the frame tested: those with a margin.
+    let tested: Vec<_> = scene
+        .instances
+        .iter()
+        .zip(crowd.occlusion_margins())
+        .filter(|(_, m)| !m.is_nan())
+        .map(|(i, _)| *i)
+        .collect();
+    let test = |boxes| InstanceTest {
+        pool,
+        instances: &scene.instances,
+        view: FootprintView::new(&scene.camera),
+        eye: scene.camera.position,
+        time,
+        pyramid: &pyramid,
+        span: DEFAULT_TEST_SPAN,
+        boxes,
+    };
+    let hidden = |t: &InstanceTest| tested.iter().filter(|i| t.margin(i) > 0.0).count();
+    let (interval, clip) = (test(OcclusionBoxes::Interval), test(OcclusionBoxes::Clip));
+    let frame_hidden = crowd.occlusion_stats().occluded as usize;
+    assert_eq!(hidden(&interval), frame_hidden, "the frame's own test");
+    eprintln!(
+        "instance tests: {} tested, hidden {} with interval boxes, {} with clip boxes",
+        tested.len(),
+        frame_hidden,
+        hidden(&clip)
+    );
+    // The box first, the sphere only where the box cannot be tested: the box's footprint is
+    // smaller, so its pyramid reads are fewer, but it costs eight corners.
+    let box_first = |i: &crowd_core::frame::InstanceRecord| {
+        let sc = crowd_core::scene::instance::heading_sin_cos(i);
+        let m = interval.box_margin(i, sc);
+        if m.is_nan() {
+            interval.sphere_margin(i, sc)
+        } else {
+            m
+        }
+    };
+    let box_first_hidden = tested.iter().filter(|i| box_first(i) > 0.0).count();
+    eprintln!("instance tests: {box_first_hidden} hidden by the box alone");
+    g.bench_function("tests-box-only", |b| {
+        b.iter(|| {
+            tested
+                .iter()
+                .map(box_first)
+                .fold(0.0f32, |a, m| a.max(std::hint::black_box(m)))
+        })
+    });
+    for (name, t) in [
+        ("tests-interval-boxes", interval),
+        ("tests-clip-boxes", clip),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                tested
+                    .iter()
+                    .map(|i| t.margin(i))
+                    .fold(0.0f32, |a, m| a.max(std::hint::black_box(m)))
+            })
+        });
+    }
 }
 
 /// `DepthPyramid::max_over` on 10,000 random rectangles of 1 to 256 pixels a side over a

@@ -6,7 +6,7 @@
 //! remove some.
 
 use crowd_core::frame::InstanceRecord;
-use crowd_core::occlusion::OcclusionSettings;
+use crowd_core::occlusion::{OcclusionBoxes, OcclusionSettings};
 use crowd_core::policy::PolicySpec;
 use crowd_core::scene::{Camera, Scene};
 use crowd_core::CharacterPool;
@@ -167,6 +167,60 @@ fn occlusion_and_triangle_culling_leave_the_default_plaza_image_unchanged() {
     );
 }
 
+/// The interval boxes (the default) hide every instance the clip's boxes hide and more, on the
+/// default plaza frame after frame (the walkers' poses move), and the image stays the same.
+#[test]
+fn interval_boxes_hide_more_than_clip_boxes() {
+    let (scene, pool) = plaza();
+    let crowd_with = |boxes| {
+        let config = CpuConfig {
+            occlusion: Some(OcclusionSettings {
+                boxes,
+                ..OcclusionSettings::default()
+            }),
+            ..CpuConfig::default()
+        };
+        CpuCrowd::new(pool.clone(), config).unwrap()
+    };
+    let mut interval = crowd_with(OcclusionBoxes::Interval);
+    let mut clip = crowd_with(OcclusionBoxes::Clip);
+    let mut more = 0u32;
+    for k in 0..4 {
+        let t = 1.0 + k as f32 / 60.0;
+        interval.update(&scene.instances, &scene.camera, t).unwrap();
+        clip.update(&scene.instances, &scene.camera, t).unwrap();
+        let (a, b) = (interval.occlusion_margins(), clip.occlusion_margins());
+        // Both draw the same image, so they remember the same visible instances and test the
+        // same ones.
+        for (i, (&mi, &mc)) in a.iter().zip(b).enumerate() {
+            if mc > 0.0 && !mi.is_nan() {
+                assert!(
+                    mi > 0.0,
+                    "frame {k}: instance {i} hidden by its clip's box only"
+                );
+            }
+        }
+        let (si, sc) = (interval.occlusion_stats(), clip.occlusion_stats());
+        assert_eq!(si.tested, sc.tested, "frame {k}");
+        more += si.occluded - sc.occluded;
+        let (w, h) = (scene.camera.width, scene.camera.height);
+        let mut images = [
+            RenderTarget::new(w, h).unwrap(),
+            RenderTarget::new(w, h).unwrap(),
+        ];
+        interval
+            .render(&mut images[0], &RenderOptions::default())
+            .unwrap();
+        clip.render(&mut images[1], &RenderOptions::default())
+            .unwrap();
+        assert!(
+            images[0].color() == images[1].color(),
+            "frame {k}: the images differ"
+        );
+    }
+    assert!(more > 0, "no more hidden over 4 frames");
+}
+
 #[test]
 fn triangle_culling_alone_leaves_the_image_unchanged() {
     let (scene, pool) = plaza();
@@ -198,6 +252,7 @@ fn occlusion_is_exact_with_dqs_and_a_budget() {
         occluder_min_radius_px: 12.0,
         // The widest span tested: the most texels read, the tightest answers.
         test_span: 32,
+        ..OcclusionSettings::default()
     };
     let r = check_same_image(
         pool,
@@ -241,17 +296,19 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
 
     /// Random cameras inside and around the plaza (inside instances' spheres too), any occluder
-    /// threshold and test span: the image never changes.
+    /// threshold, test span and boxes: the image never changes.
     #[test]
     fn occlusion_never_changes_the_image(
         camera in camera_strategy(),
         px in 2.0f32..80.0,
         span in prop::sample::select(vec![2u32, 3, 8, 64, u32::MAX]),
+        boxes in prop::sample::select(vec![OcclusionBoxes::Interval, OcclusionBoxes::Clip]),
     ) {
         let (scene, pool) = (small_plaza(), &plaza().1);
         let settings = OcclusionSettings {
             occluder_min_radius_px: px,
             test_span: span,
+            boxes,
         };
         check_same_image(pool, &scene.instances, &camera, CpuConfig::default(), Some(settings), true);
     }

@@ -2,7 +2,7 @@
 //! prints the frame's figures as JSON and writes its frame plan.
 
 use anyhow::{bail, Context};
-use crowd_core::occlusion::OcclusionSettings;
+use crowd_core::occlusion::{OcclusionBoxes, OcclusionSettings};
 use crowd_core::policy::PolicySpec;
 use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
 use crowd_cpu::frame::{CpuConfig, CpuCrowd, RenderOptions};
@@ -83,6 +83,11 @@ pub struct Args {
     /// Smaller finds fewer instances hidden. The image is the same at any.
     #[arg(long, value_parser = clap::value_parser!(u32).range(2..))]
     pub occlusion_span: Option<u32>,
+    /// The animated box an instance's occlusion test reads after its sphere: `interval` (the
+    /// poses between the two baked frames its pose blends) or `clip` (every pose of its clip,
+    /// looser; to compare). The image is the same with either.
+    #[arg(long, value_enum, default_value = "interval")]
+    pub occlusion_boxes: BoxChoice,
     /// Frames made before the one shown, 1/60 s apart, as an app's previous frames (CPU backend):
     /// the shown frame's timings are a steady frame's (buffers already grown), and with occlusion
     /// the last frame's visible instances are drawn first and occlude the rest. 0 shows a first
@@ -98,6 +103,24 @@ pub enum Switch {
     On,
     /// Off.
     Off,
+}
+
+/// `--occlusion-boxes`: [`OcclusionBoxes`] on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum BoxChoice {
+    /// `OcclusionBoxes::Interval`.
+    Interval,
+    /// `OcclusionBoxes::Clip`.
+    Clip,
+}
+
+impl From<BoxChoice> for OcclusionBoxes {
+    fn from(b: BoxChoice) -> Self {
+        match b {
+            BoxChoice::Interval => OcclusionBoxes::Interval,
+            BoxChoice::Clip => OcclusionBoxes::Clip,
+        }
+    }
 }
 
 /// Runs `crowd render`.
@@ -133,6 +156,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             test_span: args
                 .occlusion_span
                 .unwrap_or(crowd_core::occlusion::DEFAULT_TEST_SPAN),
+            boxes: args.occlusion_boxes.into(),
             ..OcclusionSettings::default()
         }),
         triangle_culling: culling,

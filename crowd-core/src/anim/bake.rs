@@ -206,7 +206,7 @@ pub fn bake_clip_adaptive(character: &Character, clip: &Clip, options: &BakeOpti
             options.samples_per_interval,
         );
         if fixed || error <= bound || rate >= max_rate || frames >= options.max_frames {
-            let (bounds, bounds_box) = animated_bounds(
+            let bounds = animated_bounds(
                 &mut poser,
                 character,
                 clip,
@@ -221,8 +221,9 @@ pub fn bake_clip_adaptive(character: &Character, clip: &Clip, options: &BakeOpti
                 joint_count: character.skeleton.joint_count() as u32,
                 matrices,
                 max_error: error,
-                bounds,
-                bounds_box,
+                bounds: bounds.sphere,
+                bounds_box: bounds.clip_box,
+                interval_boxes: bounds.interval_boxes,
             };
         }
         rate = (rate * 2.0).min(max_rate);
@@ -338,8 +339,17 @@ fn dqs_positions(character: &Character, palette: &[DqsJoint], out: &mut Vec<Vec3
     }));
 }
 
+/// Which moment of a clip a posed mesh of [`for_each_posed_mesh`] is at.
+#[derive(Clone, Copy)]
+enum Moment {
+    /// Baked frame `k`.
+    Frame(usize),
+    /// A measurement time between baked frames `k` and `k + 1` (exact or bake-blended).
+    Between(usize),
+}
+
 /// Calls `f` with the LBS and DQS positions of every baked frame, then (when `samples_too`) of every
-/// measurement time, exact and bake-blended.
+/// measurement time, exact and bake-blended, each with its moment.
 #[allow(clippy::too_many_arguments)]
 fn for_each_posed_mesh(
     poser: &mut Poser<'_>,
@@ -349,34 +359,42 @@ fn for_each_posed_mesh(
     frames: u32,
     samples: u32,
     samples_too: bool,
-    mut f: impl FnMut(&[Vec3]),
+    mut f: impl FnMut(Moment, &[Vec3]),
 ) {
     let j = character.skeleton.joint_count();
     let (mut pos, mut dqs, mut pal) = (Vec::new(), Vec::new(), Vec::new());
-    let mut visit = |m: &[Mat4], f: &mut dyn FnMut(&[Vec3])| {
+    let mut visit = |at: Moment, m: &[Mat4], f: &mut dyn FnMut(Moment, &[Vec3])| {
         lbs_positions(character, m, &mut pos);
-        f(&pos);
+        f(at, &pos);
         dqs_palette(m, &mut dqs);
         dqs_positions(character, &dqs, &mut pos);
-        f(&pos);
+        f(at, &pos);
     };
     for k in 0..frames as usize {
-        visit(&matrices[k * j..(k + 1) * j], &mut f);
+        visit(Moment::Frame(k), &matrices[k * j..(k + 1) * j], &mut f);
     }
     if samples_too {
         for_each_sample(frames, clip.duration, samples, |k, s, t| {
             let k = k as usize;
             poser.skinning_at_clip_time(Some(clip), t, &mut pal);
-            visit(&pal, &mut f);
+            visit(Moment::Between(k), &pal, &mut f);
             lerp_palettes(
                 &matrices[k * j..(k + 1) * j],
                 &matrices[(k + 1) * j..(k + 2) * j],
                 s,
                 &mut pal,
             );
-            visit(&pal, &mut f);
+            visit(Moment::Between(k), &pal, &mut f);
         });
     }
+}
+
+/// A clip's animated bounds (see [`BakedClip`]'s fields): the sphere, the clip's box and one box
+/// per interval between baked frames.
+struct AnimatedBounds {
+    sphere: Sphere,
+    clip_box: [Vec3; 2],
+    interval_boxes: Vec<[Vec3; 2]>,
 }
 
 fn animated_bounds(
@@ -387,9 +405,15 @@ fn animated_bounds(
     frames: u32,
     samples: u32,
     error: f32,
-) -> (Sphere, [Vec3; 2]) {
+) -> AnimatedBounds {
+    let intervals = (frames as usize).saturating_sub(1).max(1);
+    let empty = AnimatedBounds {
+        sphere: Sphere::default(),
+        clip_box: [Vec3::ZERO; 2],
+        interval_boxes: vec![[Vec3::ZERO; 2]; intervals],
+    };
     if character.mesh.positions.is_empty() {
-        return (Sphere::default(), [Vec3::ZERO; 2]);
+        return empty;
     }
     // Centre: middle of the box around every baked frame; radius: farthest vertex of any frame or
     // measurement time from it.
@@ -402,7 +426,7 @@ fn animated_bounds(
         frames,
         samples,
         false,
-        |ps| {
+        |_, ps| {
             for p in ps.iter().filter(|p| p.is_finite()) {
                 lo = lo.min(*p);
                 hi = hi.max(*p);
@@ -410,12 +434,15 @@ fn animated_bounds(
         },
     );
     if lo.x > hi.x {
-        return (Sphere::default(), [Vec3::ZERO; 2]);
+        return empty;
     }
     let center = (lo + hi) * 0.5;
     let mut radius = 0.0f32;
-    // The box over the frames and the times between them (the sphere's first pass saw the frames).
+    // The box over the frames and the times between them (the sphere's first pass saw the frames),
+    // and each interval's box over its two frames and the times between them: the pose shown
+    // between frames k and k + 1 blends those two (`frame_blend`).
     let (mut blo, mut bhi) = (lo, hi);
+    let mut boxes = vec![[Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)]; intervals];
     for_each_posed_mesh(
         poser,
         character,
@@ -424,23 +451,34 @@ fn animated_bounds(
         frames,
         samples,
         true,
-        |ps| {
+        |at, ps| {
+            let (first, last) = match at {
+                Moment::Frame(k) => (k.saturating_sub(1), k.min(intervals - 1)),
+                Moment::Between(k) => (k, k),
+            };
             for p in ps.iter().filter(|p| p.is_finite()) {
                 radius = radius.max(p.distance(center));
                 blo = blo.min(*p);
                 bhi = bhi.max(*p);
+                for b in &mut boxes[first..=last] {
+                    b[0] = b[0].min(*p);
+                    b[1] = b[1].max(*p);
+                }
             }
         },
     );
     let pad = if error.is_finite() { error } else { 0.0 };
+    // One padding for every box, so that each interval's box lies within the clip's.
     let box_pad = Vec3::splat(pad + (bhi - blo).max_element() * 1e-4);
-    (
-        Sphere {
+    let pad_box = |[lo, hi]: [Vec3; 2]| [lo - box_pad, hi + box_pad];
+    AnimatedBounds {
+        sphere: Sphere {
             center,
             radius: radius + pad + radius * 1e-4,
         },
-        [blo - box_pad, bhi + box_pad],
-    )
+        clip_box: pad_box([blo, bhi]),
+        interval_boxes: boxes.into_iter().map(pad_box).collect(),
+    }
 }
 
 /// Skinning matrices of a bake blended at `time` and applied to one vertex with LBS (for tests).

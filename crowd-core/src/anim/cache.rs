@@ -9,7 +9,7 @@
 //! and the bounds are measured on it), the options and [`BAKE_VERSION`]. Format (little-endian):
 //! magic `CRWDBAKE`, format version, the key, rate (f32), frame and joint counts (u32), max error
 //! (f32), bounds (4 x f32), the bounding box (6 x f32), the matrices (16 f32 each, column-major),
-//! and a 64-bit checksum of all before it. A file that is unreadable, truncated, of another version or key, or whose numbers are
+//! the interval boxes (6 x f32 each, `max(frames - 1, 1)` of them), and a 64-bit checksum of all before it. A file that is unreadable, truncated, of another version or key, or whose numbers are
 //! not finite is rebaked with a warning; never a panic.
 
 use super::bake::{bake_clip, BakeOptions};
@@ -23,7 +23,8 @@ use std::path::Path;
 
 /// Version of the bake's output: bump it whenever the same input would bake to other numbers.
 pub const BAKE_VERSION: u32 = 2;
-const FORMAT_VERSION: u32 = 2;
+/// 3: the interval boxes after the matrices.
+const FORMAT_VERSION: u32 = 3;
 const MAGIC: &[u8; 8] = b"CRWDBAKE";
 
 /// The content key of baking clip `clip_index` of `character` with `options`. (The standard
@@ -105,7 +106,15 @@ pub fn encode(baked: &BakedClip, k: [u64; 2]) -> Vec<u8> {
         baked.bounds_box[1].z.to_bits(),
     ];
     let floats = baked.matrices.iter().flat_map(|m| m.to_cols_array());
-    for x in head.into_iter().chain(floats.map(f32::to_bits)) {
+    let boxes = baked
+        .interval_boxes
+        .iter()
+        .flat_map(|[lo, hi]| [lo.to_array(), hi.to_array()])
+        .flatten();
+    for x in head
+        .into_iter()
+        .chain(floats.chain(boxes).map(f32::to_bits))
+    {
         b.extend_from_slice(&x.to_le_bytes());
     }
     b.extend_from_slice(&Fnv::of(&b).to_le_bytes());
@@ -140,10 +149,20 @@ pub fn decode(b: &[u8], k: [u64; 2], joints: usize) -> Result<BakedClip, String>
         return Err(format!("{joint_count} joints, the skeleton has {joints}"));
     }
     let matrices = frames as usize * joints;
-    if body.len() != HEAD + matrices * 64 {
+    let intervals = (frames as usize).saturating_sub(1).max(1);
+    if body.len() != HEAD + matrices * 64 + intervals * 24 {
         return Err("wrong size".into());
     }
-    let m: Vec<Mat4> = body[HEAD..]
+    let (body_matrices, body_boxes) = body[HEAD..].split_at(matrices * 64);
+    let read = |c: &[u8]| {
+        let mut a = [0f32; 6];
+        for (x, w) in a.iter_mut().zip(c.chunks_exact(4)) {
+            *x = f32::from_le_bytes([w[0], w[1], w[2], w[3]]);
+        }
+        [Vec3::new(a[0], a[1], a[2]), Vec3::new(a[3], a[4], a[5])]
+    };
+    let interval_boxes: Vec<[Vec3; 2]> = body_boxes.chunks_exact(24).map(read).collect();
+    let m: Vec<Mat4> = body_matrices
         .chunks_exact(64)
         .map(|c| {
             let mut a = [0f32; 16];
@@ -161,6 +180,7 @@ pub fn decode(b: &[u8], k: [u64; 2], joints: usize) -> Result<BakedClip, String>
     let bounds_box = [Vec3::new(f(8), f(9), f(10)), Vec3::new(f(11), f(12), f(13))];
     let finite = rate.is_finite()
         && bounds_box.iter().all(|c| c.is_finite())
+        && interval_boxes.iter().flatten().all(|c| c.is_finite())
         && bounds.center.is_finite()
         && bounds.radius.is_finite()
         && m.iter().all(|m| m.is_finite());
@@ -175,6 +195,7 @@ pub fn decode(b: &[u8], k: [u64; 2], joints: usize) -> Result<BakedClip, String>
         max_error: error,
         bounds,
         bounds_box,
+        interval_boxes,
     })
 }
 

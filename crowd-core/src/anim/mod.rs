@@ -42,4 +42,10 @@ pub struct BakedClip {
     /// in every baked frame and at every measured time between them, exact and bake-blended,
     /// padded by `max_error`: tighter than the sphere for tall, thin characters (occlusion).
     pub bounds_box: [Vec3; 2],
+    /// Per interval between baked frames (`max(frame_count - 1, 1)` of them), the box holding
+    /// the skinned mesh at its two frames and at every measured time between them, padded as
+    /// `bounds_box` (and so within it): the box of the poses [`frame_blend`] blends from
+    /// frames `k` and `k + 1`. Far tighter than the clip's box for a walk, whose limbs sweep
+    /// the clip's box over a stride (occlusion culling tests it).
+    pub interval_boxes: Vec<[Vec3; 2]>,
 }

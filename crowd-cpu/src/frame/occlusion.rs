@@ -15,14 +15,15 @@
 //! frame after frame). This is the two-pass "hierarchical-Z from the previous frame's visible set"
 //! of GPU-driven renderers (Haar and Aaltonen 2015), done exactly.
 
+use crowd_core::anim::frame_blend;
 use crowd_core::frame::{FramePlan, InstanceRecord, PlannedInstance};
 use crowd_core::occlusion::{
     box_footprint, occlusion_margin, reduce_rows, sphere_footprint, DepthPyramid, FootprintView,
-    OcclusionSettings,
+    OcclusionBoxes, OcclusionSettings,
 };
 use crowd_core::pool::CharacterPool;
 use crowd_core::scene::instance::{
-    heading_sin_cos, origin_relative_sc, sphere_relative, sphere_relative_sc,
+    clip_time, heading_sin_cos, origin_relative_sc, sphere_relative, sphere_relative_sc,
 };
 use crowd_core::scene::Camera;
 use crowd_core::shading::{EMPTY_ID, GROUND_ID};
@@ -111,9 +112,101 @@ fn scan_band(band: &[u32], slot_seen: &[AtomicBool]) -> (u64, u64) {
     (covered, ground)
 }
 
-/// The animated box of `inst`'s clip (`CharacterPool::clip_boxes`), when the pool has boxes.
-fn clip_box<'a>(pool: &'a CharacterPool, inst: &InstanceRecord) -> Option<&'a [f32; 6]> {
-    pool.clip_boxes.get(clip_index(pool, inst)?)
+/// The animated box `inst`'s test reads at scene time `time` ([`OcclusionBoxes`]): its clip's
+/// (`CharacterPool::clip_boxes`), or that of the interval between the two baked frames its pose
+/// blends (`CharacterPool::interval_boxes`, found as the skinning finds the frames); the clip's
+/// when the pool has no interval boxes, `None` when it has no boxes.
+fn test_box<'a>(
+    pool: &'a CharacterPool,
+    inst: &InstanceRecord,
+    time: f32,
+    boxes: OcclusionBoxes,
+) -> Option<&'a [f32; 6]> {
+    let k = clip_index(pool, inst)?;
+    let interval = || {
+        let clip = &pool.clips[k];
+        let looping = clip.flags & 1 != 0;
+        let t = clip_time(inst, time);
+        let (f0, _, _) = frame_blend(clip.rate_hz, clip.frame_count, clip.duration, looping, t);
+        let first = *pool.clip_interval_first.get(k)? as usize;
+        pool.interval_boxes.get(first + f0 as usize)
+    };
+    match boxes {
+        OcclusionBoxes::Interval => interval().or_else(|| pool.clip_boxes.get(k)),
+        OcclusionBoxes::Clip => pool.clip_boxes.get(k),
+    }
+}
+
+/// Phase 2's test of one instance against the phase-1 pyramid, with everything it reads: its
+/// clip's sphere first, then (when that does not hide it) its animated box ([`OcclusionBoxes`]).
+#[derive(Clone, Copy, Debug)]
+pub struct InstanceTest<'a> {
+    /// The pool the instances' characters and clips are in.
+    pub pool: &'a CharacterPool,
+    /// The frame's instances.
+    pub instances: &'a [InstanceRecord],
+    /// The camera's footprint quantities.
+    pub view: FootprintView,
+    /// The camera's position (footprints are camera-relative).
+    pub eye: Vec3,
+    /// Scene time of the frame.
+    pub time: f32,
+    /// The phase-1 depth pyramid (ground as far).
+    pub pyramid: &'a DepthPyramid,
+    /// [`OcclusionSettings::test_span`].
+    pub span: u32,
+    /// [`OcclusionSettings::boxes`].
+    pub boxes: OcclusionBoxes,
+}
+
+impl InstanceTest<'_> {
+    /// `inst`'s occlusion margin ([`occlusion_margin`]: `> 0` hidden), the larger of its
+    /// sphere's and its box's; NaN when neither could be tested (it names no clip of the pool, or
+    /// both reach the near plane), which keeps it.
+    pub fn margin(&self, inst: &InstanceRecord) -> f32 {
+        // One `sin_cos` for the sphere and the box.
+        let (sin, cos) = heading_sin_cos(inst);
+        let m = self.sphere_margin(inst, (sin, cos));
+        // The box, narrower than the sphere for a standing person, hides more behind a crowd
+        // (default frame, 14,813 tested: 10,815 hidden by spheres alone, 12,899 with the clips'
+        // boxes, 13,141 with the intervals'). The sphere goes first: it needs no second
+        // footprint for those, and the box alone, though it hides as many, reads more texels
+        // (the `tests-box-only` bench: 1.5 times the time).
+        if m > 0.0 {
+            return m;
+        }
+        let bm = self.box_margin(inst, (sin, cos));
+        if m.is_nan() {
+            bm
+        } else {
+            m.max(bm)
+        }
+    }
+
+    /// The margin of `inst`'s clip sphere (heading `(sin, cos)`), NaN when it cannot be tested.
+    pub fn sphere_margin(&self, inst: &InstanceRecord, (sin, cos): (f32, f32)) -> f32 {
+        let Some(bounds) = clip_bounds(self.pool, inst) else {
+            return f32::NAN;
+        };
+        let s = sphere_relative_sc(inst, bounds, self.eye, self.time, sin, cos);
+        match sphere_footprint(&self.view, s.center, s.radius) {
+            Some(fp) => occlusion_margin(self.pyramid, &fp, self.span),
+            None => f32::NAN,
+        }
+    }
+
+    /// The margin of `inst`'s animated box (heading `(sin, cos)`), NaN when it cannot be tested.
+    pub fn box_margin(&self, inst: &InstanceRecord, (sin, cos): (f32, f32)) -> f32 {
+        let Some(b) = test_box(self.pool, inst, self.time, self.boxes) else {
+            return f32::NAN;
+        };
+        let (lo, hi) = (Vec3::from_slice(&b[..3]), Vec3::from_slice(&b[3..]));
+        let origin = origin_relative_sc(inst, self.eye, self.time, sin, cos);
+        match box_footprint(&self.view, origin, (sin, cos), inst.scale, lo, hi) {
+            Some(fp) => occlusion_margin(self.pyramid, &fp, self.span),
+            None => f32::NAN,
+        }
+    }
 }
 
 /// What the occlusion stage did in the last frame.
@@ -172,6 +265,8 @@ pub struct OcclusionPass {
     margins: Vec<f32>,
     /// [`OcclusionSettings::test_span`] of this frame (set by `first_phase`).
     test_span: u32,
+    /// [`OcclusionSettings::boxes`] of this frame (set by `first_phase`).
+    boxes: OcclusionBoxes,
     stats: OcclusionStats,
 }
 
@@ -219,6 +314,7 @@ impl OcclusionPass {
         let t = Instant::now();
         self.stats = OcclusionStats::default();
         self.test_span = settings.test_span;
+        self.boxes = settings.boxes;
         if self.seen.len() != instances.len() {
             // Another crowd (or the first frame): no history.
             self.seen.clear();
@@ -281,10 +377,16 @@ impl OcclusionPass {
         let built = build_pyramid(&mut self.pyramid, camera.width, camera.height, depth, ids);
         self.stats.ms.pyramid = super::ms(t);
         let t = Instant::now();
-        let view = FootprintView::new(camera);
-        let eye = camera.position;
-        let pyramid = &self.pyramid;
-        let span = self.test_span;
+        let test = InstanceTest {
+            pool,
+            instances,
+            view: FootprintView::new(camera),
+            eye: camera.position,
+            time,
+            pyramid: &self.pyramid,
+            span: self.test_span,
+            boxes: self.boxes,
+        };
         self.tested.clear();
         self.tested.resize(full.instances.len(), f32::NAN);
         let firsts = &self.in_first;
@@ -293,33 +395,8 @@ impl OcclusionPass {
             .zip(self.tested.par_iter_mut())
             .zip(firsts.par_iter())
             .for_each(|((e, m), &f)| {
-                if f || !built {
-                    return;
-                }
-                let inst = &instances[e.id as usize];
-                let Some(bounds) = clip_bounds(pool, inst) else {
-                    return;
-                };
-                // One `sin_cos` for the sphere and the box.
-                let (sin, cos) = heading_sin_cos(inst);
-                let s = sphere_relative_sc(inst, bounds, eye, time, sin, cos);
-                if let Some(fp) = sphere_footprint(&view, s.center, s.radius) {
-                    *m = occlusion_margin(pyramid, &fp, span);
-                }
-                // The box, narrower than the sphere for a standing person, hides more behind a
-                // crowd (default frame, session 6: 12,899 hidden against 10,815 by spheres
-                // alone; the sphere goes first, as it needs no second footprint for those).
-                if *m > 0.0 {
-                    return;
-                }
-                let Some(b) = clip_box(pool, inst) else {
-                    return;
-                };
-                let (lo, hi) = (Vec3::from_slice(&b[..3]), Vec3::from_slice(&b[3..]));
-                let origin = origin_relative_sc(inst, eye, time, sin, cos);
-                if let Some(fp) = box_footprint(&view, origin, (sin, cos), inst.scale, lo, hi) {
-                    let bm = occlusion_margin(pyramid, &fp, span);
-                    *m = if m.is_nan() { bm } else { m.max(bm) };
+                if !f && built {
+                    *m = test.margin(&instances[e.id as usize]);
                 }
             });
         self.stats.ms.tests = super::ms(t);
