@@ -18,7 +18,51 @@ pub struct Step {
     /// The welded point it moves onto.
     pub onto: u32,
     /// Each source vertex of `group` and the source vertex of `onto` it moves onto.
-    pub members: Vec<(u32, u32)>,
+    pub members: Members,
+}
+
+/// The copies that a [`Step`] moves, `(vertex, target)` each; reads as a slice. A point with one
+/// copy (most of them) keeps its pair inline, so that its step needs no allocation (one per step
+/// was 7 M of the bunny's 260 M order instructions, callgrind).
+#[derive(Clone, Debug)]
+pub enum Members {
+    /// One copy.
+    One((u32, u32)),
+    /// Any number of copies.
+    Many(Vec<(u32, u32)>),
+}
+
+impl std::ops::Deref for Members {
+    type Target = [(u32, u32)];
+
+    fn deref(&self) -> &[(u32, u32)] {
+        match self {
+            Members::One(pair) => std::slice::from_ref(pair),
+            Members::Many(pairs) => pairs,
+        }
+    }
+}
+
+impl PartialEq for Members {
+    /// As slices (one pair inline equals a list of that one pair).
+    fn eq(&self, other: &Members) -> bool {
+        **self == **other
+    }
+}
+
+impl<'a> IntoIterator for &'a Members {
+    type Item = &'a (u32, u32);
+    type IntoIter = std::slice::Iter<'a, (u32, u32)>;
+
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter()
+    }
+}
+
+impl From<Vec<(u32, u32)>> for Members {
+    fn from(pairs: Vec<(u32, u32)>) -> Members {
+        Members::Many(pairs)
+    }
 }
 
 /// The collapse order of a mesh.
@@ -567,7 +611,7 @@ impl Builder<'_> {
         g: u32,
         v: u32,
         best: Best,
-        members: Vec<(u32, u32)>,
+        members: Members,
         out: &mut Order,
         dead: &mut Vec<u32>,
         changed: &mut Vec<u32>,
@@ -992,7 +1036,7 @@ impl Builder<'_> {
     /// shares none (the other side of a seam, or a soup's other triangles) moves onto the copy of `v`
     /// with its material and the nearest UV (and normal, unless flat-shaded). `None` when some copy
     /// has no copy of `v` with its material.
-    fn member_targets(&self, u: u32, v: u32) -> Option<(Vec<(u32, u32)>, bool)> {
+    fn member_targets(&self, u: u32, v: u32) -> Option<(Members, bool)> {
         let w = self.w;
         let vs = w.members.row(v);
         if let ([a], [b]) = (w.members.row(u), vs) {
@@ -1011,12 +1055,13 @@ impl Builder<'_> {
                 tris.iter().any(|c| c.contains(a) && c.contains(b))
             });
             if shares {
-                return Some((vec![(*a, *b)], false));
+                return Some((Members::One((*a, *b)), false));
             }
         }
         let mut tris = Vec::new();
         self.live_triangles(u, &mut tris);
         self.member_targets_among(u, v, &tris, true)
+            .map(|(list, seam)| (Members::Many(list), seam))
     }
 
     /// [`Builder::member_targets`] by its general rule, with `u`'s live triangles given

@@ -555,8 +555,9 @@ impl Fans {
         let n = rows.len();
         let mut span = Vec::with_capacity(n);
         // Room for the rows that outgrow theirs and move to the end (the bunny moves a tenth of
-        // its rows, 16 items each): growing `items` by doubling copied all of it.
-        let mut items = Vec::with_capacity(rows.items.len() + 4 * n + rows.items.len() / 4 + 64);
+        // its rows, 16 items each, a quarter of its items): growing `items` by doubling copied
+        // all of it. Reserved, not written.
+        let mut items = Vec::with_capacity(rows.items.len() + 4 * n + rows.items.len() / 2 + 64);
         for r in 0..n as u32 {
             let row = rows.row(r);
             let cap = row.len() + 4;
