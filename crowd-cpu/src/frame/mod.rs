@@ -211,6 +211,8 @@ pub struct CpuCrowd {
     rasterizer: Rasterizer,
     ground: GroundMesh,
     occlusion: occlusion::OcclusionPass,
+    /// The last draw's band scan of the finished image (`occlusion::SeenBands::counts`).
+    seen_counts: Option<(u64, u64)>,
     culler: TriangleCuller,
     draw_indices: Vec<u32>,
     triangle_stats: TriangleCullStats,
@@ -259,6 +261,7 @@ impl CpuCrowd {
             rasterizer: Rasterizer::new(),
             ground: GroundMesh::default(),
             occlusion: occlusion::OcclusionPass::new(),
+            seen_counts: None,
             culler: TriangleCuller::new(),
             draw_indices: Vec::new(),
             triangle_stats: TriangleCullStats::default(),

@@ -30,7 +30,8 @@ use crowd_core::shading::{EMPTY_ID, GROUND_ID};
 use glam::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::Mutex;
 use std::time::Instant;
 
 use super::stages::{clip_bounds, clip_index};
@@ -53,13 +54,8 @@ fn build_pyramid(
     let w = width as usize;
     let (first, rest) = pyramid.levels.split_at_mut(1);
     let level0 = &mut first[0];
-    let fill = |t: &mut [f32], d: &[f32], i: &[u32]| {
-        for ((t, &d), &i) in t.iter_mut().zip(d).zip(i) {
-            *t = if i == GROUND_ID { 1.0 } else { d };
-        }
-    };
     let Some(level1) = rest.first_mut() else {
-        fill(&mut level0.texels, depth, ids);
+        fill_level0(&mut level0.texels, depth, ids);
         return true;
     };
     // Level 0 and level 1 in one pass over pairs of rows, each pair reduced while it is in cache
@@ -71,13 +67,99 @@ fn build_pyramid(
         .par_chunks_mut(2 * w)
         .zip(level1.texels.par_chunks_mut(w1))
         .zip(depth.par_chunks(2 * w).zip(ids.par_chunks(2 * w)))
-        .for_each(|((t, row1), (d, i))| {
-            fill(t, d, i);
-            let (r0, r1) = t.split_at(w.min(t.len()));
-            reduce_rows(r0, if r1.is_empty() { r0 } else { r1 }, row1);
-        });
+        .for_each(|((t, row1), (d, i))| fill_row_pair(w, t, row1, d, i));
     pyramid.reduce_from(1);
     true
+}
+
+/// Level-0 texels from depth pixels `d` and their ids `i`: the depth, or the far plane for the
+/// ground.
+fn fill_level0(t: &mut [f32], d: &[f32], i: &[u32]) {
+    for ((t, &d), &i) in t.iter_mut().zip(d).zip(i) {
+        *t = if i == GROUND_ID { 1.0 } else { d };
+    }
+}
+
+/// One or two rows of level 0 (`t`, `w` texels a row) filled from their pixels (`d`, `i`) and
+/// reduced into their level-1 row `row1`.
+fn fill_row_pair(w: usize, t: &mut [f32], row1: &mut [f32], d: &[f32], i: &[u32]) {
+    fill_level0(t, d, i);
+    let (r0, r1) = t.split_at(w.min(t.len()));
+    reduce_rows(r0, if r1.is_empty() { r0 } else { r1 }, row1);
+}
+
+/// Levels 0 and 1 of the phase-1 pyramid built by the rasterizer as it finishes each band of
+/// the phase-1 draw ([`crate::raster::FrameInput::after_band`]), while the band's pixels are in
+/// cache: the same texels as [`build_pyramid`]'s, band by band (a band's rows are an even
+/// number, so its row pairs are the image's). Made by [`OcclusionPass::pyramid_bands`].
+pub struct PyramidBands<'a> {
+    /// Per band: its level-0 rows and level-1 rows.
+    bands: Vec<Mutex<(&'a mut [f32], &'a mut [f32])>>,
+    /// Texels per level-0 row.
+    width: usize,
+    /// Bands filled so far.
+    filled: AtomicUsize,
+}
+
+impl PyramidBands<'_> {
+    /// Fills band `b`'s level-0 and level-1 texels from its depth and id pixels.
+    pub fn fill(&self, b: usize, depth: &[f32], ids: &[u32]) {
+        let Some(band) = self.bands.get(b) else {
+            return;
+        };
+        let mut band = band.lock().unwrap_or_else(|e| e.into_inner());
+        let (t0, t1) = &mut *band;
+        let (w, w1) = (self.width, self.width.div_ceil(2));
+        let n = t0.len().min(depth.len()).min(ids.len());
+        let (d, i) = (&depth[..n], &ids[..n]);
+        for ((t, row1), (d, i)) in t0[..n]
+            .chunks_mut(2 * w)
+            .zip(t1.chunks_mut(w1))
+            .zip(d.chunks(2 * w).zip(i.chunks(2 * w)))
+        {
+            fill_row_pair(w, t, row1, d, i);
+        }
+        self.filled.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Whether every band was filled once.
+    pub fn complete(&self) -> bool {
+        self.filled.load(Ordering::Relaxed) == self.bands.len()
+    }
+}
+
+/// The scan of the finished image for the next frame's phase 1 ([`OcclusionPass::remember`]),
+/// done by the rasterizer band by band as the frame's last draw finishes each
+/// ([`crate::raster::FrameInput::after_band`]). Made by [`OcclusionPass::seen_bands`].
+pub struct SeenBands<'a> {
+    /// Per plan slot: it has a pixel.
+    slot_seen: &'a [AtomicBool],
+    /// Pixels covered by a character, by the ground.
+    covered: AtomicU64,
+    ground: AtomicU64,
+    /// Bands scanned so far, and the bands of the image.
+    scanned: AtomicUsize,
+    bands: usize,
+}
+
+impl SeenBands<'_> {
+    /// Scans band `b`'s ids.
+    pub fn scan(&self, _b: usize, ids: &[u32]) {
+        let (covered, ground) = scan_band(ids, self.slot_seen);
+        self.covered.fetch_add(covered, Ordering::Relaxed);
+        self.ground.fetch_add(ground, Ordering::Relaxed);
+        self.scanned.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// The pixels covered by a character and by the ground, when every band was scanned once.
+    pub fn counts(&self) -> Option<(u64, u64)> {
+        (self.scanned.load(Ordering::Relaxed) == self.bands).then(|| {
+            (
+                self.covered.load(Ordering::Relaxed),
+                self.ground.load(Ordering::Relaxed),
+            )
+        })
+    }
 }
 
 /// One band of the finished id image: its pixels covered by a character and by the ground, and
@@ -267,6 +349,8 @@ pub struct OcclusionPass {
     test_span: u32,
     /// [`OcclusionSettings::boxes`] of this frame (set by `first_phase`).
     boxes: OcclusionBoxes,
+    /// The pyramid's levels 0 and 1 were filled by the phase-1 draw ([`PyramidBands`]).
+    pyramid_from_bands: bool,
     stats: OcclusionStats,
 }
 
@@ -315,6 +399,7 @@ impl OcclusionPass {
         self.stats = OcclusionStats::default();
         self.test_span = settings.test_span;
         self.boxes = settings.boxes;
+        self.pyramid_from_bands = false;
         if self.seen.len() != instances.len() {
             // Another crowd (or the first frame): no history.
             self.seen.clear();
@@ -374,7 +459,18 @@ impl OcclusionPass {
         let start = first.instances.len();
         self.margins.clear();
         self.margins.resize(instances.len(), f32::NAN);
-        let built = build_pyramid(&mut self.pyramid, camera.width, camera.height, depth, ids);
+        let filled = std::mem::take(&mut self.pyramid_from_bands)
+            && self
+                .pyramid
+                .levels
+                .first()
+                .is_some_and(|l| (l.width, l.height) == (camera.width, camera.height));
+        let built = if filled {
+            self.pyramid.reduce_from(1);
+            true
+        } else {
+            build_pyramid(&mut self.pyramid, camera.width, camera.height, depth, ids)
+        };
         self.stats.ms.pyramid = super::ms(t);
         let t = Instant::now();
         let test = InstanceTest {
@@ -422,30 +518,97 @@ impl OcclusionPass {
         start
     }
 
+    /// Levels 0 and 1 of this frame's pyramid for the phase-1 draw to fill band by band
+    /// ([`PyramidBands`]; then call [`Self::bands_filled_pyramid`]), sized for a `width` x
+    /// `height` image; `None` for an image too small for a level 1 (phase 2 then builds the
+    /// pyramid itself).
+    pub fn pyramid_bands(&mut self, width: u32, height: u32) -> Option<PyramidBands<'_>> {
+        self.pyramid_from_bands = false;
+        if !self.pyramid.resize(width, height) || self.pyramid.levels.len() < 2 {
+            return None;
+        }
+        let (w, rows) = (width as usize, crate::raster::TILE_ROWS as usize);
+        let (first, rest) = self.pyramid.levels.split_at_mut(1);
+        let level1 = &mut rest[0];
+        let w1 = level1.width as usize;
+        let bands = first[0]
+            .texels
+            .chunks_mut(rows * w)
+            .zip(level1.texels.chunks_mut(rows / 2 * w1))
+            .map(Mutex::new)
+            .collect();
+        Some(PyramidBands {
+            bands,
+            width: w,
+            filled: AtomicUsize::new(0),
+        })
+    }
+
+    /// Records whether the phase-1 draw filled every band of [`Self::pyramid_bands`]: if it
+    /// did, [`Self::second_phase`] only reduces the levels above them.
+    pub fn bands_filled_pyramid(&mut self, complete: bool) {
+        self.pyramid_from_bands = complete;
+    }
+
+    /// The frame's last draw's scan of its finished bands for the next frame's phase 1
+    /// ([`SeenBands`]; then call [`Self::remember_scanned`]), for `plan` on an image of
+    /// `height` rows.
+    pub fn seen_bands(&mut self, plan: &FramePlan, height: u32) -> SeenBands<'_> {
+        self.reset_slot_seen(plan.instances.len());
+        SeenBands {
+            slot_seen: &self.slot_seen,
+            covered: AtomicU64::new(0),
+            ground: AtomicU64::new(0),
+            scanned: AtomicUsize::new(0),
+            bands: height.div_ceil(crate::raster::TILE_ROWS) as usize,
+        }
+    }
+
     /// Remembers which instances of `plan` have a pixel in `ids` (the finished image), for the
     /// next frame's phase 1; returns the pixels covered by a character and by the ground.
-    pub fn remember(&mut self, ids: &[u32], plan: &FramePlan, instance_count: usize) -> (u64, u64) {
+    /// `scanned`: the counts of [`Self::seen_bands`]'s scan of this image, when it scanned every
+    /// band (its flags are then kept, and `ids` not read again).
+    pub fn remember_scanned(
+        &mut self,
+        ids: &[u32],
+        plan: &FramePlan,
+        instance_count: usize,
+        scanned: Option<(u64, u64)>,
+    ) -> (u64, u64) {
         let t = Instant::now();
+        let counts = match scanned {
+            Some(c) if self.slot_seen.len() == plan.instances.len() => c,
+            _ => {
+                self.reset_slot_seen(plan.instances.len());
+                let slot_seen = &self.slot_seen;
+                ids.par_chunks(1 << 14)
+                    .map(|band| scan_band(band, slot_seen))
+                    .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+            }
+        };
         self.seen.clear();
         self.seen.resize(instance_count, false);
         self.remembered = true;
-        // Per slot, seen anywhere: set from every band at once (a flag, so the order of the
-        // stores does not matter).
-        self.slot_seen.clear();
-        self.slot_seen
-            .resize_with(plan.instances.len(), || AtomicBool::new(false));
-        let slot_seen = &self.slot_seen;
-        let (covered, ground) = ids
-            .par_chunks(1 << 14)
-            .map(|band| scan_band(band, slot_seen))
-            .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
         for (e, f) in plan.instances.iter().zip(&self.slot_seen) {
             if f.load(Ordering::Relaxed) {
                 self.seen[e.id as usize] = true;
             }
         }
         self.stats.ms.remember = super::ms(t);
-        (covered, ground)
+        counts
+    }
+
+    /// Remembers which instances of `plan` have a pixel in `ids` (the finished image), for the
+    /// next frame's phase 1; returns the pixels covered by a character and by the ground.
+    pub fn remember(&mut self, ids: &[u32], plan: &FramePlan, instance_count: usize) -> (u64, u64) {
+        self.remember_scanned(ids, plan, instance_count, None)
+    }
+
+    /// `slot_seen` cleared for `slots` slots. (Per slot, seen anywhere: set from every band at
+    /// once, a flag, so the order of the stores does not matter.)
+    fn reset_slot_seen(&mut self, slots: usize) {
+        self.slot_seen.clear();
+        self.slot_seen.resize_with(slots, || AtomicBool::new(false));
     }
 
     /// What the last frame's stage did.
@@ -485,15 +648,7 @@ mod tests {
             (6, 3),
             (31, 32),
         ] {
-            let n = (w * h) as usize;
-            let depth: Vec<f32> = (0..n).map(|_| rng.next_f32()).collect();
-            let ids: Vec<u32> = (0..n)
-                .map(|_| match rng.below(4) {
-                    0 => GROUND_ID,
-                    1 => EMPTY_ID,
-                    k => k as u32,
-                })
-                .collect();
+            let (depth, ids) = random_image(&mut rng, (w * h) as usize);
             let mapped: Vec<f32> = depth
                 .iter()
                 .zip(&ids)
@@ -512,6 +667,88 @@ mod tests {
         assert!(!build_pyramid(&mut p, 4, 4, &[0.0; 15], &[0; 16]));
         assert!(p.levels.is_empty());
     }
+    /// Random depth and ids, a quarter of them ground and a quarter empty.
+    fn random_image(rng: &mut SplitMix64, n: usize) -> (Vec<f32>, Vec<u32>) {
+        let depth: Vec<f32> = (0..n).map(|_| rng.next_f32()).collect();
+        let ids: Vec<u32> = (0..n)
+            .map(|_| match rng.below(4) {
+                0 => GROUND_ID,
+                1 => EMPTY_ID,
+                k => k as u32,
+            })
+            .collect();
+        (depth, ids)
+    }
+
+    /// The rasterizer's bands filling levels 0 and 1 (in any order) give the pyramid that
+    /// `build_pyramid` gives, at sizes whose last band is short, odd, or one row; and the pass
+    /// takes it (only reducing the levels above) exactly when every band was filled.
+    #[test]
+    fn pyramid_bands_build_the_plain_pyramid() {
+        let rows = crate::raster::TILE_ROWS;
+        let mut rng = SplitMix64::new(11);
+        for (w, h) in [
+            (1280u32, 720u32),
+            (13, 7),
+            (9, 2 * rows + 1),
+            (6, rows),
+            (5, 1),
+            (31, 45),
+        ] {
+            let (depth, ids) = random_image(&mut rng, (w * h) as usize);
+            let mut plain = DepthPyramid::new();
+            assert!(build_pyramid(&mut plain, w, h, &depth, &ids));
+            let mut pass = OcclusionPass::new();
+            for _ in 0..2 {
+                let band = (rows * w) as usize;
+                let bands = pass.pyramid_bands(w, h).expect("two levels");
+                let count = depth.chunks(band).len();
+                // Back to front: the order of the bands does not matter.
+                for b in (0..count).rev() {
+                    assert!(!bands.complete());
+                    let r = b * band..((b + 1) * band).min(depth.len());
+                    bands.fill(b, &depth[r.clone()], &ids[r]);
+                }
+                assert!(bands.complete());
+                pass.pyramid.reduce_from(1);
+                assert_eq!(pass.pyramid, plain, "{w}x{h}");
+            }
+        }
+        // A 1x1 image has no level 1: no bands.
+        assert!(OcclusionPass::new().pyramid_bands(1, 1).is_none());
+    }
+
+    /// The bands' visibility scan flags and counts what `remember`'s own scan does.
+    #[test]
+    fn seen_bands_remember_what_the_full_scan_does() {
+        let rows = crate::raster::TILE_ROWS;
+        let mut rng = SplitMix64::new(13);
+        let (w, h) = (37u32, 3 * rows + 5);
+        let (_, ids) = random_image(&mut rng, (w * h) as usize);
+        let plan = FramePlan {
+            instances: (0..4u32)
+                .map(|k| PlannedInstance {
+                    id: 3 * k,
+                    ..PlannedInstance::default()
+                })
+                .collect(),
+            ..FramePlan::default()
+        };
+        let mut full = OcclusionPass::new();
+        let want = full.remember(&ids, &plan, 12);
+        let mut banded = OcclusionPass::new();
+        let seen = banded.seen_bands(&plan, h);
+        for (b, band) in ids.chunks((rows * w) as usize).enumerate() {
+            assert!(seen.counts().is_none());
+            seen.scan(b, band);
+        }
+        let counts = seen.counts();
+        assert_eq!(counts, Some(want));
+        assert_eq!(banded.remember_scanned(&[], &plan, 12, counts), want);
+        assert_eq!(banded.seen, full.seen);
+        assert!(full.seen.iter().any(|&s| s) && !full.seen.iter().all(|&s| s));
+    }
+
     /// The band scan counts and flags what the plain per-pixel loop does.
     #[test]
     fn band_scan_matches_the_plain_loop() {

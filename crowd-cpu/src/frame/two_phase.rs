@@ -11,7 +11,7 @@
 
 use super::stages;
 use super::{ms, CpuCrowd, FrameError, RenderOptions};
-use crate::raster::{FrameInput, GroundMesh, RasterStats, RenderTarget, TintMode};
+use crate::raster::{AfterBand, FrameInput, GroundMesh, RasterStats, RenderTarget, TintMode};
 use crowd_core::frame::{FrameVertex, InstanceRecord};
 use crowd_core::occlusion::OcclusionSettings;
 use crowd_core::scene::Camera;
@@ -112,9 +112,10 @@ impl CpuCrowd {
 
         stats.add(&self.draw_part(&mut image, camera, &options, phase_two, true)?);
         let t = Instant::now();
-        let (covered, ground) = self
-            .occlusion
-            .remember(image.ids(), &self.plan, instances.len());
+        let scanned = self.seen_counts.take();
+        let (covered, ground) =
+            self.occlusion
+                .remember_scanned(image.ids(), &self.plan, instances.len(), scanned);
         self.timings.occlusion += ms(t);
         stats.covered_pixels = covered;
         stats.ground_pixels = ground;
@@ -243,7 +244,28 @@ impl CpuCrowd {
             input.indices = &part;
             input.projection = self.culler.projection(&input, w, h);
         }
-        let stats = self.rasterizer.draw(image, &input);
+        // The occlusion stage's passes over the image, done by the draw band by band while
+        // each is in cache: phase 1's pyramid levels 0 and 1, the last draw's visibility scan.
+        let stats = if second {
+            let seen = self.occlusion.seen_bands(&self.plan, h);
+            let hook = |b: usize, _: &[f32], ids: &[u32]| seen.scan(b, ids);
+            input.after_band = Some(AfterBand(&hook));
+            let stats = self.rasterizer.draw(image, &input);
+            self.seen_counts = seen.counts();
+            stats
+        } else {
+            match self.occlusion.pyramid_bands(w, h) {
+                Some(bands) => {
+                    let hook = |b: usize, d: &[f32], ids: &[u32]| bands.fill(b, d, ids);
+                    input.after_band = Some(AfterBand(&hook));
+                    let stats = self.rasterizer.draw(image, &input);
+                    let complete = bands.complete();
+                    self.occlusion.bands_filled_pyramid(complete);
+                    stats
+                }
+                None => self.rasterizer.draw(image, &input),
+            }
+        };
         if self.config.triangle_culling {
             self.draw_indices.extend_from_slice(&part);
         }

@@ -108,6 +108,24 @@ pub struct FrameInput<'a> {
     /// ([`TriangleCuller::projection`]); the draw then does not project them again. A projection
     /// of other vertices is ignored.
     pub projection: Option<Projection<'a>>,
+    /// Called on the band's thread as each band of [`TILE_ROWS`] rows is finished, with the
+    /// band's index and its depth and instance-id pixels (the last band may be shorter): work
+    /// over the finished image done while the band is in cache (the occlusion stage builds its
+    /// pyramid's first levels and finds the visible instances this way). `None`: nothing.
+    pub after_band: Option<AfterBand<'a>>,
+}
+
+/// A finished band's work: band index, depth pixels, instance-id pixels.
+pub type BandFn<'a> = dyn Fn(usize, &[f32], &[u32]) + Sync + 'a;
+
+/// What [`FrameInput::after_band`] calls ([`BandFn`]).
+#[derive(Clone, Copy)]
+pub struct AfterBand<'a>(pub &'a BandFn<'a>);
+
+impl std::fmt::Debug for AfterBand<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("AfterBand(..)")
+    }
 }
 
 impl<'a> FrameInput<'a> {
@@ -132,6 +150,7 @@ impl<'a> FrameInput<'a> {
             lighting: Lighting::default(),
             slot_order: None,
             projection: None,
+            after_band: None,
         }
     }
 }
@@ -482,6 +501,7 @@ impl Rasterizer {
             }
         };
         let chunks = &self.chunks;
+        let after_band = input.after_band;
         let (fragments, crowd, ground) = color
             .par_chunks_mut(band)
             .zip(depth.par_chunks_mut(band))
@@ -510,6 +530,9 @@ impl Rasterizer {
                     }
                 }
                 let (crowd, ground) = shade.shade_band(y0, width, vis, color, ids);
+                if let Some(AfterBand(f)) = after_band {
+                    f(b, depth, ids);
+                }
                 (fragments, crowd, ground)
             })
             .reduce(|| (0, 0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
