@@ -514,15 +514,14 @@ impl DepthPyramid {
     /// texels (`span` at least 2): never less than the true max of its pixels, and nearer to it
     /// the more texels it may read, since a coarse texel holds the farthest of a wider square.
     pub fn max_over_span(&self, rect: PixelRect, span: u32) -> f32 {
-        let Some((x0, y0, x1, y1)) = self.clamped(rect) else {
+        let Some((k, t)) = self.test_texels(rect, span) else {
             return 1.0;
         };
-        let k = self.level_for(x0, y0, x1, y1, span);
         let level = &self.levels[k as usize];
         let mut m = 0.0f32;
-        for ty in (y0 >> k)..=(y1 >> k) {
+        for ty in t.y0..=t.y1 {
             let row = &level.texels[(ty * level.width) as usize..][..level.width as usize];
-            for &d in &row[(x0 >> k) as usize..=(x1 >> k) as usize] {
+            for &d in &row[t.x0 as usize..=t.x1 as usize] {
                 m = m.max(d);
             }
         }
@@ -594,6 +593,23 @@ impl DepthPyramid {
             }
         }
         settled
+    }
+
+    /// The level [`Self::occlusion_max`] and [`Self::max_over_span`] decide at for `rect` and
+    /// `span`, and `rect`'s texels there (`x0..=x1` x `y0..=y1`, within the level): what a flat
+    /// read of that level must cover to decide as they do. `None` for an empty pyramid.
+    pub fn test_texels(&self, rect: PixelRect, span: u32) -> Option<(u32, PixelRect)> {
+        let (x0, y0, x1, y1) = self.clamped(rect)?;
+        let k = self.level_for(x0, y0, x1, y1, span);
+        Some((
+            k,
+            PixelRect {
+                x0: x0 >> k,
+                y0: y0 >> k,
+                x1: x1 >> k,
+                y1: y1 >> k,
+            },
+        ))
     }
 
     /// The finest level at which `x0..=x1` x `y0..=y1` spans at most `span` texels each way

@@ -167,7 +167,7 @@ fn steady_frame(
 
 /// The occlusion test's pyramid reads on the default frame's own data: the sphere footprints of
 /// every instance against a steady two-phase frame's phase-1 pyramid, refined to the pixels
-/// (`occlusion_max`, what the frame does) against its peers, the flat read of every pixel
+/// (`occlusion_max`, session 6's read) against its peers, the rows read (`PyramidRead::Rows`, what the frame does now), the flat read of every pixel
 /// (`max_over_span` without a limit: the same decisions, checked before timing) and session 5's
 /// flat read of 2 x 2 texels (`max_over`: fewer instances hidden).
 fn footprint_tests(
@@ -222,12 +222,17 @@ fn footprint_tests(
         pyramid.max_over_span(fp.rect, DEFAULT_TEST_SPAN)
     });
     bench(g, "footprints-flat-2x2", &|fp| pyramid.max_over(fp.rect));
+    let rows = crowd_cpu::frame::occlusion_scan::PyramidRead::Rows;
+    bench(g, "footprints-rows", &|fp| {
+        rows.occlusion_max(&pyramid, fp.rect, fp.depth, DEFAULT_TEST_SPAN)
+    });
 }
 
 /// Phase 2's whole per-instance test (`InstanceTest::margin`: footprints and pyramid reads) on
 /// the instances a steady default frame tested, against its own pyramid, on one thread: with
-/// each interval's box (what the frame does) and with the clip's box (session 6). The hidden
-/// counts of both are printed; the interval boxes hide a superset.
+/// each interval's box and the pyramid read in rows where it can be (what the frame does), the
+/// same refined throughout (session 6's read), with the clip's box (session 6's box), and with
+/// the box alone. The hidden counts are printed; the interval boxes hide a superset.
 fn instance_tests(
     g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     scene: &Scene,
@@ -236,6 +241,7 @@ fn instance_tests(
 ) {
     use crowd_core::occlusion::{FootprintView, OcclusionBoxes, DEFAULT_TEST_SPAN};
     use crowd_cpu::frame::occlusion::InstanceTest;
+    use crowd_cpu::frame::occlusion_scan::PyramidRead;
     let (crowd, pyramid, time) = steady_frame(scene, pool, config);
     // The instances the frame tested: those with a margin.
     let tested: Vec<_> = scene
@@ -245,7 +251,7 @@ fn instance_tests(
         .filter(|(_, m)| !m.is_nan())
         .map(|(i, _)| *i)
         .collect();
-    let test = |boxes| InstanceTest {
+    let test = |boxes, read| InstanceTest {
         pool,
         instances: &scene.instances,
         view: FootprintView::new(&scene.camera),
@@ -254,11 +260,22 @@ fn instance_tests(
         pyramid: &pyramid,
         span: DEFAULT_TEST_SPAN,
         boxes,
+        read,
     };
     let hidden = |t: &InstanceTest| tested.iter().filter(|i| t.margin(i) > 0.0).count();
-    let (interval, clip) = (test(OcclusionBoxes::Interval), test(OcclusionBoxes::Clip));
+    let best = PyramidRead::best();
+    let (interval, clip) = (
+        test(OcclusionBoxes::Interval, best),
+        test(OcclusionBoxes::Clip, best),
+    );
+    let refine = test(OcclusionBoxes::Interval, PyramidRead::Refine);
     let frame_hidden = crowd.occlusion_stats().occluded as usize;
     assert_eq!(hidden(&interval), frame_hidden, "the frame's own test");
+    assert_eq!(
+        hidden(&refine),
+        frame_hidden,
+        "the refinement decides alike"
+    );
     eprintln!(
         "instance tests: {} tested, hidden {} with interval boxes, {} with clip boxes",
         tested.len(),
@@ -288,6 +305,7 @@ fn instance_tests(
     });
     for (name, t) in [
         ("tests-interval-boxes", interval),
+        ("tests-interval-boxes-refined", refine),
         ("tests-clip-boxes", clip),
     ] {
         g.bench_function(name, |b| {

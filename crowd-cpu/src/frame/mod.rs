@@ -16,6 +16,7 @@
 pub mod allocate;
 pub mod fused;
 pub mod occlusion;
+pub mod occlusion_scan;
 pub mod prepare;
 pub mod split;
 pub mod stages;

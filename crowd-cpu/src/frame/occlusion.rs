@@ -18,8 +18,8 @@
 use crowd_core::anim::frame_blend;
 use crowd_core::frame::{FramePlan, InstanceRecord, PlannedInstance};
 use crowd_core::occlusion::{
-    box_footprint, occlusion_margin, reduce_rows, sphere_footprint, DepthPyramid, FootprintView,
-    OcclusionBoxes, OcclusionSettings,
+    box_footprint, reduce_rows, sphere_footprint, DepthPyramid, FootprintView, OcclusionBoxes,
+    OcclusionSettings, SphereFootprint,
 };
 use crowd_core::pool::CharacterPool;
 use crowd_core::scene::instance::{
@@ -34,6 +34,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
+use super::occlusion_scan::PyramidRead;
 use super::stages::{clip_bounds, clip_index};
 
 /// Rebuilds `pyramid` over the phase-1 image (`depth` and `ids`, `width` x `height`), the ground's
@@ -239,10 +240,12 @@ pub struct InstanceTest<'a> {
     pub span: u32,
     /// [`OcclusionSettings::boxes`].
     pub boxes: OcclusionBoxes,
+    /// How the pyramid is read ([`PyramidRead::best`] in the frame).
+    pub read: PyramidRead,
 }
 
 impl InstanceTest<'_> {
-    /// `inst`'s occlusion margin ([`occlusion_margin`]: `> 0` hidden), the larger of its
+    /// `inst`'s occlusion margin (`crowd_core::occlusion::occlusion_margin`: `> 0` hidden), the larger of its
     /// sphere's and its box's; NaN when neither could be tested (it names no clip of the pool, or
     /// both reach the near plane), which keeps it.
     pub fn margin(&self, inst: &InstanceRecord) -> f32 {
@@ -272,9 +275,17 @@ impl InstanceTest<'_> {
         };
         let s = sphere_relative_sc(inst, bounds, self.eye, self.time, sin, cos);
         match sphere_footprint(&self.view, s.center, s.radius) {
-            Some(fp) => occlusion_margin(self.pyramid, &fp, self.span),
+            Some(fp) => self.footprint_margin(&fp),
             None => f32::NAN,
         }
+    }
+
+    /// [`occlusion_margin`] of `fp`, the pyramid read as `self.read` says (the same sign).
+    fn footprint_margin(&self, fp: &SphereFootprint) -> f32 {
+        fp.depth
+            - self
+                .read
+                .occlusion_max(self.pyramid, fp.rect, fp.depth, self.span)
     }
 
     /// The margin of `inst`'s animated box (heading `(sin, cos)`), NaN when it cannot be tested.
@@ -285,7 +296,7 @@ impl InstanceTest<'_> {
         let (lo, hi) = (Vec3::from_slice(&b[..3]), Vec3::from_slice(&b[3..]));
         let origin = origin_relative_sc(inst, self.eye, self.time, sin, cos);
         match box_footprint(&self.view, origin, (sin, cos), inst.scale, lo, hi) {
-            Some(fp) => occlusion_margin(self.pyramid, &fp, self.span),
+            Some(fp) => self.footprint_margin(&fp),
             None => f32::NAN,
         }
     }
@@ -482,6 +493,7 @@ impl OcclusionPass {
             pyramid: &self.pyramid,
             span: self.test_span,
             boxes: self.boxes,
+            read: PyramidRead::best(),
         };
         self.tested.clear();
         self.tested.resize(full.instances.len(), f32::NAN);
