@@ -183,54 +183,64 @@ pub fn group_quadrics(w: &Welded, positions: &[Vec3]) -> Vec<Quadric> {
     }
     // Border edges in face order, so that the sums, and so the order of the collapses, are the same
     // at every run.
-    let border = w
-        .faces
-        .iter()
-        .enumerate()
-        .flat_map(|(f, face)| (0..3).map(move |k| (f as u32, face[k], face[(k + 1) % 3])));
-    for (f, a, b) in border {
-        if w.kinds[a as usize] == super::topology::VertexKind::Manifold {
-            // Every edge of a manifold point has two faces.
+    let manifold = |g: u32| w.kinds[g as usize] == super::topology::VertexKind::Manifold;
+    for (f, &face) in w.faces.iter().enumerate() {
+        // A face of three manifold points has no border edge (most faces): one test for the
+        // face instead of one per edge.
+        if manifold(face[0]) && manifold(face[1]) && manifold(face[2]) {
             continue;
         }
-        // A border edge has one face: the faces around `a` holding `b` (a short list; an edge map
-        // was a tenth of the order's set-up).
-        let on_edge = w
-            .group_faces
-            .row(a)
-            .iter()
-            .filter(|&&g| w.faces[g as usize].contains(&b))
-            .count();
-        if on_edge != 1 {
-            continue;
-        }
-        let face = w.faces[f as usize];
-        let p = face.map(|g| positions[g as usize].as_dvec3());
-        let n = (p[1] - p[0]).cross(p[2] - p[0]);
-        let (pa, pb) = (
-            positions[a as usize].as_dvec3(),
-            positions[b as usize].as_dvec3(),
-        );
-        let e = pb - pa;
-        let side = e.cross(n);
-        let len = side.length();
-        if len > 0.0 {
-            let s = side / len;
-            let mut plane = Quadric::plane(s, -s.dot(pa), BORDER_WEIGHT * e.length());
-            // The face's own plane, as heavy, so that the border point also stays on the surface
-            // when it slides (added to the error, not to the weight that averages it).
-            let nl = n.length();
-            if nl > 0.0 {
-                let nn = n / nl;
-                let mut face = Quadric::plane(nn, -nn.dot(pa), BORDER_WEIGHT * nl.sqrt());
-                face.w = 0.0;
-                plane.add(&face);
-            }
-            q[a as usize].add(&plane);
-            q[b as usize].add(&plane);
+        for k in 0..3 {
+            border_edge(w, positions, &mut q, f as u32, face[k], face[(k + 1) % 3]);
         }
     }
     q
+}
+
+/// Adds the planes of edge (a, b) of face `f` to the quadrics of a and b when it is a border edge
+/// of a point that is not manifold ([`group_quadrics`]).
+#[inline(always)]
+fn border_edge(w: &Welded, positions: &[Vec3], q: &mut [Quadric], f: u32, a: u32, b: u32) {
+    if w.kinds[a as usize] == super::topology::VertexKind::Manifold {
+        // Every edge of a manifold point has two faces.
+        return;
+    }
+    // A border edge has one face: the faces around `a` holding `b` (a short list; an edge map
+    // was a tenth of the order's set-up).
+    let on_edge = w
+        .group_faces
+        .row(a)
+        .iter()
+        .filter(|&&g| w.faces[g as usize].contains(&b))
+        .count();
+    if on_edge != 1 {
+        return;
+    }
+    let face = w.faces[f as usize];
+    let p = face.map(|g| positions[g as usize].as_dvec3());
+    let n = (p[1] - p[0]).cross(p[2] - p[0]);
+    let (pa, pb) = (
+        positions[a as usize].as_dvec3(),
+        positions[b as usize].as_dvec3(),
+    );
+    let e = pb - pa;
+    let side = e.cross(n);
+    let len = side.length();
+    if len > 0.0 {
+        let s = side / len;
+        let mut plane = Quadric::plane(s, -s.dot(pa), BORDER_WEIGHT * e.length());
+        // The face's own plane, as heavy, so that the border point also stays on the surface
+        // when it slides (added to the error, not to the weight that averages it).
+        let nl = n.length();
+        if nl > 0.0 {
+            let nn = n / nl;
+            let mut face = Quadric::plane(nn, -nn.dot(pa), BORDER_WEIGHT * nl.sqrt());
+            face.w = 0.0;
+            plane.add(&face);
+        }
+        q[a as usize].add(&plane);
+        q[b as usize].add(&plane);
+    }
 }
 
 /// Garland and Heckbert's quadric error, as meshoptimizer evaluates it: `Q_u(v)` over the area of the

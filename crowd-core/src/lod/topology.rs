@@ -349,6 +349,9 @@ fn dense_ids(ids: &[u32]) -> Vec<u32> {
 
 /// Classifies every group from its fan: the faces around it form a "link" graph on its neighbours (one
 /// link edge per face); one cycle is manifold, one path is a border, anything else is complex.
+// Not inlined: inlined into `Welded::new` it cost the bunny's weld 1.4 M more instructions
+// (55.7 M against 54.4 M, callgrind; register pressure in its loops).
+#[inline(never)]
 fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<VertexKind> {
     let mut kinds = vec![VertexKind::Complex; groups];
     let mut nbrs: Vec<u32> = Vec::new();
