@@ -368,7 +368,8 @@ pub fn order(
                 })
                 .collect()
         },
-        heap: Queue::new(groups),
+        // Built from the first evaluations below.
+        heap: Queue::new(0),
         second: vec![NO_KEY; groups],
         scratch_u: Vec::new(),
         scratch_n: 0,
@@ -388,9 +389,15 @@ pub fn order(
             (SEAM_FLOOR * mean).powi(2)
         },
     };
+    // Every point's first entry, and the queue built from them at once (in linear time; a push
+    // each sifted up. The points come out in the same order: (key, point) orders them totally).
+    let mut first = Vec::with_capacity(groups);
     for g in 0..groups as u32 {
-        b.refresh(g, false);
+        if let Some(key) = b.settle(g, false) {
+            first.push((key, g));
+        }
     }
+    b.heap = Queue::from_entries(groups, first);
     let mut out = Order {
         // Room for a step per point (at most one each): growing by doubling copied the steps
         // (about 3 M of the bunny's instructions with the fans' growth, callgrind).
@@ -653,16 +660,22 @@ impl Builder<'_> {
     /// Re-evaluates `g`'s best collapse and puts it in the queue (or takes `g` out); `check`: the
     /// best legal collapse, else the cheapest by cost, checked when it comes up.
     fn refresh(&mut self, g: u32, check: bool) {
+        match self.settle(g, check) {
+            Some(key) => self.heap.set(g, key),
+            None => self.heap.remove(g),
+        }
+    }
+
+    /// [`Builder::refresh`] but for the queue: re-evaluates `g` and returns its queue key (`None`:
+    /// no collapse).
+    fn settle(&mut self, g: u32, check: bool) -> Option<u64> {
         let (best, second) = self.evaluate(g, check);
         self.second[g as usize] = second;
         let p = &mut self.pts[g as usize];
         p.set_flag(F_DIRTY | F_STALE, false);
         p.set_best(best);
         p.set_flag(F_CHECKED, check);
-        match best {
-            Some(b) => self.heap.set(g, heap_key(b.tier, b.cost)),
-            None => self.heap.remove(g),
-        }
+        best.map(|b| heap_key(b.tier, b.cost))
     }
 
     /// Whether `p`'s best collapse is the cheapest of its candidates as they are now, and
@@ -1198,6 +1211,22 @@ mod queue {
             }
         }
 
+        /// A queue for points `0..points` holding `entries` (`(key, point)`, each point once),
+        /// built at once: each inner node sifted down, last first (linear in the entries).
+        pub fn from_entries(points: usize, entries: Vec<(u64, u32)>) -> Queue {
+            let mut pos = vec![u32::MAX; points];
+            for (i, e) in entries.iter().enumerate() {
+                pos[e.1 as usize] = i as u32;
+            }
+            let mut q = Queue { heap: entries, pos };
+            for i in (0..q.heap.len() / ARITY + 1).rev() {
+                if i < q.heap.len() {
+                    q.down(i);
+                }
+            }
+            q
+        }
+
         /// The point with the smallest (key, point).
         pub fn peek(&self) -> Option<u32> {
             self.heap.first().map(|e| e.1)
@@ -1304,11 +1333,10 @@ mod queue {
     mod tests {
         use super::Queue;
 
-        /// Against a sorted list under random sets and removes: the same points come out in the
-        /// same order.
+        /// Against a sorted list under random sets and removes, from a queue built at once
+        /// ([`Queue::from_entries`]): the same points come out in the same order.
         #[test]
         fn matches_a_sorted_list() {
-            let mut q = Queue::new(64);
             let mut model: Vec<Option<u64>> = vec![None; 64];
             let mut x: u64 = 12345;
             let mut rnd = || {
@@ -1317,6 +1345,15 @@ mod queue {
                 x ^= x << 17;
                 x
             };
+            let mut first = Vec::new();
+            for g in 0..64u32 {
+                if rnd() % 3 != 0 {
+                    let k = rnd() % 16;
+                    first.push((k, g));
+                    model[g as usize] = Some(k);
+                }
+            }
+            let mut q = Queue::from_entries(64, first);
             for _ in 0..5000 {
                 let g = (rnd() % 64) as u32;
                 if rnd() % 4 == 0 {
