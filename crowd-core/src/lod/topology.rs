@@ -363,8 +363,14 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
     // times the cost.
     let mut on_edge = vec![0u32; groups];
     for g in 0..groups as u32 {
-        nbrs.clear();
         let fs = group_faces.row(g);
+        // `nbrs` and `parent` have room for every corner and are written by index (their pushes
+        // and extends were a tenth of `classify`).
+        if nbrs.len() < 3 * fs.len() {
+            nbrs.resize(3 * fs.len(), 0);
+            parent.resize(3 * fs.len(), 0);
+        }
+        let mut k = 0;
         // Border edges (neighbours on one face of g) and non-manifold ones (three or more)
         // counted as the faces come.
         let mut border = 0i32;
@@ -375,8 +381,9 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
                     let n = &mut on_edge[c as usize];
                     match *n & 0xff {
                         0 => {
-                            *n = ((nbrs.len() as u32) << 8) | 1;
-                            nbrs.push(c);
+                            *n = ((k as u32) << 8) | 1;
+                            nbrs[k] = c;
+                            k += 1;
                             border += 1;
                         }
                         1 => {
@@ -388,15 +395,18 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
                 }
             }
         }
+        let nbrs = &nbrs[..k];
         if non_manifold || !(border == 0 || border == 2) {
-            for &n in &nbrs {
+            for &n in nbrs {
                 on_edge[n as usize] = 0;
             }
             continue;
         }
         // Components of the link graph by union-find on the (few) neighbours.
-        parent.clear();
-        parent.extend(0..nbrs.len() as u32);
+        let parent = &mut parent[..k];
+        for (i, p) in parent.iter_mut().enumerate() {
+            *p = i as u32;
+        }
         fn find(p: &mut [u32], mut x: u32) -> u32 {
             while p[x as usize] != x {
                 p[x as usize] = p[p[x as usize] as usize];
@@ -404,7 +414,7 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
             }
             x
         }
-        let mut components = nbrs.len();
+        let mut components = k;
         for &f in fs {
             // The two corners other than g, by their index in `nbrs`.
             let [x, y, z] = faces[f as usize];
@@ -416,13 +426,13 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
                 (x, y)
             };
             let (a, b) = (on_edge[a as usize] >> 8, on_edge[b as usize] >> 8);
-            let (a, b) = (find(&mut parent, a), find(&mut parent, b));
+            let (a, b) = (find(parent, a), find(parent, b));
             if a != b {
                 parent[a as usize] = b;
                 components -= 1;
             }
         }
-        for &n in &nbrs {
+        for &n in nbrs {
             on_edge[n as usize] = 0;
         }
         if components == 1 {
@@ -631,6 +641,138 @@ impl Fans {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `classify` as it was until session 7 (growing lists), a plain reference.
+    fn classify_reference(
+        faces: &[[u32; 3]],
+        group_faces: &Rows,
+        groups: usize,
+    ) -> Vec<VertexKind> {
+        let mut kinds = vec![VertexKind::Complex; groups];
+        let mut on_edge = vec![0u32; groups];
+        for g in 0..groups as u32 {
+            let mut nbrs: Vec<u32> = Vec::new();
+            let fs = group_faces.row(g);
+            let (mut border, mut non_manifold) = (0i32, false);
+            for &f in fs {
+                for c in faces[f as usize] {
+                    if c != g {
+                        let n = &mut on_edge[c as usize];
+                        match *n & 0xff {
+                            0 => {
+                                *n = ((nbrs.len() as u32) << 8) | 1;
+                                nbrs.push(c);
+                                border += 1;
+                            }
+                            1 => {
+                                *n += 1;
+                                border -= 1;
+                            }
+                            _ => non_manifold = true,
+                        }
+                    }
+                }
+            }
+            let mut parent: Vec<u32> = (0..nbrs.len() as u32).collect();
+            fn find(p: &mut [u32], mut x: u32) -> u32 {
+                while p[x as usize] != x {
+                    p[x as usize] = p[p[x as usize] as usize];
+                    x = p[x as usize];
+                }
+                x
+            }
+            let mut components = nbrs.len();
+            for &f in fs {
+                let others: Vec<u32> = faces[f as usize].into_iter().filter(|&c| c != g).collect();
+                let (a, b) = (
+                    on_edge[others[0] as usize] >> 8,
+                    on_edge[others[1] as usize] >> 8,
+                );
+                let (a, b) = (find(&mut parent, a), find(&mut parent, b));
+                if a != b {
+                    parent[a as usize] = b;
+                    components -= 1;
+                }
+            }
+            for &n in &nbrs {
+                on_edge[n as usize] = 0;
+            }
+            if !non_manifold && (border == 0 || border == 2) && components == 1 {
+                kinds[g as usize] = if border == 0 {
+                    VertexKind::Manifold
+                } else {
+                    VertexKind::Border
+                };
+            }
+        }
+        kinds
+    }
+
+    /// `classify` against the reference on random sets of distinct faces over few points (closed
+    /// fans, open fans, bow-ties, non-manifold edges, isolated points) and on a closed grid
+    /// torus: the same kinds.
+    #[test]
+    fn classify_matches_the_reference() {
+        let mut x: u64 = 0x2545_f491_4f6c_dd1d;
+        let mut rnd = |n: u64| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x % n) as u32
+        };
+        let mut seen = [0usize; 3];
+        for round in 0..400 {
+            let groups = 4 + rnd(12) as usize;
+            let count = 1 + rnd(3 * groups as u64) as usize;
+            let mut keys = std::collections::HashSet::new();
+            let mut faces = Vec::new();
+            for _ in 0..count {
+                let f = [rnd(groups as u64), rnd(groups as u64), rnd(groups as u64)];
+                let mut k = f;
+                k.sort_unstable();
+                if f[0] != f[1] && f[1] != f[2] && f[0] != f[2] && keys.insert(k) {
+                    faces.push(f);
+                }
+            }
+            if round % 4 == 0 {
+                // A closed torus of 3 x 4 points (every point manifold), with a random face
+                // dropped now and then (borders).
+                faces.clear();
+                for i in 0..3u32 {
+                    for j in 0..4u32 {
+                        let at = |a: u32, b: u32| (a % 3) * 4 + b % 4;
+                        faces.push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
+                        faces.push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
+                    }
+                }
+                if round % 8 == 0 {
+                    faces.remove(rnd(faces.len() as u64) as usize);
+                }
+            }
+            let groups = groups.max(12);
+            let pairs: Vec<(u32, u32)> = (faces.iter().enumerate())
+                .flat_map(|(f, c)| c.map(|g| (g, f as u32)))
+                .collect();
+            let group_faces = Rows::from_pairs(groups, &pairs);
+            let kinds = classify(&faces, &group_faces, groups);
+            assert_eq!(kinds, classify_reference(&faces, &group_faces, groups));
+            for k in kinds {
+                seen[k as usize] += 1;
+            }
+        }
+        assert!(seen.iter().all(|&n| n > 0), "every kind met: {seen:?}");
+        // A book of 300 pages on one edge (its count passes a byte) and a closed fan beside it.
+        let mut faces: Vec<[u32; 3]> = (2..302).map(|i| [0, 1, i]).collect();
+        faces.extend((0..5).map(|i| [302, 303 + i, 303 + (i + 1) % 5]));
+        let pairs: Vec<(u32, u32)> = (faces.iter().enumerate())
+            .flat_map(|(f, c)| c.map(|g| (g, f as u32)))
+            .collect();
+        let group_faces = Rows::from_pairs(308, &pairs);
+        let kinds = classify(&faces, &group_faces, 308);
+        assert_eq!(kinds, classify_reference(&faces, &group_faces, 308));
+        assert_eq!(kinds[0], VertexKind::Complex);
+        assert_eq!(kinds[302], VertexKind::Manifold);
+    }
 
     #[test]
     fn rows_from_pairs_keep_each_rows_items_in_order() {
