@@ -654,7 +654,8 @@ impl Builder<'_> {
         let p = &mut self.pts[g as usize];
         p.set_best(None);
         p.set_flag(F_ALIVE, false);
-        self.live.tidy(v);
+        // (v's list was tidied by the collapse.)
+        debug_assert!(self.live.faces_of(v).count() == self.live.group_faces.row(v).len());
     }
 
     /// Re-evaluates `g`'s best collapse and puts it in the queue (or takes `g` out); `check`: the

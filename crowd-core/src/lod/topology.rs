@@ -525,7 +525,7 @@ impl Live {
     }
 
     /// Moves group `u` onto `v`: faces holding both die (into `dead`), the other faces of `u` now hold
-    /// `v` (into `changed`).
+    /// `v` (into `changed`); `v`'s list holds no dead face after.
     pub fn collapse(&mut self, u: u32, v: u32, dead: &mut Vec<u32>, changed: &mut Vec<u32>) {
         dead.clear();
         changed.clear();
@@ -547,6 +547,9 @@ impl Live {
             }
         }
         self.group_faces.clear(u);
+        // v's own faces tidied before u's join them (those are alive): the same list as a tidy
+        // after, over fewer faces.
+        self.tidy(v);
         self.group_faces.extend(v, changed);
         self.group_alive[u as usize] = false;
     }
