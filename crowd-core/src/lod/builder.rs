@@ -1030,6 +1030,14 @@ impl Builder<'_> {
     fn has_targets(&self, u: u32, v: u32) -> bool {
         let m = self.mesh;
         let w = self.w;
+        // One copy each with the same material (most checks): the general rule's answer, from
+        // the point records (in cache) instead of the member rows.
+        let (pu, pv) = (&self.pts[u as usize], &self.pts[v as usize]);
+        if pu.flags & pv.flags & F_ONE_COPY != 0
+            && m.vertex_materials[pu.first as usize] == m.vertex_materials[pv.first as usize]
+        {
+            return true;
+        }
         let vs = w.members.row(v);
         let mut tris = Vec::new();
         w.members.row(u).iter().all(|&a| {
