@@ -190,6 +190,7 @@ const DEPTH_PAD: f32 = 1e-6;
 /// Bounds: in view space (depth `z` along the view axis, `c` the centre's x or y), the two tangent
 /// lines from the eye touch the sphere at slopes `(c z -+ r sqrt(c^2 + z^2 - r^2)) / (z^2 - r^2)`,
 /// valid because `z - r > near > 0`.
+#[inline]
 pub fn sphere_footprint(v: &FootprintView, center: Vec3, radius: f32) -> Option<SphereFootprint> {
     let c = v.view.transform_vector3(center);
     let z = -c.z;
@@ -220,6 +221,7 @@ pub fn sphere_footprint(v: &FootprintView, center: Vec3, radius: f32) -> Option<
 
 /// The model-space box `lo..hi` grown by the sphere's paddings, in model units (`scale` turns
 /// them from world units): rounding of the placement and the projection.
+#[inline]
 fn padded_box(lo: Vec3, hi: Vec3, scale: f32) -> (Vec3, Vec3) {
     let pad = Vec3::splat((hi - lo).max_element() * RADIUS_PAD_REL + RADIUS_PAD_ABS / scale);
     (lo - pad, hi + pad)
@@ -227,6 +229,7 @@ fn padded_box(lo: Vec3, hi: Vec3, scale: f32) -> (Vec3, Vec3) {
 
 /// The footprint of projected bounds `(x_lo, x_hi, y_lo, y_hi)` (pixels, rows down) whose nearest
 /// point is `nearest` from the eye: [`SphereFootprint::EMPTY`] when they hold no pixel centre.
+#[inline]
 fn bounds_footprint(
     v: &FootprintView,
     (x_lo, x_hi, y_lo, y_hi): (f32, f32, f32, f32),
@@ -243,6 +246,7 @@ fn bounds_footprint(
 
 /// The pixels whose centre `i + 0.5` lies within `[x_lo, x_hi] x [y_lo, y_hi]` (pixels, rows
 /// down) widened by [`CENTRE_PAD_PX`], clamped to the image; `None` when there is none.
+#[inline]
 fn centre_rect(v: &FootprintView, x_lo: f32, x_hi: f32, y_lo: f32, y_hi: f32) -> Option<PixelRect> {
     let (w, h) = (v.width as f32, v.height as f32);
     let x0 = ceil(x_lo - 0.5 - CENTRE_PAD_PX).max(0.0);
@@ -290,6 +294,7 @@ fn ceil(x: f32) -> f32 {
 
 /// The depth-buffer value of view distance `d` (wgpu's `far (d - near) / ((far - near) d)`,
 /// increasing in d), pulled nearer by [`DEPTH_PAD`].
+#[inline]
 fn footprint_depth(v: &FootprintView, d: f32) -> f32 {
     let depth = v.far * (d - v.near) / ((v.far - v.near) * d);
     (depth - DEPTH_PAD).max(0.0)
@@ -302,6 +307,7 @@ fn footprint_depth(v: &FootprintView, d: f32) -> f32 {
 /// projection lies within its corners' projections, and view depth, linear over it, is least at
 /// a corner. Narrower than the sphere for a standing character (a person's arms and legs swing
 /// over far less than the sphere's diameter), so more of it hides behind the people in front.
+#[inline]
 pub fn box_footprint(
     v: &FootprintView,
     origin: Vec3,
@@ -413,6 +419,7 @@ fn box_footprint_by_corner(
 /// [`DepthPyramid::max_over_span`] says so; a positive margin is at most that read's, a margin
 /// `<= 0` says only that the footprint is not hidden (cross-validation uses the margin to find
 /// near ties).
+#[inline]
 pub fn occlusion_margin(pyramid: &DepthPyramid, footprint: &SphereFootprint, span: u32) -> f32 {
     footprint.depth - pyramid.occlusion_max(footprint.rect, footprint.depth, span)
 }
@@ -529,6 +536,7 @@ impl DepthPyramid {
     }
 
     /// `rect` clamped to level 0, as `(x0, y0, x1, y1)`; `None` for an empty pyramid.
+    #[inline]
     fn clamped(&self, rect: PixelRect) -> Option<(u32, u32, u32, u32)> {
         let first = self.levels.first()?;
         let x1 = rect.x1.min(first.width - 1);
@@ -598,6 +606,7 @@ impl DepthPyramid {
     /// The level [`Self::occlusion_max`] and [`Self::max_over_span`] decide at for `rect` and
     /// `span`, and `rect`'s texels there (`x0..=x1` x `y0..=y1`, within the level): what a flat
     /// read of that level must cover to decide as they do. `None` for an empty pyramid.
+    #[inline]
     pub fn test_texels(&self, rect: PixelRect, span: u32) -> Option<(u32, PixelRect)> {
         let (x0, y0, x1, y1) = self.clamped(rect)?;
         let k = self.level_for(x0, y0, x1, y1, span);
@@ -617,6 +626,7 @@ impl DepthPyramid {
     /// level floor(log2(extent / (span - 1))) they are at most `span` plus one texel wide, so the
     /// answer is that or the next level (computed, not searched: this runs once per tested
     /// triangle).
+    #[inline]
     fn level_for(&self, x0: u32, y0: u32, x1: u32, y1: u32, span: u32) -> u32 {
         let span = span.max(2);
         let extent = (x1 - x0).max(y1 - y0);
