@@ -1059,9 +1059,12 @@ impl Builder<'_> {
     /// with its material and the nearest UV (and normal, unless flat-shaded). `None` when some copy
     /// has no copy of `v` with its material.
     fn member_targets(&self, u: u32, v: u32) -> Option<(Members, bool)> {
-        let w = self.w;
-        let vs = w.members.row(v);
-        if let ([a], [b]) = (w.members.row(u), vs) {
+        let (pu, pv) = (&self.pts[u as usize], &self.pts[v as usize]);
+        if pu.flags & pv.flags & F_ONE_COPY != 0 {
+            // (Each copy is its point's first member, in the point records: the member rows
+            // are not read.)
+            let (a, b) = (&pu.first, &pv.first);
+            debug_assert!(self.w.members.row(u) == [*a] && self.w.members.row(v) == [*b]);
             // One copy each (most points): the copy of v is the target if it shares a live triangle
             // with u's copy (always, for neighbours), as the general rule below would find. With
             // one copy each, a live triangle holds a and b exactly when a live face holds u and v
