@@ -144,8 +144,8 @@ pub struct SeenBands<'a> {
 }
 
 impl SeenBands<'_> {
-    /// Scans band `b`'s ids.
-    pub fn scan(&self, _b: usize, ids: &[u32]) {
+    /// Scans one band's ids (the bands in any order, each once).
+    pub fn scan(&self, ids: &[u32]) {
         let (covered, ground) = scan_band(ids, self.slot_seen);
         self.covered.fetch_add(covered, Ordering::Relaxed);
         self.ground.fetch_add(ground, Ordering::Relaxed);
@@ -750,9 +750,10 @@ mod tests {
         let want = full.remember(&ids, &plan, 12);
         let mut banded = OcclusionPass::new();
         let seen = banded.seen_bands(&plan, h);
-        for (b, band) in ids.chunks((rows * w) as usize).enumerate() {
+        // Back to front: the order of the bands does not matter.
+        for band in ids.chunks((rows * w) as usize).rev() {
             assert!(seen.counts().is_none());
-            seen.scan(b, band);
+            seen.scan(band);
         }
         let counts = seen.counts();
         assert_eq!(counts, Some(want));
