@@ -219,6 +219,111 @@ pub fn sphere_footprint(v: &FootprintView, center: Vec3, radius: f32) -> Option<
     Some(bounds_footprint(v, (x_lo, x_hi, y_lo, y_hi), nearest))
 }
 
+/// [`sphere_footprint`] of `N` spheres at once (camera-relative centres `cx`, `cy`, `cz`, radii
+/// `radius`), into `out`: each step a plain loop over the lanes that the compiler vectorizes, the
+/// same operations in the same order as one sphere at a time, so the same answers bit for bit
+/// (tested), for a fraction of the instructions (the occlusion stage runs this for every tested
+/// instance).
+pub fn sphere_footprints<const N: usize>(
+    v: &FootprintView,
+    [cx, cy, cz]: [&[f32; N]; 3],
+    radius: &[f32; N],
+    out: &mut [Option<SphereFootprint>; N],
+) {
+    // `Mat4::transform_vector3`: x_axis * x, then y_axis * y added to it, then z_axis * z.
+    let (xa, ya, za) = (v.view.x_axis, v.view.y_axis, v.view.z_axis);
+    let (mut x, mut y, mut z, mut r) = ([0.0f32; N], [0.0f32; N], [0.0f32; N], [0.0f32; N]);
+    for k in 0..N {
+        x[k] = za.x * cz[k] + (ya.x * cy[k] + xa.x * cx[k]);
+        y[k] = za.y * cz[k] + (ya.y * cy[k] + xa.y * cx[k]);
+        z[k] = -(za.z * cz[k] + (ya.z * cy[k] + xa.z * cx[k]));
+        r[k] = radius[k] * (1.0 + RADIUS_PAD_REL) + RADIUS_PAD_ABS;
+    }
+    let (w, h) = (v.width as f32, v.height as f32);
+    let (xs, ys) = (0.5 * v.x_scale, 0.5 * v.y_scale);
+    let (mut b, mut nearest) = ([[0.0f32; 4]; N], [0.0f32; N]);
+    for k in 0..N {
+        nearest[k] = z[k] - r[k];
+        let denom = z[k] * z[k] - r[k] * r[k];
+        let tx = (x[k] * x[k] + denom).max(0.0).sqrt();
+        let ty = (y[k] * y[k] + denom).max(0.0).sqrt();
+        let (u0, u1) = (
+            (x[k] * z[k] - r[k] * tx) / denom,
+            (x[k] * z[k] + r[k] * tx) / denom,
+        );
+        let (s0, s1) = (
+            (y[k] * z[k] - r[k] * ty) / denom,
+            (y[k] * z[k] + r[k] * ty) / denom,
+        );
+        b[k] = [
+            (0.5 + xs * u0) * w,
+            (0.5 + xs * u1) * w,
+            (0.5 - ys * s1) * h,
+            (0.5 - ys * s0) * h,
+        ];
+    }
+    let mut edges = [[0.0f32; 4]; N];
+    let mut depth = [0.0f32; N];
+    for k in 0..N {
+        edges[k] = [
+            lane_ceil(b[k][0] - 0.5 - CENTRE_PAD_PX).max(0.0),
+            lane_floor(b[k][1] - 0.5 + CENTRE_PAD_PX).min(w - 1.0),
+            lane_ceil(b[k][2] - 0.5 - CENTRE_PAD_PX).max(0.0),
+            lane_floor(b[k][3] - 0.5 + CENTRE_PAD_PX).min(h - 1.0),
+        ];
+        depth[k] = footprint_depth(v, nearest[k]);
+    }
+    for k in 0..N {
+        // NaN fails every comparison: `is_finite` first, then the near plane.
+        let testable = x[k].is_finite()
+            && y[k].is_finite()
+            && z[k].is_finite()
+            && r[k].is_finite()
+            && nearest[k] > v.near
+            && !b[k].iter().any(|e| e.is_nan());
+        let [x0, x1, y0, y1] = edges[k];
+        out[k] = testable.then(|| {
+            if x0 <= x1 && y0 <= y1 {
+                SphereFootprint {
+                    rect: PixelRect {
+                        x0: x0 as u32,
+                        y0: y0 as u32,
+                        x1: x1 as u32,
+                        y1: y1 as u32,
+                    },
+                    depth: depth[k],
+                }
+            } else {
+                SphereFootprint::EMPTY
+            }
+        });
+    }
+}
+
+/// [`floor`] without its branch, for lanes: the same value for every `x`.
+#[inline]
+fn lane_floor(x: f32) -> f32 {
+    let t = x as i32 as f32;
+    let f = if t > x { t - 1.0 } else { t };
+    if x.is_nan() || x.abs() >= 8_388_608.0 {
+        x
+    } else {
+        f
+    }
+}
+
+/// [`ceil`] without its branch, for lanes.
+#[inline]
+fn lane_ceil(x: f32) -> f32 {
+    let t = x as i32 as f32;
+    let c = if t < x { t + 1.0 } else { t };
+    if x.is_nan() || x.abs() >= 8_388_608.0 {
+        x
+    } else {
+        c
+    }
+}
+
 /// The model-space box `lo..hi` grown by the sphere's paddings, in model units (`scale` turns
 /// them from world units): rounding of the placement and the projection.
 #[inline]
@@ -987,6 +1092,53 @@ mod tests {
             assert_eq!(ceil(x), x.ceil(), "ceil {x}");
         }
         assert!(floor(f32::NAN).is_nan() && ceil(f32::NAN).is_nan());
+    }
+
+    /// Eight spheres at a time give what one at a time gives, bit for bit: in front, behind,
+    /// through the near plane, off the image, between two pixel centres, huge and not finite.
+    #[test]
+    fn sphere_footprints_in_lanes_give_the_bits_of_one_at_a_time() {
+        let cam = camera();
+        let v = FootprintView::new(&cam);
+        let mut rng = crate::scene::rng::SplitMix64::new(12);
+        let mut r = |a: f32, b: f32| a + (b - a) * rng.next_f32();
+        let special = [f32::NAN, f32::INFINITY, -f32::INFINITY, 1e30, -1e30, 0.0];
+        let (mut kinds, mut k) = ([0u32; 3], 0usize);
+        for _ in 0..5_000 {
+            let mut c = [[0.0f32; 8]; 3];
+            let mut radius = [0.0f32; 8];
+            for lane in 0..8 {
+                let far = [1.0f32, 10.0, 1e3, 1e6][k % 4];
+                for (axis, c) in c.iter_mut().enumerate() {
+                    c[lane] = r(-far, far) + if axis == 2 { r(-far, 0.0) } else { 0.0 };
+                }
+                radius[lane] = r(0.0, 3.0) * [1.0f32, 0.01, 10.0][k % 3];
+                k += 1;
+                if k % 97 == 0 {
+                    c[k % 3][lane] = special[k % special.len()];
+                }
+                if k % 89 == 0 {
+                    radius[lane] = special[k % special.len()];
+                }
+            }
+            let mut out = [None; 8];
+            sphere_footprints(&v, [&c[0], &c[1], &c[2]], &radius, &mut out);
+            for lane in 0..8 {
+                let centre = Vec3::new(c[0][lane], c[1][lane], c[2][lane]);
+                let one = sphere_footprint(&v, centre, radius[lane]);
+                match (out[lane], one) {
+                    (Some(a), Some(b)) => {
+                        assert_eq!(a.rect, b.rect, "{centre} {}", radius[lane]);
+                        assert_eq!(a.depth.to_bits(), b.depth.to_bits());
+                        kinds[usize::from(a == SphereFootprint::EMPTY)] += 1;
+                    }
+                    (None, None) => kinds[2] += 1,
+                    (a, b) => panic!("{a:?} against {b:?} at {centre} {}", radius[lane]),
+                }
+            }
+        }
+        // Footprints with pixels, empty ones and untestable spheres were all exercised.
+        assert!(kinds.iter().all(|&n| n > 200), "{kinds:?}");
     }
 
     #[test]

@@ -230,7 +230,8 @@ fn footprint_tests(
 
 /// Phase 2's whole per-instance test (`InstanceTest::margin`: footprints and pyramid reads) on
 /// the instances a steady default frame tested, against its own pyramid, on one thread: with
-/// each interval's box and the pyramid read in rows where it can be (what the frame does), the
+/// each interval's box and the pyramid read in rows where it can be, the spheres' footprints
+/// eight at a time (`-lanes`, what the frame does) or one at a time, the
 /// same refined throughout (session 6's read), with the clip's box (session 6's box), and with
 /// the box alone. The hidden counts are printed; the interval boxes hide a superset.
 fn instance_tests(
@@ -301,6 +302,24 @@ fn instance_tests(
                 .iter()
                 .map(box_first)
                 .fold(0.0f32, |a, m| a.max(std::hint::black_box(m)))
+        })
+    });
+    // The frame's form: the spheres' footprints eight at a time, the same margins bit for bit.
+    let lanes: Vec<_> = tested.iter().map(Some).collect();
+    let mut out = vec![f32::NAN; lanes.len()];
+    interval.margins(&lanes, &mut out);
+    for (i, m) in tested.iter().zip(&out) {
+        assert_eq!(
+            interval.margin(i).to_bits(),
+            m.to_bits(),
+            "lanes against one by one"
+        );
+    }
+    g.bench_function("tests-interval-boxes-lanes", |b| {
+        b.iter(|| {
+            interval.margins(&lanes, &mut out);
+            out.iter()
+                .fold(0.0f32, |a, &m| a.max(std::hint::black_box(m)))
         })
     });
     for (name, t) in [

@@ -18,8 +18,8 @@
 use crowd_core::anim::frame_blend;
 use crowd_core::frame::{FramePlan, InstanceRecord, PlannedInstance};
 use crowd_core::occlusion::{
-    box_footprint, reduce_rows, sphere_footprint, DepthPyramid, FootprintView, OcclusionBoxes,
-    OcclusionSettings, SphereFootprint,
+    box_footprint, reduce_rows, sphere_footprint, sphere_footprints, DepthPyramid, FootprintView,
+    OcclusionBoxes, OcclusionSettings, SphereFootprint,
 };
 use crowd_core::pool::CharacterPool;
 use crowd_core::scene::instance::{
@@ -220,6 +220,10 @@ fn test_box<'a>(
     }
 }
 
+/// Instances [`InstanceTest::margins`] takes at a time (eight lanes: two SSE registers of the
+/// x86-64 baseline).
+pub const TEST_LANES: usize = 8;
+
 /// Phase 2's test of one instance against the phase-1 pyramid, with everything it reads: its
 /// clip's sphere first, then (when that does not hide it) its animated box ([`OcclusionBoxes`]).
 #[derive(Clone, Copy, Debug)]
@@ -250,8 +254,48 @@ impl InstanceTest<'_> {
     /// both reach the near plane), which keeps it.
     pub fn margin(&self, inst: &InstanceRecord) -> f32 {
         // One `sin_cos` for the sphere and the box.
-        let (sin, cos) = heading_sin_cos(inst);
-        let m = self.sphere_margin(inst, (sin, cos));
+        let sc = heading_sin_cos(inst);
+        self.after_sphere(inst, sc, self.sphere_margin(inst, sc))
+    }
+
+    /// [`Self::margin`] of each `Some` instance of `insts` into the same place of `out` (the
+    /// others' left as they are), the spheres' footprints [`TEST_LANES`] at a time
+    /// (`crowd_core::occlusion::sphere_footprints`): the same margins, bit for bit.
+    pub fn margins(&self, insts: &[Option<&InstanceRecord>], out: &mut [f32]) {
+        const L: usize = TEST_LANES;
+        for (insts, out) in insts.chunks(L).zip(out.chunks_mut(L)) {
+            let (mut c, mut radius) = ([[0.0f32; L]; 3], [0.0f32; L]);
+            let mut sc = [(0.0f32, 1.0f32); L];
+            let mut sphere = [false; L];
+            for (k, inst) in insts.iter().enumerate() {
+                let Some((inst, bounds)) = inst.and_then(|i| Some((i, clip_bounds(self.pool, i)?)))
+                else {
+                    continue;
+                };
+                sc[k] = heading_sin_cos(inst);
+                let s = sphere_relative_sc(inst, bounds, self.eye, self.time, sc[k].0, sc[k].1);
+                (c[0][k], c[1][k], c[2][k], radius[k]) =
+                    (s.center.x, s.center.y, s.center.z, s.radius);
+                sphere[k] = true;
+            }
+            let mut fps = [None; L];
+            sphere_footprints(&self.view, [&c[0], &c[1], &c[2]], &radius, &mut fps);
+            for (k, (inst, out)) in insts.iter().zip(out).enumerate() {
+                let Some(inst) = inst else {
+                    continue;
+                };
+                let m = match fps[k] {
+                    Some(fp) if sphere[k] => self.footprint_margin(&fp),
+                    _ => f32::NAN,
+                };
+                *out = self.after_sphere(inst, sc[k], m);
+            }
+        }
+    }
+
+    /// [`Self::margin`] after its sphere's margin `m`: `m` when it hides `inst`, else the box's
+    /// step.
+    fn after_sphere(&self, inst: &InstanceRecord, (sin, cos): (f32, f32), m: f32) -> f32 {
         // The box, narrower than the sphere for a standing person, hides more behind a crowd
         // (default frame, 14,813 tested: 10,815 hidden by spheres alone, 12,899 with the clips'
         // boxes, 13,141 with the intervals'). The sphere goes first: it needs no second
@@ -499,13 +543,18 @@ impl OcclusionPass {
         self.tested.resize(full.instances.len(), f32::NAN);
         let firsts = &self.in_first;
         full.instances
-            .par_iter()
-            .zip(self.tested.par_iter_mut())
-            .zip(firsts.par_iter())
-            .for_each(|((e, m), &f)| {
-                if !f && built {
-                    *m = test.margin(&instances[e.id as usize]);
+            .par_chunks(TEST_LANES)
+            .zip(self.tested.par_chunks_mut(TEST_LANES))
+            .zip(firsts.par_chunks(TEST_LANES))
+            .for_each(|((es, ms), fs)| {
+                if !built {
+                    return;
                 }
+                let mut lanes = [None; TEST_LANES];
+                for ((l, e), &f) in lanes.iter_mut().zip(es).zip(fs) {
+                    *l = (!f).then(|| &instances[e.id as usize]);
+                }
+                test.margins(&lanes[..es.len()], ms);
             });
         self.stats.ms.tests = super::ms(t);
         let laid = Instant::now();

@@ -51,11 +51,10 @@ impl PyramidRead {
         if self == PyramidRead::Rows && rows_available() {
             if let Some((k, t)) = pyramid.test_texels(rect, span) {
                 if t.x1 - t.x0 < ROWS_MAX_WIDTH && t.y1 - t.y0 < ROWS_MAX_HEIGHT {
-                    let level = &pyramid.levels[k as usize];
-                    // SAFETY: AVX-512F is present (checked above); `t` lies within the level
-                    // (`test_texels`), and `scan_rows` reads only the lanes within `t`.
+                    // SAFETY: AVX-512F is present (checked above); `t` lies within level `k`
+                    // (`test_texels`), so `t` halved lies within level `k + 1`.
                     #[cfg(target_arch = "x86_64")]
-                    return unsafe { scan_rows(&level.texels, level.width as usize, t, depth) };
+                    return unsafe { scan_two_levels(pyramid, k as usize, t, depth) };
                 }
             }
         }
@@ -73,6 +72,40 @@ fn rows_available() -> bool {
     {
         false
     }
+}
+
+/// Rows of at least this many texels at the test level are read first one level up
+/// ([`scan_two_levels`]).
+const COARSE_FIRST_ROWS: u32 = 8;
+
+/// [`scan_rows`] of `t` at level `k`, read first at level `k + 1` when `t` is tall enough
+/// ([`COARSE_FIRST_ROWS`]): a texel there is the max of the 2 x 2 below, so a footprint hidden
+/// there is hidden at `k` (the answer, that level's max, is at least `k`'s), for a quarter of
+/// the loads; most tested footprints lie deep behind the crowd and are. Otherwise (a texel at
+/// or past `depth` one level up, which may lie just outside `t`) level `k` decides.
+///
+/// # Safety
+/// AVX-512F must be present and `t` within level `k` of `pyramid`.
+#[cfg(target_arch = "x86_64")]
+#[clippy::msrv = "1.89"]
+#[target_feature(enable = "avx512f")]
+unsafe fn scan_two_levels(pyramid: &DepthPyramid, k: usize, t: PixelRect, depth: f32) -> f32 {
+    if t.y1 - t.y0 + 1 >= COARSE_FIRST_ROWS {
+        if let Some(up) = pyramid.levels.get(k + 1) {
+            let half = PixelRect {
+                x0: t.x0 >> 1,
+                y0: t.y0 >> 1,
+                x1: t.x1 >> 1,
+                y1: t.y1 >> 1,
+            };
+            let m = scan_rows(&up.texels, up.width as usize, half, depth);
+            if depth > m {
+                return m;
+            }
+        }
+    }
+    let level = &pyramid.levels[k];
+    scan_rows(&level.texels, level.width as usize, t, depth)
 }
 
 /// The texels of `t` (at most [`ROWS_MAX_WIDTH`] wide) in `texels` (rows of `width`), row by
@@ -129,11 +162,11 @@ mod tests {
     /// On random pyramids (sizes whose rows are not a multiple of 16, depths with runs; a depth
     /// image holds no NaN, on which the refinement and the flat read differ), rectangles of every width up to past the flat scan's, near the image's right and
     /// bottom edges too, depths and spans: both reads decide as the flat `max_over_span`, and
-    /// the flat scan's hidden answer is that read's max.
+    /// the row scan's hidden answer is at least that read's max (it, or one level up's).
     #[test]
     fn row_scans_decide_as_the_flat_read() {
         let mut rng = SplitMix64::new(21);
-        let mut scanned = 0;
+        let (mut scanned, mut exact) = (0, 0);
         for (w, h) in [
             (1280u32, 720u32),
             (37, 29),
@@ -177,7 +210,9 @@ mod tests {
                         let (_, t) = p.test_texels(rect, span).unwrap();
                         if t.x1 - t.x0 < ROWS_MAX_WIDTH && t.y1 - t.y0 < ROWS_MAX_HEIGHT {
                             scanned += 1;
-                            assert_eq!(m.to_bits(), flat.to_bits(), "the flat max");
+                            // The flat max, or one level up's when that level hid it.
+                            assert!(m >= flat, "{m} under the flat max {flat}");
+                            exact += u32::from(m.to_bits() == flat.to_bits());
                         }
                     }
                 }
@@ -185,6 +220,10 @@ mod tests {
         }
         if rows_available() {
             assert!(scanned > 1000, "{scanned} hidden answers scanned flat");
+            assert!(
+                exact > 100 && exact < scanned,
+                "{exact} of {scanned} at the flat max"
+            );
         }
     }
 }
