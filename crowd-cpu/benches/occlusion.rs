@@ -222,7 +222,7 @@ fn footprint_tests(
         pyramid.max_over_span(fp.rect, DEFAULT_TEST_SPAN)
     });
     bench(g, "footprints-flat-2x2", &|fp| pyramid.max_over(fp.rect));
-    let rows = crowd_cpu::frame::occlusion_scan::PyramidRead::Rows;
+    let rows = crowd_cpu::frame::occlusion_scan::PyramidRead::best();
     bench(g, "footprints-rows", &|fp| {
         rows.occlusion_max(&pyramid, fp.rect, fp.depth, DEFAULT_TEST_SPAN)
     });

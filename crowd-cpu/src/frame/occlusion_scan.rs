@@ -21,25 +21,29 @@ pub enum PyramidRead {
     /// [`DepthPyramid::occlusion_max`] for every footprint.
     Refine,
     /// Footprints at most [`ROWS_MAX_WIDTH`] x [`ROWS_MAX_HEIGHT`] texels at their test level
-    /// scanned flat in 16-lane rows (AVX-512F), the others refined. Only where the CPU has
-    /// AVX-512F ([`PyramidRead::best`]); elsewhere it refines.
-    Rows,
+    /// scanned flat in 16-lane rows (AVX-512F), the others refined. Made only where the CPU has
+    /// AVX-512F ([`PyramidRead::rows`]), so a read needs no check.
+    Rows(RowsFeature),
 }
+
+/// Proof that this CPU has AVX-512F (the only way to make one is [`PyramidRead::rows`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RowsFeature(());
 
 impl PyramidRead {
     /// [`PyramidRead::Rows`] where this CPU has AVX-512F, else [`PyramidRead::Refine`].
     pub fn best() -> Self {
-        if rows_available() {
-            PyramidRead::Rows
-        } else {
-            PyramidRead::Refine
-        }
+        Self::rows().unwrap_or(PyramidRead::Refine)
+    }
+
+    /// [`PyramidRead::Rows`], where this CPU has AVX-512F.
+    pub fn rows() -> Option<Self> {
+        rows_available().then_some(PyramidRead::Rows(RowsFeature(())))
     }
 
     /// What [`DepthPyramid::occlusion_max`] answers for `rect`, `depth` and `span`, read this
     /// way: `m` with `depth > m` exactly when `depth > pyramid.max_over_span(rect, span)`; when
-    /// hidden, a max at least that read's (the flat scan: exactly it), when not, a texel at or
-    /// past `depth`.
+    /// hidden, a max at least that read's, when not, a texel at or past `depth`.
     #[inline]
     pub fn occlusion_max(
         self,
@@ -48,13 +52,15 @@ impl PyramidRead {
         depth: f32,
         span: u32,
     ) -> f32 {
-        if self == PyramidRead::Rows && rows_available() {
+        if let PyramidRead::Rows(RowsFeature(())) = self {
             if let Some((k, t)) = pyramid.test_texels(rect, span) {
                 if t.x1 - t.x0 < ROWS_MAX_WIDTH && t.y1 - t.y0 < ROWS_MAX_HEIGHT {
-                    // SAFETY: AVX-512F is present (checked above); `t` lies within level `k`
-                    // (`test_texels`), so `t` halved lies within level `k + 1`.
+                    // SAFETY: AVX-512F is present (a `RowsFeature` exists); `t` lies within
+                    // level `k` (`test_texels`), so `t` halved lies within level `k + 1`.
                     #[cfg(target_arch = "x86_64")]
                     return unsafe { scan_two_levels(pyramid, k as usize, t, depth) };
+                    #[cfg(not(target_arch = "x86_64"))]
+                    let _ = k;
                 }
             }
         }
@@ -197,7 +203,8 @@ mod tests {
                 let d = rng.next_f32() * 1.1;
                 let span = [2u32, 3, 8, 64, u32::MAX][rng.below(5)];
                 let flat = p.max_over_span(rect, span);
-                for read in [PyramidRead::Refine, PyramidRead::Rows] {
+                let reads = [Some(PyramidRead::Refine), PyramidRead::rows()];
+                for read in reads.into_iter().flatten() {
                     let m = read.occlusion_max(&p, rect, d, span);
                     assert_eq!(
                         d > m,
@@ -206,7 +213,7 @@ mod tests {
                     );
                     if d <= m {
                         assert!(m >= d, "{read:?}: a visible answer at or past the depth");
-                    } else if read == PyramidRead::Rows {
+                    } else if read != PyramidRead::Refine {
                         let (_, t) = p.test_texels(rect, span).unwrap();
                         if t.x1 - t.x0 < ROWS_MAX_WIDTH && t.y1 - t.y0 < ROWS_MAX_HEIGHT {
                             scanned += 1;
