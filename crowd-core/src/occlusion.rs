@@ -192,31 +192,14 @@ const DEPTH_PAD: f32 = 1e-6;
 /// valid because `z - r > near > 0`.
 #[inline]
 pub fn sphere_footprint(v: &FootprintView, center: Vec3, radius: f32) -> Option<SphereFootprint> {
-    let c = v.view.transform_vector3(center);
-    let z = -c.z;
-    let r = radius * (1.0 + RADIUS_PAD_REL) + RADIUS_PAD_ABS;
-    let nearest = z - r;
-    // NaN fails every comparison: `is_finite` first, then the near plane.
-    if !c.is_finite() || !r.is_finite() || nearest <= v.near {
-        return None;
-    }
-    let denom = z * z - r * r;
-    let slopes = |c: f32| {
-        let t = (c * c + denom).max(0.0).sqrt();
-        ((c * z - r * t) / denom, (c * z + r * t) / denom)
-    };
-    let (w, h) = (v.width as f32, v.height as f32);
-    let (u0, u1) = slopes(c.x);
-    let (s0, s1) = slopes(c.y);
-    // NDC x right, NDC y up; pixel rows grow downwards.
-    let x_lo = (0.5 + 0.5 * v.x_scale * u0) * w;
-    let x_hi = (0.5 + 0.5 * v.x_scale * u1) * w;
-    let y_lo = (0.5 - 0.5 * v.y_scale * s1) * h;
-    let y_hi = (0.5 - 0.5 * v.y_scale * s0) * h;
-    if [x_lo, x_hi, y_lo, y_hi].iter().any(|b| b.is_nan()) {
-        return None;
-    }
-    Some(bounds_footprint(v, (x_lo, x_hi, y_lo, y_hi), nearest))
+    let mut out = [None];
+    sphere_footprints(
+        v,
+        [&[center.x], &[center.y], &[center.z]],
+        &[radius],
+        &mut out,
+    );
+    out[0]
 }
 
 /// [`sphere_footprint`] of `N` spheres at once (camera-relative centres `cx`, `cy`, `cz`, radii
@@ -265,12 +248,7 @@ pub fn sphere_footprints<const N: usize>(
     let mut edges = [[0.0f32; 4]; N];
     let mut depth = [0.0f32; N];
     for k in 0..N {
-        edges[k] = [
-            lane_ceil(b[k][0] - 0.5 - CENTRE_PAD_PX).max(0.0),
-            lane_floor(b[k][1] - 0.5 + CENTRE_PAD_PX).min(w - 1.0),
-            lane_ceil(b[k][2] - 0.5 - CENTRE_PAD_PX).max(0.0),
-            lane_floor(b[k][3] - 0.5 + CENTRE_PAD_PX).min(h - 1.0),
-        ];
+        edges[k] = centre_edges(v, b[k]);
         depth[k] = footprint_depth(v, nearest[k]);
     }
     for k in 0..N {
@@ -281,46 +259,7 @@ pub fn sphere_footprints<const N: usize>(
             && r[k].is_finite()
             && nearest[k] > v.near
             && !b[k].iter().any(|e| e.is_nan());
-        let [x0, x1, y0, y1] = edges[k];
-        out[k] = testable.then(|| {
-            if x0 <= x1 && y0 <= y1 {
-                SphereFootprint {
-                    rect: PixelRect {
-                        x0: x0 as u32,
-                        y0: y0 as u32,
-                        x1: x1 as u32,
-                        y1: y1 as u32,
-                    },
-                    depth: depth[k],
-                }
-            } else {
-                SphereFootprint::EMPTY
-            }
-        });
-    }
-}
-
-/// [`floor`] without its branch, for lanes: the same value for every `x`.
-#[inline]
-fn lane_floor(x: f32) -> f32 {
-    let t = x as i32 as f32;
-    let f = if t > x { t - 1.0 } else { t };
-    if x.is_nan() || x.abs() >= 8_388_608.0 {
-        x
-    } else {
-        f
-    }
-}
-
-/// [`ceil`] without its branch, for lanes.
-#[inline]
-fn lane_ceil(x: f32) -> f32 {
-    let t = x as i32 as f32;
-    let c = if t < x { t + 1.0 } else { t };
-    if x.is_nan() || x.abs() >= 8_388_608.0 {
-        x
-    } else {
-        c
+        out[k] = testable.then(|| footprint_of_edges(edges[k], depth[k]));
     }
 }
 
@@ -340,60 +279,70 @@ fn bounds_footprint(
     (x_lo, x_hi, y_lo, y_hi): (f32, f32, f32, f32),
     nearest: f32,
 ) -> SphereFootprint {
-    match centre_rect(v, x_lo, x_hi, y_lo, y_hi) {
-        Some(rect) => SphereFootprint {
-            rect,
-            depth: footprint_depth(v, nearest),
-        },
-        None => SphereFootprint::EMPTY,
-    }
+    footprint_of_edges(
+        centre_edges(v, [x_lo, x_hi, y_lo, y_hi]),
+        footprint_depth(v, nearest),
+    )
 }
 
-/// The pixels whose centre `i + 0.5` lies within `[x_lo, x_hi] x [y_lo, y_hi]` (pixels, rows
-/// down) widened by [`CENTRE_PAD_PX`], clamped to the image; `None` when there is none.
+/// The first and last pixel columns and rows `[x0, x1, y0, y1]` whose centre `i + 0.5` lies
+/// within the bounds `[x_lo, x_hi, y_lo, y_hi]` (pixels, rows down) widened by
+/// [`CENTRE_PAD_PX`], clamped to the image (`x0 > x1` or `y0 > y1`: none).
 #[inline]
-fn centre_rect(v: &FootprintView, x_lo: f32, x_hi: f32, y_lo: f32, y_hi: f32) -> Option<PixelRect> {
+fn centre_edges(v: &FootprintView, [x_lo, x_hi, y_lo, y_hi]: [f32; 4]) -> [f32; 4] {
     let (w, h) = (v.width as f32, v.height as f32);
-    let x0 = ceil(x_lo - 0.5 - CENTRE_PAD_PX).max(0.0);
-    let x1 = floor(x_hi - 0.5 + CENTRE_PAD_PX).min(w - 1.0);
-    let y0 = ceil(y_lo - 0.5 - CENTRE_PAD_PX).max(0.0);
-    let y1 = floor(y_hi - 0.5 + CENTRE_PAD_PX).min(h - 1.0);
-    (x0 <= x1 && y0 <= y1).then_some(PixelRect {
-        x0: x0 as u32,
-        y0: y0 as u32,
-        x1: x1 as u32,
-        y1: y1 as u32,
-    })
+    [
+        ceil(x_lo - 0.5 - CENTRE_PAD_PX).max(0.0),
+        floor(x_hi - 0.5 + CENTRE_PAD_PX).min(w - 1.0),
+        ceil(y_lo - 0.5 - CENTRE_PAD_PX).max(0.0),
+        floor(y_hi - 0.5 + CENTRE_PAD_PX).min(h - 1.0),
+    ]
+}
+
+/// The footprint of [`centre_edges`]' pixels at `depth`, [`SphereFootprint::EMPTY`] when there
+/// are none.
+#[inline]
+fn footprint_of_edges([x0, x1, y0, y1]: [f32; 4], depth: f32) -> SphereFootprint {
+    if x0 <= x1 && y0 <= y1 {
+        SphereFootprint {
+            rect: PixelRect {
+                x0: x0 as u32,
+                y0: y0 as u32,
+                x1: x1 as u32,
+                y1: y1 as u32,
+            },
+            depth,
+        }
+    } else {
+        SphereFootprint::EMPTY
+    }
 }
 
 /// `x.floor()` without the libm call it is on the x86-64 baseline (SSE2 has no rounding
-/// instruction; four of these per footprint were 2% of a million-instance frame's samples): the
-/// same value for every `x` (a zero's sign aside), by truncation where `x` has a fraction.
+/// instruction; four of these per footprint were 2% of a million-instance frame's samples) and
+/// without a branch (it runs in the footprints' lanes): the same value for every `x` (a zero's
+/// sign aside), by truncation where `x` has a fraction.
 #[inline]
 fn floor(x: f32) -> f32 {
+    let t = x as i32 as f32;
+    let f = if t > x { t - 1.0 } else { t };
     // From 2^23 on (and for infinities and NaN) every f32 is its own floor.
     if x.is_nan() || x.abs() >= 8_388_608.0 {
-        return x.floor();
-    }
-    let t = x as i32 as f32;
-    if t > x {
-        t - 1.0
+        x
     } else {
-        t
+        f
     }
 }
 
 /// `x.ceil()` as [`floor`] does it.
 #[inline]
 fn ceil(x: f32) -> f32 {
-    if x.is_nan() || x.abs() >= 8_388_608.0 {
-        return x.ceil();
-    }
     let t = x as i32 as f32;
-    if t < x {
-        t + 1.0
+    let c = if t < x { t + 1.0 } else { t };
+    if x.is_nan() || x.abs() >= 8_388_608.0 {
+        x
     } else {
-        t
+        c
     }
 }
 
@@ -514,6 +463,41 @@ fn box_footprint_by_corner(
         (x_lo, x_hi) = (x_lo.min(x), x_hi.max(x));
         (y_lo, y_hi) = (y_lo.min(y), y_hi.max(y));
         nearest = nearest.min(z);
+    }
+    Some(bounds_footprint(v, (x_lo, x_hi, y_lo, y_hi), nearest))
+}
+
+/// [`sphere_footprint`] through glam, one sphere: the plain form of the lanes' arithmetic, kept
+/// as the peer the tests hold them to, bit for bit.
+#[cfg(test)]
+fn sphere_footprint_by_glam(
+    v: &FootprintView,
+    center: Vec3,
+    radius: f32,
+) -> Option<SphereFootprint> {
+    let c = v.view.transform_vector3(center);
+    let z = -c.z;
+    let r = radius * (1.0 + RADIUS_PAD_REL) + RADIUS_PAD_ABS;
+    let nearest = z - r;
+    // NaN fails every comparison: `is_finite` first, then the near plane.
+    if !c.is_finite() || !r.is_finite() || nearest <= v.near {
+        return None;
+    }
+    let denom = z * z - r * r;
+    let slopes = |c: f32| {
+        let t = (c * c + denom).max(0.0).sqrt();
+        ((c * z - r * t) / denom, (c * z + r * t) / denom)
+    };
+    let (w, h) = (v.width as f32, v.height as f32);
+    let (u0, u1) = slopes(c.x);
+    let (s0, s1) = slopes(c.y);
+    // NDC x right, NDC y up; pixel rows grow downwards.
+    let x_lo = (0.5 + 0.5 * v.x_scale * u0) * w;
+    let x_hi = (0.5 + 0.5 * v.x_scale * u1) * w;
+    let y_lo = (0.5 - 0.5 * v.y_scale * s1) * h;
+    let y_hi = (0.5 - 0.5 * v.y_scale * s0) * h;
+    if [x_lo, x_hi, y_lo, y_hi].iter().any(|b| b.is_nan()) {
+        return None;
     }
     Some(bounds_footprint(v, (x_lo, x_hi, y_lo, y_hi), nearest))
 }
@@ -1094,8 +1078,9 @@ mod tests {
         assert!(floor(f32::NAN).is_nan() && ceil(f32::NAN).is_nan());
     }
 
-    /// Eight spheres at a time give what one at a time gives, bit for bit: in front, behind,
-    /// through the near plane, off the image, between two pixel centres, huge and not finite.
+    /// Eight spheres at a time give what the glam form gives one at a time, bit for bit: in
+    /// front, behind, through the near plane, off the image, between two pixel centres, huge and
+    /// not finite.
     #[test]
     fn sphere_footprints_in_lanes_give_the_bits_of_one_at_a_time() {
         let cam = camera();
@@ -1125,7 +1110,7 @@ mod tests {
             sphere_footprints(&v, [&c[0], &c[1], &c[2]], &radius, &mut out);
             for lane in 0..8 {
                 let centre = Vec3::new(c[0][lane], c[1][lane], c[2][lane]);
-                let one = sphere_footprint(&v, centre, radius[lane]);
+                let one = sphere_footprint_by_glam(&v, centre, radius[lane]);
                 match (out[lane], one) {
                     (Some(a), Some(b)) => {
                         assert_eq!(a.rect, b.rect, "{centre} {}", radius[lane]);
