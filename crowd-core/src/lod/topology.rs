@@ -645,62 +645,79 @@ impl Fans {
 mod tests {
     use super::*;
 
-    /// `classify` as it was until session 7 (growing lists), a plain reference.
+    /// `classify` as it was at 5a401be, before session 7 (a saturating count per neighbour, the
+    /// border counted in a pass of its own, growing lists), verbatim: a reference written
+    /// independently of the packed word the new one keeps per neighbour.
     fn classify_reference(
         faces: &[[u32; 3]],
         group_faces: &Rows,
         groups: usize,
     ) -> Vec<VertexKind> {
         let mut kinds = vec![VertexKind::Complex; groups];
-        let mut on_edge = vec![0u32; groups];
+        let mut nbrs: Vec<u32> = Vec::new();
+        let mut parent: Vec<usize> = Vec::new();
+        // While g is classified: for each neighbour n, the faces on edge (g, n) (faces are distinct
+        // triples, so the faces of g that hold n) and n's index in `nbrs`. Reset after each g; a sort
+        // of the neighbours and a map of all edges did the same work at several times the cost.
+        let mut on_edge = vec![0u8; groups];
+        let mut local = vec![0u32; groups];
         for g in 0..groups as u32 {
-            let mut nbrs: Vec<u32> = Vec::new();
+            nbrs.clear();
             let fs = group_faces.row(g);
-            let (mut border, mut non_manifold) = (0i32, false);
             for &f in fs {
-                for c in faces[f as usize] {
+                for &c in &faces[f as usize] {
                     if c != g {
                         let n = &mut on_edge[c as usize];
-                        match *n & 0xff {
-                            0 => {
-                                *n = ((nbrs.len() as u32) << 8) | 1;
-                                nbrs.push(c);
-                                border += 1;
-                            }
-                            1 => {
-                                *n += 1;
-                                border -= 1;
-                            }
-                            _ => non_manifold = true,
+                        if *n == 0 {
+                            local[c as usize] = nbrs.len() as u32;
+                            nbrs.push(c);
                         }
+                        *n = n.saturating_add(1);
                     }
                 }
             }
-            let mut parent: Vec<u32> = (0..nbrs.len() as u32).collect();
-            fn find(p: &mut [u32], mut x: u32) -> u32 {
-                while p[x as usize] != x {
-                    p[x as usize] = p[p[x as usize] as usize];
-                    x = p[x as usize];
-                }
-                x
-            }
-            let mut components = nbrs.len();
-            for &f in fs {
-                let others: Vec<u32> = faces[f as usize].into_iter().filter(|&c| c != g).collect();
-                let (a, b) = (
-                    on_edge[others[0] as usize] >> 8,
-                    on_edge[others[1] as usize] >> 8,
-                );
-                let (a, b) = (find(&mut parent, a), find(&mut parent, b));
-                if a != b {
-                    parent[a as usize] = b;
-                    components -= 1;
+            let mut border = 0;
+            let mut non_manifold = false;
+            for &n in &nbrs {
+                match on_edge[n as usize] {
+                    1 => border += 1,
+                    2 => {}
+                    _ => non_manifold = true,
                 }
             }
             for &n in &nbrs {
                 on_edge[n as usize] = 0;
             }
-            if !non_manifold && (border == 0 || border == 2) && components == 1 {
+            if non_manifold || !(border == 0 || border == 2) {
+                continue;
+            }
+            // Components of the link graph by union-find on the (few) neighbours.
+            parent.clear();
+            parent.extend(0..nbrs.len());
+            fn find(p: &mut [usize], mut x: usize) -> usize {
+                while p[x] != x {
+                    p[x] = p[p[x]];
+                    x = p[x];
+                }
+                x
+            }
+            let mut components = nbrs.len();
+            for &f in fs {
+                let face = faces[f as usize];
+                let mut others = face
+                    .iter()
+                    .filter(|&&c| c != g)
+                    .map(|&c| local[c as usize] as usize);
+                let (Some(a), Some(b)) = (others.next(), others.next()) else {
+                    continue;
+                };
+                let (a, b) = (find(&mut parent, a), find(&mut parent, b));
+                if a != b {
+                    parent[a] = b;
+                    components -= 1;
+                }
+            }
+            if components == 1 {
                 kinds[g as usize] = if border == 0 {
                     VertexKind::Manifold
                 } else {
@@ -786,5 +803,12 @@ mod tests {
         assert_eq!(rows.row(2), [7, 5, 6]);
         assert_eq!(rows.row(3), [9]);
         assert!(Rows::from_pairs(0, &[]).is_empty());
+        let row_of = [2, u32::MAX, 0, 2, 3, u32::MAX, 2];
+        let pairs: Vec<(u32, u32)> = (row_of.iter().enumerate())
+            .filter(|(_, &r)| r != u32::MAX)
+            .map(|(i, &r)| (r, i as u32))
+            .collect();
+        let (a, b) = (Rows::of_indices(4, &row_of), Rows::from_pairs(4, &pairs));
+        assert_eq!((a.start, a.items), (b.start, b.items));
     }
 }
