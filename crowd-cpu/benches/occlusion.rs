@@ -166,10 +166,11 @@ fn steady_frame(
 }
 
 /// The occlusion test's pyramid reads on the default frame's own data: the sphere footprints of
-/// every instance against a steady two-phase frame's phase-1 pyramid, refined to the pixels
-/// (`occlusion_max`, session 6's read) against its peers, the rows read (`PyramidRead::Rows`, what the frame does now), the flat read of every pixel
-/// (`max_over_span` without a limit: the same decisions, checked before timing) and session 5's
-/// flat read of 2 x 2 texels (`max_over`: fewer instances hidden).
+/// every instance against a steady two-phase frame's phase-1 pyramid: the rows read
+/// (`PyramidRead::best`, what the frame does) against its peers, the refinement to the pixels
+/// (`occlusion_max`, session 6's read), the flat read of every pixel (`max_over_span` without a
+/// limit; all three decide alike, checked before timing) and session 5's flat read of 2 x 2
+/// texels (`max_over`: fewer instances hidden).
 fn footprint_tests(
     g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     scene: &Scene,
@@ -198,7 +199,10 @@ fn footprint_tests(
     let refined = hidden(&|fp| pyramid.occlusion_max(fp.rect, fp.depth, DEFAULT_TEST_SPAN));
     let flat = hidden(&|fp| pyramid.max_over_span(fp.rect, DEFAULT_TEST_SPAN));
     let coarse = hidden(&|fp| pyramid.max_over(fp.rect));
+    let rows = crowd_cpu::frame::occlusion_scan::PyramidRead::best();
     assert_eq!(refined, flat, "the refined test decides as the flat read");
+    let by_rows = hidden(&|fp| rows.occlusion_max(&pyramid, fp.rect, fp.depth, DEFAULT_TEST_SPAN));
+    assert_eq!(by_rows, flat, "the rows read decides as the flat read");
     eprintln!(
         "footprint tests: {} sphere footprints, hidden {refined} refined or flat, {coarse} at 2 x 2",
         footprints.len()
@@ -222,7 +226,6 @@ fn footprint_tests(
         pyramid.max_over_span(fp.rect, DEFAULT_TEST_SPAN)
     });
     bench(g, "footprints-flat-2x2", &|fp| pyramid.max_over(fp.rect));
-    let rows = crowd_cpu::frame::occlusion_scan::PyramidRead::best();
     bench(g, "footprints-rows", &|fp| {
         rows.occlusion_max(&pyramid, fp.rect, fp.depth, DEFAULT_TEST_SPAN)
     });
@@ -254,7 +257,6 @@ fn instance_tests(
         .collect();
     let test = |boxes, read| InstanceTest {
         pool,
-        instances: &scene.instances,
         view: FootprintView::new(&scene.camera),
         eye: scene.camera.position,
         time,

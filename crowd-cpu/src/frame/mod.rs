@@ -212,8 +212,6 @@ pub struct CpuCrowd {
     rasterizer: Rasterizer,
     ground: GroundMesh,
     occlusion: occlusion::OcclusionPass,
-    /// The last draw's band scan of the finished image (`occlusion::SeenBands::counts`).
-    seen_counts: Option<(u64, u64)>,
     culler: TriangleCuller,
     draw_indices: Vec<u32>,
     triangle_stats: TriangleCullStats,
@@ -262,7 +260,6 @@ impl CpuCrowd {
             rasterizer: Rasterizer::new(),
             ground: GroundMesh::default(),
             occlusion: occlusion::OcclusionPass::new(),
-            seen_counts: None,
             culler: TriangleCuller::new(),
             draw_indices: Vec::new(),
             triangle_stats: TriangleCullStats::default(),

@@ -230,8 +230,6 @@ pub const TEST_LANES: usize = 8;
 pub struct InstanceTest<'a> {
     /// The pool the instances' characters and clips are in.
     pub pool: &'a CharacterPool,
-    /// The frame's instances.
-    pub instances: &'a [InstanceRecord],
     /// The camera's footprint quantities.
     pub view: FootprintView,
     /// The camera's position (footprints are camera-relative).
@@ -249,9 +247,9 @@ pub struct InstanceTest<'a> {
 }
 
 impl InstanceTest<'_> {
-    /// `inst`'s occlusion margin (`crowd_core::occlusion::occlusion_margin`: `> 0` hidden), the larger of its
-    /// sphere's and its box's; NaN when neither could be tested (it names no clip of the pool, or
-    /// both reach the near plane), which keeps it.
+    /// `inst`'s occlusion margin ([`crowd_core::occlusion::occlusion_margin`]: `> 0` hidden), the
+    /// larger of its sphere's and its box's; NaN when neither could be tested (it names no clip
+    /// of the pool, or both reach the near plane), which keeps it.
     pub fn margin(&self, inst: &InstanceRecord) -> f32 {
         // One `sin_cos` for the sphere and the box.
         let sc = heading_sin_cos(inst);
@@ -324,7 +322,8 @@ impl InstanceTest<'_> {
         }
     }
 
-    /// [`occlusion_margin`] of `fp`, the pyramid read as `self.read` says (the same sign).
+    /// [`crowd_core::occlusion::occlusion_margin`] of `fp`, the pyramid read as `self.read` says
+    /// (the same sign).
     fn footprint_margin(&self, fp: &SphereFootprint) -> f32 {
         fp.depth
             - self
@@ -530,7 +529,6 @@ impl OcclusionPass {
         let t = Instant::now();
         let test = InstanceTest {
             pool,
-            instances,
             view: FootprintView::new(camera),
             eye: camera.position,
             time,

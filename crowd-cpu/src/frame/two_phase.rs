@@ -85,7 +85,7 @@ impl CpuCrowd {
         self.timings.raster += ms(t);
         // Phase 2's indices start after phase 1's.
         let phase_two = 3 * self.plan.triangles as usize;
-        stats.add(&self.draw_part(&mut image, camera, &options, 0, false)?);
+        stats.add(&self.draw_part(&mut image, camera, &options, 0, false)?.0);
 
         let t = Instant::now();
         let start = self.occlusion.second_phase(
@@ -110,9 +110,9 @@ impl CpuCrowd {
         self.push_tints(instances, start);
         self.timings.skin += ms(t);
 
-        stats.add(&self.draw_part(&mut image, camera, &options, phase_two, true)?);
+        let (second, scanned) = self.draw_part(&mut image, camera, &options, phase_two, true)?;
+        stats.add(&second);
         let t = Instant::now();
-        let scanned = self.seen_counts.take();
         let (covered, ground) =
             self.occlusion
                 .remember_scanned(image.ids(), &self.plan, instances.len(), scanned);
@@ -190,7 +190,9 @@ impl CpuCrowd {
 
     /// Draws a phase into `image`: the frame's triangles from index `index_from` on (the vertex
     /// buffer as it is: phase 2's indices are the frame's own), through triangle culling when it
-    /// is on (phase 2, `second`, against the phase-1 pyramid).
+    /// is on (phase 2, `second`, against the phase-1 pyramid). Phase 1's draw fills the
+    /// pyramid's first levels as it goes; phase 2's scans the finished image for the next frame
+    /// and returns that scan's pixel counts (`occlusion::SeenBands::counts`).
     fn draw_part(
         &mut self,
         image: &mut RenderTarget,
@@ -198,7 +200,7 @@ impl CpuCrowd {
         options: &RenderOptions,
         index_from: usize,
         second: bool,
-    ) -> Result<RasterStats, FrameError> {
+    ) -> Result<(RasterStats, Option<(u64, u64)>), FrameError> {
         self.refresh_debug_tints(options);
         let tints = if options.debug_lod {
             &self.debug_tints
@@ -246,15 +248,14 @@ impl CpuCrowd {
         }
         // The occlusion stage's passes over the image, done by the draw band by band while
         // each is in cache: phase 1's pyramid levels 0 and 1, the last draw's visibility scan.
-        let stats = if second {
+        let (stats, scanned) = if second {
             let seen = self.occlusion.seen_bands(&self.plan, h);
             let hook = |_: usize, _: &[f32], ids: &[u32]| seen.scan(ids);
             input.after_band = Some(AfterBand(&hook));
             let stats = self.rasterizer.draw(image, &input);
-            self.seen_counts = seen.counts();
-            stats
+            (stats, seen.counts())
         } else {
-            match self.occlusion.pyramid_bands(w, h) {
+            let stats = match self.occlusion.pyramid_bands(w, h) {
                 Some(bands) => {
                     let hook = |b: usize, d: &[f32], ids: &[u32]| bands.fill(b, d, ids);
                     input.after_band = Some(AfterBand(&hook));
@@ -264,14 +265,15 @@ impl CpuCrowd {
                     stats
                 }
                 None => self.rasterizer.draw(image, &input),
-            }
+            };
+            (stats, None)
         };
         if self.config.triangle_culling {
             self.draw_indices.extend_from_slice(&part);
         }
         self.part_indices = part;
         self.timings.raster += ms(draw_start) - (self.timings.triangles - triangles_before);
-        Ok(stats?)
+        Ok((stats?, scanned))
     }
 
     /// With `--debug lod`, the per-slot level colours of the plan's slots.
