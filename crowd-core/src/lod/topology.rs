@@ -99,6 +99,18 @@ impl Rows {
         }
     }
 
+    /// Each index `i` of `row_of` in row `row_of[i]` (`u32::MAX`: in none), in index order: the
+    /// rows [`Rows::from_pairs`] gives for the pairs `(row_of[i], i)`, without the list of pairs.
+    pub fn of_indices(rows: usize, row_of: &[u32]) -> Rows {
+        let mut fill = Rows::counted(rows, row_of.iter().copied().filter(|&r| r != u32::MAX));
+        for (i, &r) in row_of.iter().enumerate() {
+            if r != u32::MAX {
+                fill.put(r, i as u32);
+            }
+        }
+        fill.finish()
+    }
+
     /// Row `r`.
     pub fn row(&self, r: u32) -> &[u32] {
         &self.items[self.start[r as usize] as usize..self.start[r as usize + 1] as usize]
@@ -266,14 +278,8 @@ impl Welded {
             group_of[i] = *d;
         }
         let groups = positions.len();
-        // The used vertices of each group, in vertex order (as a list of pairs would give them).
-        let mut fill = Rows::counted(groups, group_of.iter().copied().filter(|&d| d != u32::MAX));
-        for (i, &d) in group_of.iter().enumerate() {
-            if d != u32::MAX {
-                fill.put(d, i as u32);
-            }
-        }
-        let members = fill.finish();
+        // The used vertices of each group, in vertex order.
+        let members = Rows::of_indices(groups, &group_of);
         let faces: Vec<[u32; 3]> = faces_seam
             .iter()
             .map(|f| f.map(|s| dense[s as usize]))
@@ -281,16 +287,7 @@ impl Welded {
 
         // Triangles by face and faces by group, counted and filled straight from their sources
         // (the pair lists they were built from were a tenth of the weld).
-        let mut fill = Rows::counted(
-            faces.len(),
-            triangle_face.iter().copied().filter(|&f| f != u32::MAX),
-        );
-        for (t, &f) in triangle_face.iter().enumerate() {
-            if f != u32::MAX {
-                fill.put(f, t as u32);
-            }
-        }
-        let face_triangles = fill.finish();
+        let face_triangles = Rows::of_indices(faces.len(), &triangle_face);
         let mut fill = Rows::counted(groups, faces.iter().flatten().copied());
         for (f, c) in faces.iter().enumerate() {
             for &g in c {
