@@ -736,7 +736,6 @@ impl Builder<'_> {
         self.cost.costs(&self.live, u, nu, &mut self.scratch_cost);
         let (found, second, reject) = if !check && pu.flag(F_ONE_COPY) {
             // Reads the scratch lists in place (the general rule below needs `&mut self`).
-            let nu = &self.scratch_u[..self.scratch_n];
             self.cheapest_two(u, &pu, nu, &self.scratch_cost)
         } else {
             let scratch = std::mem::take(&mut self.scratch_u);
