@@ -1002,25 +1002,13 @@ impl Builder<'_> {
     /// one a pixel shows is decided by rounding in the depth test, differently on each backend
     /// (tests/agreement.rs, `gpu_matches_cpu_inside_a_sphere_far_from_the_origin`: greenman's
     /// 3-vertex level, two faces back to back, lit with opposite normals). Needs the common
-    /// neighbours stamped in `mark_v` by [`Builder::legal`].
+    /// neighbours stamped in `mark_v` by [`Builder::legal`]. `legal` asks it face by face
+    /// ([`Builder::lands_on_face_of`]) in its one pass; this, over all of `u`'s faces, is its
+    /// debug check that the pass skips none.
     fn makes_coincident_faces(&self, u: u32, v: u32) -> bool {
-        let live = &self.live;
-        let common = |c: u32| c != u && c != v && self.mark_v[c as usize] == self.stamp_v;
-        live.faces_of(u).any(|f| {
-            let face = &live.faces[f as usize];
-            if face.contains(&v) {
-                return false;
-            }
-            let mut others = face.iter().copied().filter(|&c| c != u);
-            let (Some(a), Some(b)) = (others.next(), others.next()) else {
-                return false;
-            };
-            common(a)
-                && common(b)
-                && live.faces_of(v).any(|g| {
-                    let h = &live.faces[g as usize];
-                    h.contains(&a) && h.contains(&b)
-                })
+        self.live.faces_of(u).any(|f| {
+            let face = self.live.faces[f as usize];
+            !face.contains(&v) && self.lands_on_face_of(u, v, face)
         })
     }
 
