@@ -1218,10 +1218,9 @@ mod queue {
                 pos[e.1 as usize] = i as u32;
             }
             let mut q = Queue { heap: entries, pos };
-            for i in (0..q.heap.len() / ARITY + 1).rev() {
-                if i < q.heap.len() {
-                    q.down(i);
-                }
+            // Every node with a child (child of i: ARITY * i + 1) lies below this bound.
+            for i in (0..q.heap.len().div_ceil(ARITY)).rev() {
+                q.down(i);
             }
             q
         }
