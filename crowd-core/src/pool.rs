@@ -311,14 +311,23 @@ impl CharacterPool {
                 "interval boxes",
                 self.interval_boxes.len(),
             )?);
-            if baked.interval_boxes.len() == intervals {
-                self.interval_boxes
-                    .extend(baked.interval_boxes.iter().copied().map(flat));
-            } else {
-                // A bake made by hand without them (or of another length): the clip's box
-                // holds every interval.
-                self.interval_boxes
-                    .extend(std::iter::repeat_n(flat(baked.bounds_box), intervals));
+            match baked.interval_boxes.len() {
+                n if n == intervals => self
+                    .interval_boxes
+                    .extend(baked.interval_boxes.iter().copied().map(flat)),
+                // A bake made by hand without them: the clip's box holds every interval.
+                0 => self
+                    .interval_boxes
+                    .extend(std::iter::repeat_n(flat(baked.bounds_box), intervals)),
+                n => {
+                    return Err(CoreError::invalid(
+                        name,
+                        format!(
+                            "bake of clip {} has {n} interval boxes for {} frames",
+                            clip.name, baked.frame_count
+                        ),
+                    ))
+                }
             }
             self.clips.push(ClipRecord {
                 palette_offset: to_u32(name, "palette size", self.palettes.len())?,

@@ -365,6 +365,7 @@ fn mismatched_entries_are_errors_naming_the_character() {
         }
     }
     assert!(CharacterPool::build(&[entry(&c, &lod, &baked)]).is_ok());
+    let build_one = |c, lod, baked| CharacterPool::build(&[entry(c, lod, baked)]).unwrap();
 
     let mut short = lod.clone();
     short.collapse.pop();
@@ -398,6 +399,26 @@ fn mismatched_entries_are_errors_naming_the_character() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("humanoid") && e.contains("walk"), "{e}");
+
+    // Interval boxes: none (a bake made by hand) takes the clip's box for each interval; the
+    // right count is kept; another count is an error naming the clip.
+    let pool = build_one(&c, &lod, &baked);
+    assert_eq!(pool.interval_boxes.len(), pool.clips.len() * 2);
+    assert_eq!(pool.interval_boxes[1], pool.clip_boxes[0]);
+    let mut boxed = baked.clone();
+    for b in &mut boxed {
+        b.interval_boxes = vec![[Vec3::splat(-1.0), Vec3::splat(1.0)]; 2];
+    }
+    let pool = build_one(&c, &lod, &boxed);
+    assert_eq!(pool.interval_boxes[1], [-1.0, -1.0, -1.0, 1.0, 1.0, 1.0]);
+    boxed[1].interval_boxes.pop();
+    let e = CharacterPool::build(&[entry(&c, &lod, &boxed)])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("humanoid") && e.contains("walk") && e.contains("interval"),
+        "{e}"
+    );
 
     let mut other = baked.clone();
     other[0].joint_count -= 1;

@@ -341,10 +341,10 @@ pub(super) use blended_to_frame;
 
 /// The last `n - base` (fewer than 16) vertices as one block of sixteen through `block` (for the
 /// table kernels, with the tables they already laid out): copied into a stack block padded with
-/// the last vertex, skinned there and the real ones copied out. Lanes are independent, so each vertex gets the bits a full block
-/// would give it; before this the AVX2 kernel and the portable loop took these (an instance of the
-/// default scene has 120 vertices on average, so about 7 of them: 6% of the skin stage's samples
-/// for 6% of its vertices, the portable loop alone 4%).
+/// the last vertex, skinned there and the real ones copied out. Lanes are independent, so each
+/// vertex gets the bits a full block would give it; before this the AVX2 kernel and the portable
+/// loop took these (an instance of the default scene has 120 vertices on average, so about 7 of
+/// them: 6% of the skin stage's samples for 6% of its vertices, the portable loop alone 4%).
 #[inline]
 #[target_feature(enable = "avx512f,avx2,fma")]
 pub(super) unsafe fn padded_tail(
