@@ -59,12 +59,6 @@ impl<'a> IntoIterator for &'a Members {
     }
 }
 
-impl From<Vec<(u32, u32)>> for Members {
-    fn from(pairs: Vec<(u32, u32)>) -> Members {
-        Members::Many(pairs)
-    }
-}
-
 /// The collapse order of a mesh.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Order {
