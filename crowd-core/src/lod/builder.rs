@@ -1186,6 +1186,8 @@ mod queue {
     /// Children per node: four halve the depth that a removal sifts through, and four 16-byte
     /// entries are one cache line.
     const ARITY: usize = 4;
+    // `Queue::down` picks the least of a full node's children as two pairs (h[0..4]).
+    const _: () = assert!(ARITY == 4);
 
     /// See the module.
     pub struct Queue {
