@@ -208,6 +208,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "height": scene.camera.height,
             "time": args.time,
             "warm_up_frames": args.warm_up_frames,
+            // What the occlusion counts were made with (null span: no limit, to the pixels).
+            "occlusion_span": args.occlusion_span,
+            "occlusion_boxes": format!("{:?}", args.occlusion_boxes).to_lowercase(),
             "policy": policy.to_string(),
             "budget": budget,
             "visible": plan.instances.len(),
