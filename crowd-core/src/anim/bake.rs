@@ -438,10 +438,8 @@ fn animated_bounds(
     }
     let center = (lo + hi) * 0.5;
     let mut radius = 0.0f32;
-    // The box over the frames and the times between them (the sphere's first pass saw the frames),
-    // and each interval's box over its two frames and the times between them: the pose shown
-    // between frames k and k + 1 blends those two (`frame_blend`).
-    let (mut blo, mut bhi) = (lo, hi);
+    // Each interval's box over its two frames and the times between them (the pose shown between
+    // frames k and k + 1 blends those two: `frame_blend`); the clip's box is their union.
     let mut boxes = vec![[Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)]; intervals];
     for_each_posed_mesh(
         poser,
@@ -458,8 +456,6 @@ fn animated_bounds(
             };
             for p in ps.iter().filter(|p| p.is_finite()) {
                 radius = radius.max(p.distance(center));
-                blo = blo.min(*p);
-                bhi = bhi.max(*p);
                 for b in &mut boxes[first..=last] {
                     b[0] = b[0].min(*p);
                     b[1] = b[1].max(*p);
@@ -467,6 +463,9 @@ fn animated_bounds(
             }
         },
     );
+    let (blo, bhi) = boxes
+        .iter()
+        .fold((lo, hi), |(l, h), b| (l.min(b[0]), h.max(b[1])));
     let pad = if error.is_finite() { error } else { 0.0 };
     // One padding for every box, so that each interval's box lies within the clip's.
     let box_pad = Vec3::splat(pad + (bhi - blo).max_element() * 1e-4);
