@@ -1,5 +1,6 @@
 //! End to end: `crowd render --json` reports the occlusion settings its counts were made with,
-//! and the choice of box changes the counts, never the image.
+//! and the choice of box changes the counts, never the image; it reports the frame's CPU time
+//! beside its wall-clock stage times.
 
 use std::process::Command;
 
@@ -42,5 +43,25 @@ fn render_reports_its_occlusion_settings_and_the_boxes_change_only_the_counts() 
     let hidden = |j: &Value| j["occlusion"]["occluded"].as_u64().unwrap();
     assert!(hidden(&interval) > hidden(&clip), "{interval} {clip}");
     assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn render_reports_the_frames_cpu_time_beside_its_wall_time() {
+    let dir = std::env::temp_dir().join(format!("crowd-cli-cpu-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for extra in [&[][..], &["--occlusion", "off"][..]] {
+        let j = render(&dir.join("cpu.png"), extra);
+        let cpu = &j["cpu_ms"]["without_raster"];
+        if cfg!(unix) {
+            let ms = cpu
+                .as_f64()
+                .unwrap_or_else(|| panic!("{extra:?}: cpu_ms is {cpu}"));
+            assert!(ms > 0.0, "{extra:?}: {ms}");
+        } else {
+            assert!(cpu.is_null(), "{extra:?}: no process clock, yet {cpu}");
+        }
+        assert!(j["ms"]["total"].as_f64().unwrap() > 0.0);
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

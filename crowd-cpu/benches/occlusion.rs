@@ -8,7 +8,11 @@
 //! - `two-phase`: `update` with occlusion and triangle culling on, less its raster and its
 //!   triangle culling (the rasterizer's setup run ahead of the draw): cull, select, allocate, the
 //!   occlusion split, pyramid, tests and visibility scan, generate, skin;
-//! - `two-phase+triangles`: the same plus triangle culling.
+//! - `two-phase+triangles`: the same plus triangle culling;
+//! - `two-phase-cpu-time`: the `two-phase` frame's process CPU time (all threads,
+//!   `CpuCrowd::cpu_time`) instead of its wall time: on two cores the wall time is at least half
+//!   of it, and it moves much less than the wall time when the host lends this machine's cores
+//!   to others.
 //!
 //! And a peer, `write-floor`: the bytes of the `off` frame's vertex and index buffers written once
 //! on every thread by `fill` (plain stores, nothing read), the least memory traffic that frame can
@@ -29,14 +33,19 @@ fn benching() -> bool {
 }
 
 /// The milliseconds of a frame that a figure counts.
-type Count = fn(&StageTimings) -> f64;
+type Count = fn(&CpuCrowd) -> f64;
 
-fn without_raster(t: &StageTimings) -> f64 {
+fn without_raster(c: &CpuCrowd) -> f64 {
+    let t: &StageTimings = c.timings();
     t.total - t.raster - t.triangles
 }
 
-fn without_raster_with_triangles(t: &StageTimings) -> f64 {
-    t.total - t.raster
+fn without_raster_with_triangles(c: &CpuCrowd) -> f64 {
+    c.timings().total - c.timings().raster
+}
+
+fn cpu_without_raster(c: &CpuCrowd) -> f64 {
+    c.cpu_time().without_raster
 }
 
 /// The `write-floor` peer: `vertex_bytes + index_bytes` written by `fill` in 256 KiB chunks over
@@ -79,10 +88,11 @@ fn frames(c: &mut Criterion) {
             triangle_culling: true,
             ..off.clone()
         };
-        let runs: [(&str, &CpuConfig, Count); 3] = [
+        let runs: [(&str, &CpuConfig, Count); 4] = [
             ("off", &off, without_raster),
             ("two-phase", &on, without_raster),
             ("two-phase+triangles", &on, without_raster_with_triangles),
+            ("two-phase-cpu-time", &on, cpu_without_raster),
         ];
         let mut g = c.benchmark_group(format!("occlusion-{n}"));
         g.sample_size(10);
@@ -106,7 +116,7 @@ fn frames(c: &mut Criterion) {
                         crowd
                             .update(&scene.instances, &scene.camera, time)
                             .expect("frame");
-                        ms += count(crowd.timings());
+                        ms += count(&crowd);
                     }
                     Duration::from_secs_f64(ms * 1e-3)
                 })
@@ -119,7 +129,7 @@ fn frames(c: &mut Criterion) {
             eprintln!(
                 "{n} {name}: last frame {} vertices, {} triangles drawn; occluded {} of {} tested; \
                  stages ms: cull {:.2} select {:.2} occlusion {:.2} allocate {:.2} generate {:.2} \
-                 skin {:.2} triangles {:.2} raster {:.2}",
+                 skin {:.2} triangles {:.2} raster {:.2}; CPU ms without raster {:.2}",
                 crowd.plan().vertices,
                 crowd.drawn_triangles(),
                 s.occluded,
@@ -131,7 +141,8 @@ fn frames(c: &mut Criterion) {
                 t.generate,
                 t.skin,
                 t.triangles,
-                t.raster
+                t.raster,
+                crowd.cpu_time().without_raster
             );
         }
         if n == 20_000 {

@@ -459,3 +459,39 @@ fn a_two_phase_plan_is_laid_out_in_its_order() {
     }
     assert_eq!((tested, hidden), (s.tested, s.occluded), "{s:?}");
 }
+
+/// The frame's process CPU time without its draws is measured on both paths: more than nothing,
+/// at most the CPU time of the whole `update` around it, and on the two-phase path (which draws
+/// inside `update`) less than that by the draws' own time. (Other tests' threads count in the
+/// process clock too, which only raises the outer figure.)
+#[test]
+fn the_frame_reports_its_cpu_time_without_the_draws() {
+    use crowd_cpu::frame::cpu_time::process_cpu_ms;
+    let (scene, pool) = plaza();
+    for occlusion in [None, Some(OcclusionSettings::default())] {
+        let config = CpuConfig {
+            occlusion,
+            triangle_culling: true,
+            ..CpuConfig::default()
+        };
+        let mut crowd = CpuCrowd::new(pool.clone(), config).unwrap();
+        let before = process_cpu_ms();
+        crowd.update(&scene.instances, &scene.camera, 1.0).unwrap();
+        let outer = process_cpu_ms() - before;
+        let cpu = crowd.cpu_time().without_raster;
+        if !cfg!(unix) {
+            assert!(cpu.is_nan(), "no process clock, yet {cpu} ms");
+            continue;
+        }
+        assert!(
+            cpu > 0.0 && cpu <= outer,
+            "{occlusion:?}: {cpu} of {outer} ms"
+        );
+        if occlusion.is_some() {
+            assert!(
+                cpu < outer,
+                "the draws' CPU time was not taken out: {cpu} of {outer} ms"
+            );
+        }
+    }
+}

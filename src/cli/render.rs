@@ -223,6 +223,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "covered_pixels": covered,
             "triangles_per_pixel": tpp,
             "ms": crowd.timings(),
+            // Process CPU time of the frame (all threads; null where not measured): steadier
+            // than the wall-clock "ms" on a shared machine.
+            "cpu_ms": crowd.cpu_time(),
             "startup_ms": {
                 "scene": scene_ms,
                 "lod": prep.lod_ms,

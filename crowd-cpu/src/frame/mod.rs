@@ -14,6 +14,7 @@
 //! ```
 
 pub mod allocate;
+pub mod cpu_time;
 pub mod fused;
 pub mod occlusion;
 pub mod occlusion_scan;
@@ -216,6 +217,9 @@ pub struct CpuCrowd {
     draw_indices: Vec<u32>,
     triangle_stats: TriangleCullStats,
     timings: StageTimings,
+    cpu_time: cpu_time::FrameCpuTime,
+    /// With occlusion on: the process CPU time of this frame's draws so far (ms, all threads).
+    draw_cpu_ms: f64,
     /// With occlusion on: the plan before occlusion (every instance in the frustum).
     full_plan: FramePlan,
     /// With occlusion on: the image the two phases drew, and the options it was drawn with
@@ -264,6 +268,8 @@ impl CpuCrowd {
             draw_indices: Vec::new(),
             triangle_stats: TriangleCullStats::default(),
             timings: StageTimings::default(),
+            cpu_time: cpu_time::FrameCpuTime::default(),
+            draw_cpu_ms: 0.0,
             full_plan: FramePlan::default(),
             image: None,
             image_ready: None,
@@ -305,6 +311,10 @@ impl CpuCrowd {
             });
         }
         let t_all = Instant::now();
+        let cpu_all = cpu_time::process_cpu_ms();
+        self.cpu_time = cpu_time::FrameCpuTime {
+            without_raster: f64::NAN,
+        };
         self.camera = *camera;
         self.time = time;
         let eye = camera.position;
@@ -381,6 +391,7 @@ impl CpuCrowd {
                 return Err(e);
             }
             self.timings.total = ms(t_all);
+            self.cpu_time.without_raster = cpu_time::process_cpu_ms() - cpu_all - self.draw_cpu_ms;
             return Ok(&self.plan);
         }
         self.image_ready = None;
@@ -403,6 +414,7 @@ impl CpuCrowd {
         self.push_tints(instances, 0);
         self.timings.skin = ms(t);
 
+        self.cpu_time.without_raster = cpu_time::process_cpu_ms() - cpu_all;
         let t = Instant::now();
         self.triangle_stats = TriangleCullStats::default();
         if self.config.triangle_culling {
@@ -607,5 +619,10 @@ impl CpuCrowd {
     /// The stage timings of the last frame.
     pub fn timings(&self) -> &StageTimings {
         &self.timings
+    }
+
+    /// The process CPU time of the last [`Self::update`] (all threads; NaN where not measured).
+    pub fn cpu_time(&self) -> &cpu_time::FrameCpuTime {
+        &self.cpu_time
     }
 }

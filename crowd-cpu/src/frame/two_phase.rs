@@ -9,6 +9,7 @@
 //! The plan lists phase 1, then phase 2, each in instance order (with occlusion off it is instance
 //! order, as DESIGN.md says); offsets are the prefix sums of the counts in that order.
 
+use super::cpu_time::process_cpu_ms;
 use super::stages;
 use super::{ms, CpuCrowd, FrameError, RenderOptions};
 use crate::raster::{AfterBand, FrameInput, GroundMesh, RasterStats, RenderTarget, TintMode};
@@ -35,6 +36,7 @@ impl CpuCrowd {
         self.draw_indices.clear();
         self.timings.raster = 0.0;
         self.timings.triangles = 0.0;
+        self.draw_cpu_ms = 0.0;
 
         let t = Instant::now();
         self.occlusion.first_phase(
@@ -60,6 +62,7 @@ impl CpuCrowd {
         self.timings.skin = ms(t);
 
         let t = Instant::now();
+        let cpu = process_cpu_ms();
         let (w, h) = (camera.width, camera.height);
         let image = match self.image.take() {
             Some(i) if i.width() == w && i.height() == h => i,
@@ -85,7 +88,9 @@ impl CpuCrowd {
         self.timings.raster += ms(t);
         // Phase 2's indices start after phase 1's.
         let phase_two = 3 * self.plan.triangles as usize;
-        stats.add(&self.draw_part(&mut image, camera, &options, 0, false)?.0);
+        let first = self.draw_part(&mut image, camera, &options, 0, false);
+        self.draw_cpu_ms += process_cpu_ms() - cpu;
+        stats.add(&first?.0);
 
         let t = Instant::now();
         let start = self.occlusion.second_phase(
@@ -110,7 +115,10 @@ impl CpuCrowd {
         self.push_tints(instances, start);
         self.timings.skin += ms(t);
 
-        let (second, scanned) = self.draw_part(&mut image, camera, &options, phase_two, true)?;
+        let cpu = process_cpu_ms();
+        let drawn = self.draw_part(&mut image, camera, &options, phase_two, true);
+        self.draw_cpu_ms += process_cpu_ms() - cpu;
+        let (second, scanned) = drawn?;
         stats.add(&second);
         let t = Instant::now();
         let (covered, ground) =
