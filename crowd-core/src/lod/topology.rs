@@ -373,22 +373,25 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
         let mut border = 0i32;
         let mut non_manifold = false;
         for &f in fs {
-            for c in faces[f as usize] {
-                if c != g {
-                    let n = &mut on_edge[c as usize];
-                    match *n & 0xff {
-                        0 => {
-                            *n = ((k as u32) << 8) | 1;
-                            nbrs[k] = c;
-                            k += 1;
-                            border += 1;
-                        }
-                        1 => {
-                            *n += 1;
-                            border -= 1;
-                        }
-                        _ => non_manifold = true,
+            // The two corners other than g, in face order, picked without a branch (which
+            // corner is g is a coin toss for the predictor).
+            let [x, y, z] = faces[f as usize];
+            let a = if x == g { y } else { x };
+            let b = if z == g { y } else { z };
+            for c in [a, b] {
+                let n = &mut on_edge[c as usize];
+                match *n & 0xff {
+                    0 => {
+                        *n = ((k as u32) << 8) | 1;
+                        nbrs[k] = c;
+                        k += 1;
+                        border += 1;
                     }
+                    1 => {
+                        *n += 1;
+                        border -= 1;
+                    }
+                    _ => non_manifold = true,
                 }
             }
         }
@@ -415,13 +418,7 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
         for &f in fs {
             // The two corners other than g, by their index in `nbrs`.
             let [x, y, z] = faces[f as usize];
-            let (a, b) = if x == g {
-                (y, z)
-            } else if y == g {
-                (x, z)
-            } else {
-                (x, y)
-            };
+            let (a, b) = (if x == g { y } else { x }, if z == g { y } else { z });
             let (a, b) = (on_edge[a as usize] >> 8, on_edge[b as usize] >> 8);
             let (a, b) = (find(parent, a), find(parent, b));
             if a != b {
@@ -535,10 +532,9 @@ impl Live {
                 self.face_alive[f as usize] = false;
                 dead.push(f);
             } else {
+                // Without a branch per corner (which corner is u is a coin toss).
                 for c in face.iter_mut() {
-                    if *c == u {
-                        *c = v;
-                    }
+                    *c = if *c == u { v } else { *c };
                 }
                 changed.push(f);
             }
@@ -594,11 +590,10 @@ impl Fans {
         let row = &mut self.items[start as usize..(start + len) as usize];
         let mut n = 0;
         for k in 0..row.len() {
+            // Every item written, the kept ones counted: no branch on `keep` (n <= k).
             let x = row[k];
-            if keep(x) {
-                row[n] = x;
-                n += 1;
-            }
+            row[n] = x;
+            n += usize::from(keep(x));
         }
         self.span[r as usize][1] = n as u32;
     }
