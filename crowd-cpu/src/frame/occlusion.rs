@@ -94,13 +94,15 @@ fn fill_row_pair(w: usize, t: &mut [f32], row1: &mut [f32], d: &[f32], i: &[u32]
 /// cache: the same texels as [`build_pyramid`]'s, band by band (a band's rows are an even
 /// number, so its row pairs are the image's). Made by [`OcclusionPass::pyramid_bands`].
 pub struct PyramidBands<'a> {
-    /// Per band: its level-0 rows and level-1 rows.
-    bands: Vec<Mutex<(&'a mut [f32], &'a mut [f32])>>,
+    /// Per band: its level-0 rows, its level-1 rows, and whether it was filled.
+    bands: Vec<Mutex<BandRows<'a>>>,
     /// Texels per level-0 row.
     width: usize,
-    /// Bands filled so far.
-    filled: AtomicUsize,
 }
+
+/// One band's texels in levels 0 and 1 of the pyramid, and whether [`PyramidBands::fill`] filled
+/// them.
+type BandRows<'a> = (&'a mut [f32], &'a mut [f32], bool);
 
 impl PyramidBands<'_> {
     /// Fills band `b`'s level-0 and level-1 texels from its depth and id pixels.
@@ -109,7 +111,7 @@ impl PyramidBands<'_> {
             return;
         };
         let mut band = band.lock().unwrap_or_else(|e| e.into_inner());
-        let (t0, t1) = &mut *band;
+        let (t0, t1, filled) = &mut *band;
         let (w, w1) = (self.width, self.width.div_ceil(2));
         let n = t0.len().min(depth.len()).min(ids.len());
         let (d, i) = (&depth[..n], &ids[..n]);
@@ -120,12 +122,15 @@ impl PyramidBands<'_> {
         {
             fill_row_pair(w, t, row1, d, i);
         }
-        self.filled.fetch_add(1, Ordering::Relaxed);
+        *filled = true;
     }
 
-    /// Whether every band was filled once.
+    /// Whether every band was filled (each at least once: a band filled twice does not stand in
+    /// for one never filled).
     pub fn complete(&self) -> bool {
-        self.filled.load(Ordering::Relaxed) == self.bands.len()
+        self.bands
+            .iter()
+            .all(|b| b.lock().unwrap_or_else(|e| e.into_inner()).2)
     }
 }
 
@@ -594,13 +599,9 @@ impl OcclusionPass {
             .texels
             .chunks_mut(rows * w)
             .zip(level1.texels.chunks_mut(rows / 2 * w1))
-            .map(Mutex::new)
+            .map(|(t0, t1)| Mutex::new((t0, t1, false)))
             .collect();
-        Some(PyramidBands {
-            bands,
-            width: w,
-            filled: AtomicUsize::new(0),
-        })
+        Some(PyramidBands { bands, width: w })
     }
 
     /// Records whether the phase-1 draw filled every band of [`Self::pyramid_bands`]: if it
@@ -771,6 +772,17 @@ mod tests {
                 assert!(bands.complete());
                 pass.pyramid.reduce_from(1);
                 assert_eq!(pass.pyramid, plain, "{w}x{h}");
+            }
+            // One band filled twice and another never: not complete.
+            let band = (rows * w) as usize;
+            let bands = pass.pyramid_bands(w, h).expect("two levels");
+            let count = depth.chunks(band).len();
+            if count > 1 {
+                for b in (0..count).map(|b| b.max(1)) {
+                    let r = b * band..((b + 1) * band).min(depth.len());
+                    bands.fill(b, &depth[r.clone()], &ids[r]);
+                }
+                assert!(!bands.complete(), "{w}x{h}: band 0 was never filled");
             }
         }
         // A 1x1 image has no level 1: no bands.
