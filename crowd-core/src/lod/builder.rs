@@ -448,13 +448,10 @@ pub fn order(
         // its faces with them died: it is one of these.
         let next_to_both = b.next_stamp_v();
         for &f in &dead {
-            for c in b.live.faces[f as usize] {
-                if c != g && c != v {
-                    b.mark_v[c as usize] = next_to_both;
-                    if b.pts[c as usize].mark != b.stamp_u {
-                        b.pts[c as usize].set_flag(F_STALE, true);
-                    }
-                }
+            let c = third_corner(b.live.faces[f as usize], g, v);
+            b.mark_v[c as usize] = next_to_both;
+            if b.pts[c as usize].mark != b.stamp_u {
+                b.pts[c as usize].set_flag(F_STALE, true);
             }
         }
         nbrs.clear();
@@ -524,6 +521,25 @@ fn weight_difference(ja: &[u16; 4], wa: &[f32; 4], jb: &[u16; 4], wb: &[f32; 4])
         }
     }
     0.5 * sum
+}
+
+/// The two corners of `face` other than `c` (one of its corners), in face order. Picked by
+/// selects, not by a test per corner: which corner is `c` is a coin toss for the branch
+/// predictor, and those tests were a tenth of the bunny's mispredictions (callgrind's branch
+/// simulation), in fewer instructions.
+#[inline(always)]
+fn other_corners(face: [u32; 3], c: u32) -> [u32; 2] {
+    debug_assert!(face.contains(&c));
+    let [x, y, z] = face;
+    [if x == c { y } else { x }, if z == c { y } else { z }]
+}
+
+/// The corner of `face` that is neither `a` nor `b` (two of its corners: faces have three
+/// distinct corners), without a branch.
+#[inline(always)]
+fn third_corner(face: [u32; 3], a: u32, b: u32) -> u32 {
+    debug_assert!(face.contains(&a) && face.contains(&b) && a != b);
+    face[0] ^ face[1] ^ face[2] ^ a ^ b
 }
 
 impl Builder<'_> {
@@ -628,14 +644,9 @@ impl Builder<'_> {
             // lists skip dead faces anyway; this keeps them short). Every list holds live faces
             // only after each step (a face dies only here, and its three lists are cleared or
             // tidied), so dropping this one face is the whole tidy.
-            for c in self.live.faces[f as usize] {
-                if c != g && c != v {
-                    self.live.drop_face(c, f);
-                    debug_assert!(
-                        self.live.faces_of(c).count() == self.live.group_faces.row(c).len()
-                    );
-                }
-            }
+            let c = third_corner(self.live.faces[f as usize], g, v);
+            self.live.drop_face(c, f);
+            debug_assert!(self.live.faces_of(c).count() == self.live.group_faces.row(c).len());
         }
         self.cost.collapsed(&self.live, g, v);
         out.weight_limit_broken += usize::from(best.weight_broken);
@@ -881,15 +892,10 @@ impl Builder<'_> {
             out.resize(3 * row.len(), 0);
         }
         let (stamp, mut n) = (self.stamp_u, 0);
-        // u is a corner of each of its faces: stamped first, it is never listed (without a
-        // `c != u` test per corner, a branch that the predictor missed a third of the time:
-        // 0.6 M of the bunny's 4.3 M mispredictions, callgrind's branch simulation), and its own
-        // mark is given back after.
-        let own = std::mem::replace(&mut self.pts[u as usize].mark, stamp);
         for &f in row {
             // Every list holds live faces only between steps (see `Builder::apply`).
             debug_assert!(live.face_alive[f as usize]);
-            for c in live.faces[f as usize] {
+            for c in other_corners(live.faces[f as usize], u) {
                 let p = &mut self.pts[c as usize];
                 if p.mark != stamp {
                     p.mark = stamp;
@@ -898,7 +904,6 @@ impl Builder<'_> {
                 }
             }
         }
-        self.pts[u as usize].mark = own;
         self.scratch_u = out;
         self.scratch_n = n;
         self.stamped = u;
@@ -917,9 +922,8 @@ impl Builder<'_> {
             // Every list holds live faces only between steps (see `Builder::apply`).
             debug_assert!(live.face_alive[f as usize]);
             faces_v += 1;
-            for &c in &live.faces[f as usize] {
-                if c != v
-                    && self.pts[c as usize].mark == self.stamp_u
+            for c in other_corners(live.faces[f as usize], v) {
+                if self.pts[c as usize].mark == self.stamp_u
                     && self.mark_v[c as usize] != self.stamp_v
                 {
                     self.mark_v[c as usize] = self.stamp_v;
@@ -984,10 +988,7 @@ impl Builder<'_> {
     #[inline(always)]
     fn lands_on_face_of(&self, u: u32, v: u32, face: [u32; 3]) -> bool {
         let common = |c: u32| c != u && c != v && self.mark_v[c as usize] == self.stamp_v;
-        let mut others = face.into_iter().filter(|&c| c != u);
-        let (Some(a), Some(b)) = (others.next(), others.next()) else {
-            return false;
-        };
+        let [a, b] = other_corners(face, u);
         common(a)
             && common(b)
             && self.live.faces_of(v).any(|g| {
