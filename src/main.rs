@@ -1,5 +1,5 @@
 //! `crowd`: inspect characters, build and chart their LOD, pose them, render crowds on the CPU or the
-//! GPU, and check that the two backends agree.
+//! GPU, time the CPU frame, and check that the two backends agree.
 
 mod cli;
 
@@ -15,6 +15,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Time a scene's frames on the CPU backend, stage by stage, frame after frame.
+    Bench(cli::bench::Args),
     /// Say what a character file (or a procedural character) holds.
     Inspect(cli::inspect::Args),
     /// Build a character's progressive mesh and print its LOD curve.
@@ -30,6 +32,7 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Bench(a) => cli::bench::run(a),
         Command::Inspect(a) => cli::inspect::run(a),
         Command::Lod(a) => cli::lod::run(a),
         Command::Pose(a) => cli::pose::run(a),

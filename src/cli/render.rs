@@ -123,6 +123,29 @@ impl From<BoxChoice> for OcclusionBoxes {
     }
 }
 
+/// The CPU backend's configuration from the command line's LOD and occlusion flags (`crowd
+/// render` and `crowd bench` take the same).
+pub fn cpu_config(
+    policy: PolicySpec,
+    budget: Option<u64>,
+    occlusion: Switch,
+    span: Option<u32>,
+    boxes: BoxChoice,
+) -> CpuConfig {
+    let culling = occlusion == Switch::On;
+    CpuConfig {
+        policy,
+        budget,
+        occlusion: culling.then_some(OcclusionSettings {
+            test_span: span.unwrap_or(crowd_core::occlusion::DEFAULT_TEST_SPAN),
+            boxes: boxes.into(),
+            ..OcclusionSettings::default()
+        }),
+        triangle_culling: culling,
+        ..CpuConfig::default()
+    }
+}
+
 /// Runs `crowd render`.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // The GPU branch lives in render_gpu.rs (crowd-gpu, issue 7).
@@ -148,20 +171,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     for w in &prep.warnings {
         eprintln!("warning: {w}");
     }
-    let culling = args.occlusion == Switch::On;
-    let config = CpuConfig {
+    let config = cpu_config(
         policy,
         budget,
-        occlusion: culling.then_some(OcclusionSettings {
-            test_span: args
-                .occlusion_span
-                .unwrap_or(crowd_core::occlusion::DEFAULT_TEST_SPAN),
-            boxes: args.occlusion_boxes.into(),
-            ..OcclusionSettings::default()
-        }),
-        triangle_culling: culling,
-        ..CpuConfig::default()
-    };
+        args.occlusion,
+        args.occlusion_span,
+        args.occlusion_boxes,
+    );
     let mut crowd = CpuCrowd::new(pool, config)?;
     // Nothing here reads the cull margins (near-tie checks are `crowd validate`'s own): skip
     // writing them, 4 bytes per instance per frame.

@@ -550,7 +550,7 @@ impl Builder<'_> {
     /// and gained nothing (`order` leaves it). One whose best was `g` takes the better of its
     /// second and `v`; one whose best stays keeps it unless `v` beats it (then it is re-evaluated
     /// when it comes up, as before, so that its place in the queue is the same).
-    #[inline]
+    #[inline(always)]
     fn update_simple(&mut self, n: u32, g: u32, v: u32, was: Was) {
         let p = self.pts[n as usize];
         let second = self.second[n as usize];
@@ -775,12 +775,11 @@ impl Builder<'_> {
                 continue;
             }
             let k = self.candidate_key(pu, v, cost);
-            if k < best {
-                second = best;
-                best = k;
-            } else if k < second {
-                second = k;
-            }
+            // By selects (whether a candidate beats the best is a coin toss early on): the
+            // same two keys as `if k < best { .. } else if k < second { .. }`.
+            let below_best = k < best;
+            second = if below_best { best } else { second.min(k) };
+            best = best.min(k);
         }
         if best == NO_KEY {
             (None, NO_KEY, reject)

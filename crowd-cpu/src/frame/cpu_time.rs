@@ -1,8 +1,8 @@
 //! The process's CPU time (all its threads), read beside the frame's wall-clock stage timings.
 //!
-//! On a shared machine a frame's wall time also holds the time the host gave this machine's cores
-//! to someone else: on the project's 2-core VM the same frame took 7 to 14 ms of wall time from
-//! one minute to the next while its CPU time stayed within a tenth (crowd-cpu/FRAME.md, "Session
+//! On a shared machine a frame's wall time also holds the time this machine's cores spent on
+//! someone else's work: on the project's 2-core VM the same frame took 7 to 14 ms of wall time
+//! from one minute to the next while its CPU time moved far less (crowd-cpu/FRAME.md, "Session
 //! 8"). CPU time says what the frame's work costs; wall time what a user waited.
 
 /// CPU time of this process so far, all threads, in milliseconds (`CLOCK_PROCESS_CPUTIME_ID`);
