@@ -6,7 +6,7 @@
 //! its wall time) and the frame's CPU time without raster, which such sharing moves much less
 //! (crowd-cpu/FRAME.md, "Session 8").
 
-use super::render::{cpu_config, BoxChoice, Switch};
+use super::render::{OcclusionFlags, Switch};
 use anyhow::{bail, Context};
 use crowd_core::policy::PolicySpec;
 use crowd_cpu::frame::cpu_time::process_cpu_ms;
@@ -15,40 +15,24 @@ use crowd_cpu::frame::{CpuCrowd, RenderOptions, StageTimings};
 use crowd_cpu::raster::RenderTarget;
 use serde::Serialize;
 use serde_json::json;
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
 /// Arguments of `crowd bench`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Scene file (TOML); without it, the built-in default scene.
-    #[arg(long)]
-    pub scene: Option<PathBuf>,
-    /// The default scene with this many instances (the same plaza, denser and wider).
-    #[arg(long)]
-    pub instances: Option<u32>,
-    /// Image width in pixels (default: the scene's).
-    #[arg(long)]
-    pub width: Option<u32>,
-    /// Image height in pixels (default: the scene's).
-    #[arg(long)]
-    pub height: Option<u32>,
+    /// The scene and its image size.
+    #[command(flatten)]
+    pub input: super::scene_args::SceneFlags,
     /// LOD policy: screen:PIXELS (default: the scene's), paper:N:ALPHA, fixed:RATIO or full.
     #[arg(long)]
     pub lod: Option<PolicySpec>,
     /// Most vertices a frame may use (any policy).
     #[arg(long)]
     pub budget: Option<u64>,
-    /// Occlusion and triangle culling (as `crowd render --occlusion`).
-    #[arg(long, value_enum, default_value = "on")]
-    pub occlusion: Switch,
-    /// As `crowd render --occlusion-span`.
-    #[arg(long, value_parser = clap::value_parser!(u32).range(2..))]
-    pub occlusion_span: Option<u32>,
-    /// As `crowd render --occlusion-boxes`.
-    #[arg(long, value_enum, default_value = "interval")]
-    pub occlusion_boxes: BoxChoice,
+    /// Occlusion and triangle culling (as `crowd render`'s).
+    #[command(flatten)]
+    pub culling: OcclusionFlags,
     /// Frames measured.
     #[arg(long, default_value_t = 120, value_parser = clap::value_parser!(u32).range(1..))]
     pub frames: u32,
@@ -134,12 +118,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             args.under_ms
         );
     }
-    let scene = super::scene_args::load_scene(
-        args.scene.as_deref(),
-        args.instances,
-        args.width,
-        args.height,
-    )?;
+    let scene = args.input.load()?;
     let policy = args.lod.unwrap_or(scene.lod.policy);
     let budget = args.budget.or(scene.lod.budget);
     let (pool, prep) = prepare_pool(&scene.characters, &PrepareOptions::default())
@@ -147,13 +126,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     for w in &prep.warnings {
         eprintln!("warning: {w}");
     }
-    let config = cpu_config(
-        policy,
-        budget,
-        args.occlusion,
-        args.occlusion_span,
-        args.occlusion_boxes,
-    );
+    let config = args.culling.config(policy, budget);
     let mut crowd = CpuCrowd::new(pool, config)?;
     crowd.set_margins(false);
     let options = RenderOptions::default();
@@ -201,13 +174,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .collect();
         let report = json!({
             "backend": "cpu",
-            "scene": args.scene.as_ref().map_or("default".to_string(), |p| p.display().to_string()),
+            "scene": args.input.name(),
             "instances": scene.instances.len(),
             "width": scene.camera.width,
             "height": scene.camera.height,
             "policy": policy.to_string(),
             "budget": budget,
-            "occlusion": args.occlusion == Switch::On,
+            "occlusion": args.culling.occlusion == Switch::On,
             "frames": args.frames,
             "warm_up_frames": args.warm_up_frames,
             "start": args.start,
@@ -225,7 +198,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             scene.instances.len(),
             scene.camera.width,
             scene.camera.height,
-            if args.occlusion == Switch::On { "on" } else { "off" },
+            if args.culling.occlusion == Switch::On { "on" } else { "off" },
             cores,
             load.as_deref().unwrap_or("unknown"),
         );

@@ -34,18 +34,12 @@ pub struct Args {
     /// Which backend draws.
     #[arg(long, value_enum, default_value = "cpu")]
     pub backend: Backend,
-    /// Scene file (TOML); without it, the built-in default scene.
-    #[arg(long)]
-    pub scene: Option<PathBuf>,
+    /// The scene and its image size.
+    #[command(flatten)]
+    pub input: super::scene_args::SceneFlags,
     /// The image to write.
     #[arg(long, default_value = "frame.png")]
     pub out: PathBuf,
-    /// Image width in pixels (default: the scene's, 1280 for the default scene).
-    #[arg(long)]
-    pub width: Option<u32>,
-    /// Image height in pixels (default: the scene's, 720 for the default scene).
-    #[arg(long)]
-    pub height: Option<u32>,
     /// LOD policy: screen:PIXELS (default screen:1), paper:N:ALPHA, fixed:RATIO or full.
     #[arg(long)]
     pub lod: Option<PolicySpec>,
@@ -55,9 +49,6 @@ pub struct Args {
     /// The moment shown, seconds of scene time.
     #[arg(long, default_value_t = 1.0)]
     pub time: f32,
-    /// The default scene with this many instances (the same plaza, denser and wider).
-    #[arg(long)]
-    pub instances: Option<u32>,
     /// Print the frame's figures as JSON on stdout.
     #[arg(long)]
     pub json: bool,
@@ -73,6 +64,20 @@ pub struct Args {
     /// Also write the instance-id image (slot colours) as PNG.
     #[arg(long)]
     pub ids_out: Option<PathBuf>,
+    /// Occlusion and triangle culling.
+    #[command(flatten)]
+    pub culling: OcclusionFlags,
+    /// Frames made before the one shown, 1/60 s apart, as an app's previous frames (CPU backend):
+    /// the shown frame's timings are a steady frame's (buffers already grown), and with occlusion
+    /// the last frame's visible instances are drawn first and occlude the rest. 0 shows a first
+    /// frame, where only the instances large on screen occlude.
+    #[arg(long, default_value_t = 1)]
+    pub warm_up_frames: u32,
+}
+
+/// The occlusion and triangle culling flags (`crowd render` and `crowd bench` take the same).
+#[derive(clap::Args, Clone, Copy, Debug)]
+pub struct OcclusionFlags {
     /// Occlusion culling of hidden instances and culling of triangles that cannot change the image
     /// (back faces, no pixel covered, behind the nearest instances): the image is the same either
     /// way, only the work differs. CPU backend only for now.
@@ -88,12 +93,26 @@ pub struct Args {
     /// looser; to compare). The image is the same with either.
     #[arg(long, value_enum, default_value = "interval")]
     pub occlusion_boxes: BoxChoice,
-    /// Frames made before the one shown, 1/60 s apart, as an app's previous frames (CPU backend):
-    /// the shown frame's timings are a steady frame's (buffers already grown), and with occlusion
-    /// the last frame's visible instances are drawn first and occlude the rest. 0 shows a first
-    /// frame, where only the instances large on screen occlude.
-    #[arg(long, default_value_t = 1)]
-    pub warm_up_frames: u32,
+}
+
+impl OcclusionFlags {
+    /// The CPU backend's configuration with these flags and the LOD `policy` and `budget`.
+    pub fn config(&self, policy: PolicySpec, budget: Option<u64>) -> CpuConfig {
+        let culling = self.occlusion == Switch::On;
+        CpuConfig {
+            policy,
+            budget,
+            occlusion: culling.then_some(OcclusionSettings {
+                test_span: self
+                    .occlusion_span
+                    .unwrap_or(crowd_core::occlusion::DEFAULT_TEST_SPAN),
+                boxes: self.occlusion_boxes.into(),
+                ..OcclusionSettings::default()
+            }),
+            triangle_culling: culling,
+            ..CpuConfig::default()
+        }
+    }
 }
 
 /// On or off.
@@ -123,29 +142,6 @@ impl From<BoxChoice> for OcclusionBoxes {
     }
 }
 
-/// The CPU backend's configuration from the command line's LOD and occlusion flags (`crowd
-/// render` and `crowd bench` take the same).
-pub fn cpu_config(
-    policy: PolicySpec,
-    budget: Option<u64>,
-    occlusion: Switch,
-    span: Option<u32>,
-    boxes: BoxChoice,
-) -> CpuConfig {
-    let culling = occlusion == Switch::On;
-    CpuConfig {
-        policy,
-        budget,
-        occlusion: culling.then_some(OcclusionSettings {
-            test_span: span.unwrap_or(crowd_core::occlusion::DEFAULT_TEST_SPAN),
-            boxes: boxes.into(),
-            ..OcclusionSettings::default()
-        }),
-        triangle_culling: culling,
-        ..CpuConfig::default()
-    }
-}
-
 /// Runs `crowd render`.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // The GPU branch lives in render_gpu.rs (crowd-gpu, issue 7).
@@ -156,12 +152,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         bail!("--time {} is not a finite number of seconds", args.time);
     }
     let t_scene = Instant::now();
-    let scene = super::scene_args::load_scene(
-        args.scene.as_deref(),
-        args.instances,
-        args.width,
-        args.height,
-    )?;
+    let scene = args.input.load()?;
     let scene_ms = t_scene.elapsed().as_secs_f64() * 1e3;
     let policy = args.lod.unwrap_or(scene.lod.policy);
     let budget = args.budget.or(scene.lod.budget);
@@ -171,13 +162,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     for w in &prep.warnings {
         eprintln!("warning: {w}");
     }
-    let config = cpu_config(
-        policy,
-        budget,
-        args.occlusion,
-        args.occlusion_span,
-        args.occlusion_boxes,
-    );
+    let config = args.culling.config(policy, budget);
     let mut crowd = CpuCrowd::new(pool, config)?;
     // Nothing here reads the cull margins (near-tie checks are `crowd validate`'s own): skip
     // writing them, 4 bytes per instance per frame.
@@ -218,15 +203,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.json {
         let report = json!({
             "backend": "cpu",
-            "scene": args.scene.as_ref().map_or("default".to_string(), |p| p.display().to_string()),
+            "scene": args.input.name(),
             "instances": scene.instances.len(),
             "width": scene.camera.width,
             "height": scene.camera.height,
             "time": args.time,
             "warm_up_frames": args.warm_up_frames,
             // What the occlusion counts were made with (null span: no limit, to the pixels).
-            "occlusion_span": args.occlusion_span,
-            "occlusion_boxes": format!("{:?}", args.occlusion_boxes).to_lowercase(),
+            "occlusion_span": args.culling.occlusion_span,
+            "occlusion_boxes": format!("{:?}", args.culling.occlusion_boxes).to_lowercase(),
             "policy": policy.to_string(),
             "budget": budget,
             "visible": plan.instances.len(),

@@ -20,12 +20,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         bail!("--time {} is not a finite number of seconds", args.time);
     }
     let t_scene = Instant::now();
-    let scene = super::scene_args::load_scene(
-        args.scene.as_deref(),
-        args.instances,
-        args.width,
-        args.height,
-    )?;
+    let scene = args.input.load()?;
     let scene_ms = t_scene.elapsed().as_secs_f64() * 1e3;
     let policy = args.lod.unwrap_or(scene.lod.policy);
     let budget = args.budget.or(scene.lod.budget);
@@ -107,7 +102,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "adapter": adapter,
             "software_adapter": software,
             "timestamps": frame.timings.is_some(),
-            "scene": args.scene.as_ref().map_or("default".to_string(), |p| p.display().to_string()),
+            "scene": args.input.name(),
             "instances": scene.instances.len(),
             "width": w,
             "height": h,

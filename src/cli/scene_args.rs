@@ -4,7 +4,43 @@
 
 use anyhow::bail;
 use crowd_core::scene::Scene;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// The flags that pick the scene and its image size (`crowd render`, `bench` and `validate`).
+#[derive(clap::Args, Clone, Debug)]
+pub struct SceneFlags {
+    /// Scene file (TOML); without it, the built-in default scene.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// The default scene with this many instances (the same plaza, denser and wider).
+    #[arg(long)]
+    pub instances: Option<u32>,
+    /// Image width in pixels (default: the scene's, 1280 for the default scene).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Image height in pixels (default: the scene's, 720 for the default scene).
+    #[arg(long)]
+    pub height: Option<u32>,
+}
+
+impl SceneFlags {
+    /// The scene these flags name ([`load_scene`]).
+    pub fn load(&self) -> anyhow::Result<Scene> {
+        load_scene(
+            self.scene.as_deref(),
+            self.instances,
+            self.width,
+            self.height,
+        )
+    }
+
+    /// The scene's name in reports: its file, or "default".
+    pub fn name(&self) -> String {
+        self.scene
+            .as_ref()
+            .map_or("default".to_string(), |p| p.display().to_string())
+    }
+}
 
 /// Loads `scene` (or the default crowd of `instances`, default
 /// `crowd_core::scene::default::DEFAULT_INSTANCES`), overrides the camera's size with `width` and

@@ -11,7 +11,6 @@ use crowd::validate::{
 use crowd_core::anim::SkinMethod;
 use crowd_core::policy::PolicySpec;
 use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// Skinning methods to compare.
@@ -28,12 +27,9 @@ pub enum Skin {
 /// Arguments of `crowd validate`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Scene file (TOML); without it, the built-in default scene.
-    #[arg(long)]
-    pub scene: Option<PathBuf>,
-    /// The default scene with this many instances.
-    #[arg(long)]
-    pub instances: Option<u32>,
+    /// The scene and its image size.
+    #[command(flatten)]
+    pub input: super::scene_args::SceneFlags,
     /// LOD policy: screen:PIXELS (default screen:1), paper:N:ALPHA, fixed:RATIO or full.
     #[arg(long)]
     pub lod: Option<PolicySpec>,
@@ -43,12 +39,6 @@ pub struct Args {
     /// The moment compared, seconds of scene time.
     #[arg(long, default_value_t = 1.0)]
     pub time: f32,
-    /// Image width in pixels (default: the scene's).
-    #[arg(long)]
-    pub width: Option<u32>,
-    /// Image height in pixels (default: the scene's).
-    #[arg(long)]
-    pub height: Option<u32>,
     /// Skinning methods to compare.
     #[arg(long, value_enum, default_value = "both")]
     pub skin: Skin,
@@ -68,12 +58,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if !args.time.is_finite() {
         bail!("--time {} is not a finite number of seconds", args.time);
     }
-    let scene = super::scene_args::load_scene(
-        args.scene.as_deref(),
-        args.instances,
-        args.width,
-        args.height,
-    )?;
+    let scene = args.input.load()?;
     let (pool, _) = prepare_pool(&scene.characters, &PrepareOptions::default())
         .context("preparing the characters")?;
     let methods: &[SkinMethod] = match args.skin {
