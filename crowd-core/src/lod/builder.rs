@@ -125,7 +125,8 @@ struct Point {
     kind: VertexKind,
     /// Why the last evaluation found no legal collapse.
     reject: Reject,
-    /// [`F_WEIGHT`], [`F_SEAM`], [`F_DIRTY`], [`F_CHECKED`], [`F_ALIVE`], [`F_ONE_COPY`].
+    /// [`F_WEIGHT`], [`F_SEAM`], [`F_DIRTY`], [`F_CHECKED`], [`F_ALIVE`], [`F_ONE_COPY`],
+    /// [`F_STALE`], [`F_ORIENTED`].
     flags: u8,
 }
 
@@ -150,6 +151,14 @@ const F_ONE_COPY: u8 = 32;
 /// may name a point that is no longer a neighbour, so it is not [`Builder::simple`] until its next
 /// evaluation.
 const F_STALE: u8 = 64;
+/// Each neighbour of the point follows it (is the next corner after it) in exactly one of its
+/// faces: a closed fan with its faces wound one way, as on most of a consistently oriented
+/// surface. Its neighbours are then the corners after it, one per face, with no test for
+/// repeats ([`Builder::stamp`]). Set for manifold points whose fans have it at the start; kept
+/// by every collapse onto the point from a point that has it too (the two fans share the faces
+/// on the edge collapsed, so they are wound the same way), and by every collapse beside it (a
+/// face keeps its winding when a corner moves); cleared on the point kept otherwise.
+const F_ORIENTED: u8 = 128;
 
 impl Point {
     fn best(&self) -> Option<Best> {
@@ -383,6 +392,7 @@ pub fn order(
             (SEAM_FLOOR * mean).powi(2)
         },
     };
+    b.mark_oriented();
     // Every point's first entry, and the queue built from them at once (in linear time; a push
     // each sifted up. The points come out in the same order: (key, point) orders them totally).
     let mut first = Vec::with_capacity(groups);
@@ -534,6 +544,20 @@ fn other_corners(face: [u32; 3], c: u32) -> [u32; 2] {
     [if x == c { y } else { x }, if z == c { y } else { z }]
 }
 
+/// The corner that follows `c` (one of its corners) in `face`, by two selects.
+#[inline(always)]
+fn corner_after(face: [u32; 3], c: u32) -> u32 {
+    debug_assert!(face.contains(&c));
+    let [x, y, z] = face;
+    // x == c: y, and y != c keeps it; y == c: z; z == c: x.
+    let a = if x == c { y } else { x };
+    if y == c {
+        z
+    } else {
+        a
+    }
+}
+
 /// The corner of `face` that is neither `a` nor `b` (two of its corners: faces have three
 /// distinct corners), without a branch.
 #[inline(always)]
@@ -611,6 +635,39 @@ impl Builder<'_> {
         }
     }
 
+    /// Sets [`F_ORIENTED`] on the manifold points whose fans have it: the corners after the
+    /// point, one per face, are all different (then they are all its neighbours, as a closed
+    /// fan has as many neighbours as faces).
+    fn mark_oriented(&mut self) {
+        for g in 0..self.pts.len() as u32 {
+            if self.pts[g as usize].kind != VertexKind::Manifold {
+                continue;
+            }
+            // Stamped in `mark_v` (4 bytes a point, in the cache), not in the point records.
+            let stamp = self.next_stamp_v();
+            let mut distinct = true;
+            for &f in self.live.group_faces.row(g) {
+                let c = corner_after(self.live.faces[f as usize], g);
+                let mark = &mut self.mark_v[c as usize];
+                distinct &= *mark != stamp;
+                *mark = stamp;
+            }
+            self.pts[g as usize].set_flag(F_ORIENTED, distinct);
+        }
+    }
+
+    /// A fresh stamp for `Point::mark` (no point stamped).
+    fn next_stamp_u(&mut self) -> u32 {
+        self.stamp_u = self.stamp_u.wrapping_add(1);
+        if self.stamp_u == 0 {
+            for p in &mut self.pts {
+                p.mark = 0;
+            }
+            self.stamp_u = 1;
+        }
+        self.stamp_u
+    }
+
     /// A fresh stamp for `mark_v`.
     fn next_stamp_v(&mut self) -> u32 {
         self.stamp_v = self.stamp_v.wrapping_add(1);
@@ -656,6 +713,9 @@ impl Builder<'_> {
             onto: v,
             members,
         });
+        if !self.pts[g as usize].flag(F_ORIENTED) {
+            self.pts[v as usize].set_flag(F_ORIENTED, false);
+        }
         let p = &mut self.pts[g as usize];
         p.set_best(None);
         p.set_flag(F_ALIVE, false);
@@ -877,13 +937,7 @@ impl Builder<'_> {
             return;
         }
         let mut out = std::mem::take(&mut self.scratch_u);
-        self.stamp_u = self.stamp_u.wrapping_add(1);
-        if self.stamp_u == 0 {
-            for p in &mut self.pts {
-                p.mark = 0;
-            }
-            self.stamp_u = 1;
-        }
+        self.next_stamp_u();
         let live = &self.live;
         let row = live.group_faces.row(u);
         // Room for every corner (written by index: no capacity check per push).
@@ -891,15 +945,33 @@ impl Builder<'_> {
             out.resize(3 * row.len(), 0);
         }
         let (stamp, mut n) = (self.stamp_u, 0);
-        for &f in row {
-            // Every list holds live faces only between steps (see `Builder::apply`).
-            debug_assert!(live.face_alive[f as usize]);
-            for c in other_corners(live.faces[f as usize], u) {
-                let p = &mut self.pts[c as usize];
-                if p.mark != stamp {
-                    p.mark = stamp;
-                    out[n] = c;
-                    n += 1;
+        if self.pts[u as usize].flag(F_ORIENTED) {
+            // The corner after u in each face, each neighbour once: no test for repeats (a
+            // coin toss for the branch predictor, the order's largest source of mispredictions
+            // when every face gave two corners to test).
+            for &f in row {
+                debug_assert!(live.face_alive[f as usize]);
+                let c = corner_after(live.faces[f as usize], u);
+                debug_assert!(self.pts[c as usize].mark != stamp, "point {u}: {c} twice");
+                self.pts[c as usize].mark = stamp;
+                out[n] = c;
+                n += 1;
+            }
+            // The same set as the general rule below: every corner of every face is stamped.
+            debug_assert!(row.iter().all(|&f| other_corners(live.faces[f as usize], u)
+                .iter()
+                .all(|&c| self.pts[c as usize].mark == stamp)));
+        } else {
+            for &f in row {
+                // Every list holds live faces only between steps (see `Builder::apply`).
+                debug_assert!(live.face_alive[f as usize]);
+                for c in other_corners(live.faces[f as usize], u) {
+                    let p = &mut self.pts[c as usize];
+                    if p.mark != stamp {
+                        p.mark = stamp;
+                        out[n] = c;
+                        n += 1;
+                    }
                 }
             }
         }
