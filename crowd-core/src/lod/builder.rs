@@ -549,13 +549,11 @@ fn other_corners(face: [u32; 3], c: u32) -> [u32; 2] {
 fn corner_after(face: [u32; 3], c: u32) -> u32 {
     debug_assert!(face.contains(&c));
     let [x, y, z] = face;
-    // x == c: y, and y != c keeps it; y == c: z; z == c: x.
+    // x == c: y, and y != c keeps it; y == c: z; z == c: x. The second choice by a mask: as an
+    // `if` the compiler made it a branch in the stamp, a coin toss again (0.34 M mispredictions).
     let a = if x == c { y } else { x };
-    if y == c {
-        z
-    } else {
-        a
-    }
+    let m = 0u32.wrapping_sub(u32::from(y == c));
+    (z & m) | (a & !m)
 }
 
 /// The corner of `face` that is neither `a` nor `b` (two of its corners: faces have three
