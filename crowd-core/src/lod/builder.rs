@@ -982,21 +982,34 @@ impl Builder<'_> {
     /// neighbours must be stamped ([`Builder::stamp`]).
     fn legal(&mut self, u: u32, v: u32) -> Reject {
         // Link condition: the points next to both are exactly the opposite corners of the shared
-        // faces. The common neighbours are stamped in `mark_v` here (counting v's faces on the
-        // way) and the shared faces counted in the pass over u's faces below.
-        self.next_stamp_v();
+        // faces. v's neighbours are stamped in `mark_v` here and those also next to u (stamped
+        // in the point marks) counted, v's faces on the way; the shared faces are counted in the
+        // pass over u's faces below. Without branches: whether a corner is next to u, or seen
+        // already, is a coin toss for the predictor.
+        let stamp_v = self.next_stamp_v();
+        let stamp_u = self.stamp_u;
         let live = &self.live;
         let (mut common, mut faces_v) = (0, 0usize);
-        for &f in live.group_faces.row(v) {
-            // Every list holds live faces only between steps (see `Builder::apply`).
-            debug_assert!(live.face_alive[f as usize]);
-            faces_v += 1;
-            for c in other_corners(live.faces[f as usize], v) {
-                if self.pts[c as usize].mark == self.stamp_u
-                    && self.mark_v[c as usize] != self.stamp_v
-                {
-                    self.mark_v[c as usize] = self.stamp_v;
-                    common += 1;
+        let faces = live.group_faces.row(v);
+        if self.pts[v as usize].flag(F_ORIENTED) {
+            // Each neighbour of v once, as the corner after v in one face (see `stamp`).
+            for &f in faces {
+                debug_assert!(live.face_alive[f as usize]);
+                let c = corner_after(live.faces[f as usize], v);
+                self.mark_v[c as usize] = stamp_v;
+                common += usize::from(self.pts[c as usize].mark == stamp_u);
+            }
+            faces_v = faces.len();
+        } else {
+            for &f in faces {
+                // Every list holds live faces only between steps (see `Builder::apply`).
+                debug_assert!(live.face_alive[f as usize]);
+                faces_v += 1;
+                for c in other_corners(live.faces[f as usize], v) {
+                    let seen = &mut self.mark_v[c as usize];
+                    let new = *seen != stamp_v;
+                    *seen = stamp_v;
+                    common += usize::from(new & (self.pts[c as usize].mark == stamp_u));
                 }
             }
         }
@@ -1052,11 +1065,16 @@ impl Builder<'_> {
     }
 
     /// Whether `face` of `u` (not holding `v`), (u, a, b), becomes a face that `v` already has when
-    /// `u` moves onto `v`: [`Builder::makes_coincident_faces`] for one face, with the common
-    /// neighbours stamped in `mark_v`.
+    /// `u` moves onto `v`: [`Builder::makes_coincident_faces`] for one face, with `v`'s
+    /// neighbours stamped in `mark_v` and `u`'s in the point marks.
     #[inline(always)]
     fn lands_on_face_of(&self, u: u32, v: u32, face: [u32; 3]) -> bool {
-        let common = |c: u32| c != u && c != v && self.mark_v[c as usize] == self.stamp_v;
+        let common = |c: u32| {
+            c != u
+                && c != v
+                && self.mark_v[c as usize] == self.stamp_v
+                && self.pts[c as usize].mark == self.stamp_u
+        };
         let [a, b] = other_corners(face, u);
         common(a)
             && common(b)
@@ -1071,8 +1089,8 @@ impl Builder<'_> {
     /// lie on one plane with opposite (or equal) windings, and on a double-sided material which
     /// one a pixel shows is decided by rounding in the depth test, differently on each backend
     /// (tests/agreement.rs, `gpu_matches_cpu_inside_a_sphere_far_from_the_origin`: greenman's
-    /// 3-vertex level, two faces back to back, lit with opposite normals). Needs the common
-    /// neighbours stamped in `mark_v` by [`Builder::legal`]. `legal` asks it face by face
+    /// 3-vertex level, two faces back to back, lit with opposite normals). Needs `v`'s
+    /// neighbours stamped in `mark_v` by [`Builder::legal`] (and `u`'s by the stamp). `legal` asks it face by face
     /// ([`Builder::lands_on_face_of`]) in its one pass; this, over all of `u`'s faces, is its
     /// debug check that the pass skips none.
     fn makes_coincident_faces(&self, u: u32, v: u32) -> bool {
