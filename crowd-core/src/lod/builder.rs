@@ -4,7 +4,7 @@
 
 use super::cost::CollapseCost;
 use super::options::{LodOptions, StopReasons};
-use super::topology::{Live, VertexKind, Welded};
+use super::topology::{corner_after, Live, VertexKind, Welded};
 use crate::mesh::SourceMesh;
 use queue::Queue;
 use std::cell::Cell;
@@ -542,18 +542,6 @@ fn other_corners(face: [u32; 3], c: u32) -> [u32; 2] {
     debug_assert!(face.contains(&c));
     let [x, y, z] = face;
     [if x == c { y } else { x }, if z == c { y } else { z }]
-}
-
-/// The corner that follows `c` (one of its corners) in `face`, by two selects.
-#[inline(always)]
-fn corner_after(face: [u32; 3], c: u32) -> u32 {
-    debug_assert!(face.contains(&c));
-    let [x, y, z] = face;
-    // x == c: y, and y != c keeps it; y == c: z; z == c: x. The second choice by a mask: as an
-    // `if` the compiler made it a branch in the stamp, a coin toss again (0.34 M mispredictions).
-    let a = if x == c { y } else { x };
-    let m = 0u32.wrapping_sub(u32::from(y == c));
-    (z & m) | (a & !m)
 }
 
 /// The corner of `face` that is neither `a` nor `b` (two of its corners: faces have three

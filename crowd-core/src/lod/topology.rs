@@ -344,6 +344,59 @@ fn dense_ids(ids: &[u32]) -> Vec<u32> {
     }
 }
 
+/// The corner that follows `c` (one of its corners) in `face`, without a branch.
+#[inline(always)]
+pub(crate) fn corner_after(face: [u32; 3], c: u32) -> u32 {
+    debug_assert!(face.contains(&c));
+    let [x, y, z] = face;
+    // x == c: y, and y != c keeps it; y == c: z; z == c: x. The second choice by a mask: as an
+    // `if` the compiler made it a branch in the builder's stamp, a coin toss (0.34 M
+    // mispredictions on the bunny).
+    let a = if x == c { y } else { x };
+    let m = 0u32.wrapping_sub(u32::from(y == c));
+    (z & m) | (a & !m)
+}
+
+/// Whether `g`'s faces `fs` form one closed fan wound one way: following, from face to face,
+/// the corner before `g` to the face where it is the corner after `g` visits every face once
+/// and comes back. Such a point is manifold by [`classify`]'s rule (every neighbour on two
+/// faces, one cycle), found without its counts and union-find, whose tests are coin tosses for
+/// the branch predictor. `next` (one word a point, all 0) is left as it was found.
+fn oriented_cycle(faces: &[[u32; 3]], fs: &[u32], g: u32, next: &mut [u32]) -> bool {
+    let Some(&first) = fs.first() else {
+        return false;
+    };
+    // next[a] = b + 1 for each face (g, a, b): each corner after g once, or not this case.
+    let mut once = true;
+    for &f in fs {
+        let face = faces[f as usize];
+        let a = corner_after(face, g);
+        let b = face[0] ^ face[1] ^ face[2] ^ g ^ a;
+        once &= next[a as usize] == 0;
+        next[a as usize] = b + 1;
+    }
+    // From the first face's corner after g: back to it after exactly as many steps as faces
+    // (then those steps visited every corner after g once, and every corner before g is one
+    // of them: each neighbour is on two faces and they make one cycle).
+    let start = corner_after(faces[first as usize], g);
+    let (mut x, mut steps) = (start, 0);
+    while once && steps < fs.len() {
+        let n = next[x as usize];
+        if n == 0 {
+            once = false;
+        }
+        x = n.wrapping_sub(1);
+        steps += 1;
+        if x == start {
+            break;
+        }
+    }
+    for &f in fs {
+        next[corner_after(faces[f as usize], g) as usize] = 0;
+    }
+    once && x == start && steps == fs.len()
+}
+
 /// Classifies every group from its fan: the faces around it form a "link" graph on its neighbours (one
 /// link edge per face); one cycle is manifold, one path is a border, anything else is complex.
 // Not inlined: inlined into `Welded::new` it cost the bunny's weld 1.4 M more instructions
@@ -359,8 +412,13 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
     // after each g; a sort of the neighbours and a map of all edges did the same work at several
     // times the cost.
     let mut on_edge = vec![0u32; groups];
+    let mut next = vec![0u32; groups];
     for g in 0..groups as u32 {
         let fs = group_faces.row(g);
+        if oriented_cycle(faces, fs, g, &mut next) {
+            kinds[g as usize] = VertexKind::Manifold;
+            continue;
+        }
         // `nbrs` and `parent` have room for every corner and are written by index (their pushes
         // and extends were a tenth of `classify`).
         if nbrs.len() < 3 * fs.len() {
