@@ -821,10 +821,10 @@ impl Builder<'_> {
                 continue;
             }
             let k = self.candidate_key(pu, v, cost);
-            // By selects (whether a candidate beats the best is a coin toss early on): the
-            // same two keys as `if k < best { .. } else if k < second { .. }`.
-            let below_best = k < best;
-            second = if below_best { best } else { second.min(k) };
+            // By min and max (whether a candidate beats the best is a coin toss early on; as
+            // an `if` the compiler kept it a branch): the same two keys as `if k < best { .. }
+            // else if k < second { .. }`.
+            second = second.min(best.max(k));
             best = best.min(k);
         }
         if best == NO_KEY {
