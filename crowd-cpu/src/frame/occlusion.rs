@@ -30,8 +30,8 @@ use crowd_core::shading::{EMPTY_ID, GROUND_ID};
 use glam::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Mutex, OnceLock};
 use std::time::Instant;
 
 use super::occlusion_scan::PyramidRead;
@@ -140,30 +140,25 @@ impl PyramidBands<'_> {
 pub struct SeenBands<'a> {
     /// Per plan slot: it has a pixel.
     slot_seen: &'a [AtomicBool],
-    /// Pixels covered by a character, by the ground.
-    covered: AtomicU64,
-    ground: AtomicU64,
-    /// Bands scanned so far, and the bands of the image.
-    scanned: AtomicUsize,
-    bands: usize,
+    /// Per band: its pixels covered by a character and by the ground, once scanned.
+    bands: Vec<OnceLock<(u64, u64)>>,
 }
 
 impl SeenBands<'_> {
-    /// Scans one band's ids (the bands in any order, each once).
-    pub fn scan(&self, ids: &[u32]) {
-        let (covered, ground) = scan_band(ids, self.slot_seen);
-        self.covered.fetch_add(covered, Ordering::Relaxed);
-        self.ground.fetch_add(ground, Ordering::Relaxed);
-        self.scanned.fetch_add(1, Ordering::Relaxed);
+    /// Scans band `b`'s ids (the bands in any order; a band scanned again keeps its first
+    /// counts, its flags are the same).
+    pub fn scan(&self, b: usize, ids: &[u32]) {
+        if let Some(band) = self.bands.get(b) {
+            let counts = scan_band(ids, self.slot_seen);
+            let _ = band.set(counts);
+        }
     }
 
-    /// The pixels covered by a character and by the ground, when every band was scanned once.
+    /// The pixels covered by a character and by the ground, when every band was scanned (a band
+    /// scanned twice does not stand in for one never scanned).
     pub fn counts(&self) -> Option<(u64, u64)> {
-        (self.scanned.load(Ordering::Relaxed) == self.bands).then(|| {
-            (
-                self.covered.load(Ordering::Relaxed),
-                self.ground.load(Ordering::Relaxed),
-            )
+        self.bands.iter().try_fold((0, 0), |(c, g), b| {
+            b.get().map(|&(bc, bg)| (c + bc, g + bg))
         })
     }
 }
@@ -615,12 +610,10 @@ impl OcclusionPass {
     /// `height` rows.
     pub fn seen_bands(&mut self, plan: &FramePlan, height: u32) -> SeenBands<'_> {
         self.reset_slot_seen(plan.instances.len());
+        let bands = height.div_ceil(crate::raster::TILE_ROWS) as usize;
         SeenBands {
             slot_seen: &self.slot_seen,
-            covered: AtomicU64::new(0),
-            ground: AtomicU64::new(0),
-            scanned: AtomicUsize::new(0),
-            bands: height.div_ceil(crate::raster::TILE_ROWS) as usize,
+            bands: (0..bands).map(|_| OnceLock::new()).collect(),
         }
     }
 
@@ -810,15 +803,24 @@ mod tests {
         let mut banded = OcclusionPass::new();
         let seen = banded.seen_bands(&plan, h);
         // Back to front: the order of the bands does not matter.
-        for band in ids.chunks((rows * w) as usize).rev() {
+        let bands: Vec<&[u32]> = ids.chunks((rows * w) as usize).collect();
+        for (b, band) in bands.iter().enumerate().rev() {
             assert!(seen.counts().is_none());
-            seen.scan(band);
+            seen.scan(b, band);
         }
+        // A band scanned again counts once.
+        seen.scan(1, bands[1]);
         let counts = seen.counts();
         assert_eq!(counts, Some(want));
         assert_eq!(banded.remember_scanned(&[], &plan, 12, counts), want);
         assert_eq!(banded.seen, full.seen);
         assert!(full.seen.iter().any(|&s| s) && !full.seen.iter().all(|&s| s));
+        // One band scanned twice and another never: no counts.
+        let seen = banded.seen_bands(&plan, h);
+        for b in (0..bands.len()).map(|b| b.max(1)) {
+            seen.scan(b, bands[b]);
+        }
+        assert_eq!(seen.counts(), None, "band 0 was never scanned");
     }
 
     /// The band scan counts and flags what the plain per-pixel loop does.

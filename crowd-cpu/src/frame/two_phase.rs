@@ -258,7 +258,7 @@ impl CpuCrowd {
         // each is in cache: phase 1's pyramid levels 0 and 1, the last draw's visibility scan.
         let (stats, scanned) = if second {
             let seen = self.occlusion.seen_bands(&self.plan, h);
-            let hook = |_: usize, _: &[f32], ids: &[u32]| seen.scan(ids);
+            let hook = |b: usize, _: &[f32], ids: &[u32]| seen.scan(b, ids);
             input.after_band = Some(AfterBand(&hook));
             let stats = self.rasterizer.draw(image, &input);
             (stats, seen.counts())
