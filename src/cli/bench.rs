@@ -7,10 +7,8 @@
 //! (crowd-cpu/FRAME.md, "Session 8").
 
 use super::render::{OcclusionFlags, Switch};
-use anyhow::{bail, Context};
-use crowd_core::policy::PolicySpec;
+use anyhow::bail;
 use crowd_cpu::frame::cpu_time::process_cpu_ms;
-use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
 use crowd_cpu::frame::{CpuCrowd, RenderOptions, StageTimings};
 use crowd_cpu::raster::RenderTarget;
 use serde::Serialize;
@@ -24,12 +22,9 @@ pub struct Args {
     /// The scene and its image size.
     #[command(flatten)]
     pub input: super::scene_args::SceneFlags,
-    /// LOD policy: screen:PIXELS (default: the scene's), paper:N:ALPHA, fixed:RATIO or full.
-    #[arg(long)]
-    pub lod: Option<PolicySpec>,
-    /// Most vertices a frame may use (any policy).
-    #[arg(long)]
-    pub budget: Option<u64>,
+    /// The LOD policy and budget.
+    #[command(flatten)]
+    pub lod: super::scene_args::LodFlags,
     /// Occlusion and triangle culling (as `crowd render`'s).
     #[command(flatten)]
     pub culling: OcclusionFlags,
@@ -119,13 +114,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         );
     }
     let scene = args.input.load()?;
-    let policy = args.lod.unwrap_or(scene.lod.policy);
-    let budget = args.budget.or(scene.lod.budget);
-    let (pool, prep) = prepare_pool(&scene.characters, &PrepareOptions::default())
-        .context("preparing the characters")?;
-    for w in &prep.warnings {
-        eprintln!("warning: {w}");
-    }
+    let (policy, budget) = args.lod.for_scene(&scene);
+    let (pool, _) = super::scene_args::prepare(&scene)?;
     let config = args.culling.config(policy, budget);
     let mut crowd = CpuCrowd::new(pool, config)?;
     crowd.set_margins(false);

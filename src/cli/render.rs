@@ -4,7 +4,6 @@
 use anyhow::{bail, Context};
 use crowd_core::occlusion::{OcclusionBoxes, OcclusionSettings};
 use crowd_core::policy::PolicySpec;
-use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
 use crowd_cpu::frame::{CpuConfig, CpuCrowd, RenderOptions};
 use crowd_cpu::raster::RenderTarget;
 use serde_json::json;
@@ -40,12 +39,9 @@ pub struct Args {
     /// The image to write.
     #[arg(long, default_value = "frame.png")]
     pub out: PathBuf,
-    /// LOD policy: screen:PIXELS (default screen:1), paper:N:ALPHA, fixed:RATIO or full.
-    #[arg(long)]
-    pub lod: Option<PolicySpec>,
-    /// Most vertices the frame may use (any policy).
-    #[arg(long)]
-    pub budget: Option<u64>,
+    /// The LOD policy and budget.
+    #[command(flatten)]
+    pub lod: super::scene_args::LodFlags,
     /// The moment shown, seconds of scene time.
     #[arg(long, default_value_t = 1.0)]
     pub time: f32,
@@ -154,14 +150,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let t_scene = Instant::now();
     let scene = args.input.load()?;
     let scene_ms = t_scene.elapsed().as_secs_f64() * 1e3;
-    let policy = args.lod.unwrap_or(scene.lod.policy);
-    let budget = args.budget.or(scene.lod.budget);
+    let (policy, budget) = args.lod.for_scene(&scene);
 
-    let (pool, prep) = prepare_pool(&scene.characters, &PrepareOptions::default())
-        .context("preparing the characters")?;
-    for w in &prep.warnings {
-        eprintln!("warning: {w}");
-    }
+    let (pool, prep) = super::scene_args::prepare(&scene)?;
     let config = args.culling.config(policy, budget);
     let mut crowd = CpuCrowd::new(pool, config)?;
     // Nothing here reads the cull margins (near-tie checks are `crowd validate`'s own): skip

@@ -7,7 +7,6 @@
 
 use super::render::{Args, Debug};
 use anyhow::{bail, Context};
-use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
 use crowd_gpu::headless::HeadlessFrame;
 use crowd_gpu::{GpuContext, GpuCrowdConfig, Headless, Readback};
 use serde_json::json;
@@ -22,13 +21,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let t_scene = Instant::now();
     let scene = args.input.load()?;
     let scene_ms = t_scene.elapsed().as_secs_f64() * 1e3;
-    let policy = args.lod.unwrap_or(scene.lod.policy);
-    let budget = args.budget.or(scene.lod.budget);
-    let (pool, prep) = prepare_pool(&scene.characters, &PrepareOptions::default())
-        .context("preparing the characters")?;
-    for w in &prep.warnings {
-        eprintln!("warning: {w}");
-    }
+    let (policy, budget) = args.lod.for_scene(&scene);
+    let (pool, prep) = super::scene_args::prepare(&scene)?;
     let t_gpu = Instant::now();
     let ctx = GpuContext::new().context("setting up the GPU (crowd render --backend gpu)")?;
     let adapter = ctx.describe();

@@ -2,8 +2,11 @@
 //! crowd (`--instances N`), with `--width`/`--height` applied and the camera checked. One function
 //! so that both backends and `crowd validate` are sure to draw the same scene from the same flags.
 
-use anyhow::bail;
+use anyhow::{bail, Context};
+use crowd_core::policy::PolicySpec;
 use crowd_core::scene::Scene;
+use crowd_core::CharacterPool;
+use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions, PrepareTimings};
 use std::path::{Path, PathBuf};
 
 /// The flags that pick the scene and its image size (`crowd render`, `bench` and `validate`).
@@ -21,6 +24,39 @@ pub struct SceneFlags {
     /// Image height in pixels (default: the scene's, 720 for the default scene).
     #[arg(long)]
     pub height: Option<u32>,
+}
+
+/// The LOD flags (`crowd render`, `bench` and `validate`).
+#[derive(clap::Args, Clone, Copy, Debug)]
+pub struct LodFlags {
+    /// LOD policy: screen:PIXELS, paper:N:ALPHA, fixed:RATIO or full (default: the scene's;
+    /// screen:1 for the default scene).
+    #[arg(long)]
+    pub lod: Option<PolicySpec>,
+    /// Most vertices a frame may use (any policy; default: the scene's).
+    #[arg(long)]
+    pub budget: Option<u64>,
+}
+
+impl LodFlags {
+    /// The policy and budget for `scene`: these flags where given, else the scene's.
+    pub fn for_scene(&self, scene: &Scene) -> (PolicySpec, Option<u64>) {
+        (
+            self.lod.unwrap_or(scene.lod.policy),
+            self.budget.or(scene.lod.budget),
+        )
+    }
+}
+
+/// The pool of `scene`'s characters (LOD and bake caches as usual), each warning of the
+/// preparation printed on stderr.
+pub fn prepare(scene: &Scene) -> anyhow::Result<(CharacterPool, PrepareTimings)> {
+    let (pool, prep) = prepare_pool(&scene.characters, &PrepareOptions::default())
+        .context("preparing the characters")?;
+    for w in &prep.warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok((pool, prep))
 }
 
 impl SceneFlags {

@@ -3,14 +3,12 @@
 //! 1 when they disagree, 2 when they agree on what was compared but a backend clamped the frame to
 //! its capacities (so part of it was not compared), 0 when the whole frames agree.
 
-use anyhow::{bail, Context};
+use anyhow::bail;
 use crowd::validate::{
     cpu::Cpu, gpu::gpu_backend, reference::Reference, run_pair, Backend, FrameRequest, Report,
     Tolerances,
 };
 use crowd_core::anim::SkinMethod;
-use crowd_core::policy::PolicySpec;
-use crowd_cpu::frame::prepare::{prepare_pool, PrepareOptions};
 use std::process::ExitCode;
 
 /// Skinning methods to compare.
@@ -30,12 +28,9 @@ pub struct Args {
     /// The scene and its image size.
     #[command(flatten)]
     pub input: super::scene_args::SceneFlags,
-    /// LOD policy: screen:PIXELS (default screen:1), paper:N:ALPHA, fixed:RATIO or full.
-    #[arg(long)]
-    pub lod: Option<PolicySpec>,
-    /// Most vertices the frame may use (any policy).
-    #[arg(long)]
-    pub budget: Option<u64>,
+    /// The LOD policy and budget.
+    #[command(flatten)]
+    pub lod: super::scene_args::LodFlags,
     /// The moment compared, seconds of scene time.
     #[arg(long, default_value_t = 1.0)]
     pub time: f32,
@@ -59,8 +54,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         bail!("--time {} is not a finite number of seconds", args.time);
     }
     let scene = args.input.load()?;
-    let (pool, _) = prepare_pool(&scene.characters, &PrepareOptions::default())
-        .context("preparing the characters")?;
+    let (pool, _) = super::scene_args::prepare(&scene)?;
+    let (policy, budget) = args.lod.for_scene(&scene);
     let methods: &[SkinMethod] = match args.skin {
         Skin::Lbs => &[SkinMethod::Linear],
         Skin::Dqs => &[SkinMethod::DualQuat],
@@ -85,8 +80,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             instances: &scene.instances,
             camera: scene.camera,
             time: args.time,
-            policy: args.lod.unwrap_or(scene.lod.policy),
-            budget: args.budget.or(scene.lod.budget),
+            policy,
+            budget,
             method,
             image: !args.no_image,
         };
