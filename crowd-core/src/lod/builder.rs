@@ -4,7 +4,7 @@
 
 use super::cost::CollapseCost;
 use super::options::{LodOptions, StopReasons};
-use super::topology::{corner_after, Live, VertexKind, Welded};
+use super::topology::{corner_after, other_corners, third_corner, Live, VertexKind, Welded};
 use crate::mesh::SourceMesh;
 use queue::Queue;
 use std::cell::Cell;
@@ -531,25 +531,6 @@ fn weight_difference(ja: &[u16; 4], wa: &[f32; 4], jb: &[u16; 4], wb: &[f32; 4])
         }
     }
     0.5 * sum
-}
-
-/// The two corners of `face` other than `c` (one of its corners), in face order. Picked by
-/// selects, not by a test per corner: which corner is `c` is a coin toss for the branch
-/// predictor, and those tests were a tenth of the bunny's mispredictions (callgrind's branch
-/// simulation), in fewer instructions.
-#[inline(always)]
-fn other_corners(face: [u32; 3], c: u32) -> [u32; 2] {
-    debug_assert!(face.contains(&c));
-    let [x, y, z] = face;
-    [if x == c { y } else { x }, if z == c { y } else { z }]
-}
-
-/// The corner of `face` that is neither `a` nor `b` (two of its corners: faces have three
-/// distinct corners), without a branch.
-#[inline(always)]
-fn third_corner(face: [u32; 3], a: u32, b: u32) -> u32 {
-    debug_assert!(face.contains(&a) && face.contains(&b) && a != b);
-    face[0] ^ face[1] ^ face[2] ^ a ^ b
 }
 
 impl Builder<'_> {

@@ -357,6 +357,25 @@ pub(crate) fn corner_after(face: [u32; 3], c: u32) -> u32 {
     (z & m) | (a & !m)
 }
 
+/// The two corners of `face` other than `c` (one of its corners), in face order. Picked by
+/// selects, not by a test per corner: which corner is `c` is a coin toss for the branch
+/// predictor, and those tests were a tenth of the bunny's mispredictions (callgrind's branch
+/// simulation), in fewer instructions.
+#[inline(always)]
+pub(crate) fn other_corners(face: [u32; 3], c: u32) -> [u32; 2] {
+    debug_assert!(face.contains(&c));
+    let [x, y, z] = face;
+    [if x == c { y } else { x }, if z == c { y } else { z }]
+}
+
+/// The corner of `face` that is neither `a` nor `b` (two of its corners: faces have three
+/// distinct corners), without a branch.
+#[inline(always)]
+pub(crate) fn third_corner(face: [u32; 3], a: u32, b: u32) -> u32 {
+    debug_assert!(face.contains(&a) && face.contains(&b) && a != b);
+    face[0] ^ face[1] ^ face[2] ^ a ^ b
+}
+
 /// Whether `g`'s faces `fs` form one closed fan wound one way: following, from face to face,
 /// the corner before `g` to the face where it is the corner after `g` visits every face once
 /// and comes back. Such a point is manifold by [`classify`]'s rule (every neighbour on two
@@ -371,7 +390,7 @@ fn oriented_cycle(faces: &[[u32; 3]], fs: &[u32], g: u32, next: &mut [u32]) -> b
     for &f in fs {
         let face = faces[f as usize];
         let a = corner_after(face, g);
-        let b = face[0] ^ face[1] ^ face[2] ^ g ^ a;
+        let b = third_corner(face, g, a);
         once &= next[a as usize] == 0;
         next[a as usize] = b + 1;
     }
@@ -431,12 +450,7 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
         let mut border = 0i32;
         let mut non_manifold = false;
         for &f in fs {
-            // The two corners other than g, in face order, picked without a branch (which
-            // corner is g is a coin toss for the predictor).
-            let [x, y, z] = faces[f as usize];
-            let a = if x == g { y } else { x };
-            let b = if z == g { y } else { z };
-            for c in [a, b] {
+            for c in other_corners(faces[f as usize], g) {
                 let n = &mut on_edge[c as usize];
                 match *n & 0xff {
                     0 => {
@@ -475,8 +489,7 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
         let mut components = k;
         for &f in fs {
             // The two corners other than g, by their index in `nbrs`.
-            let [x, y, z] = faces[f as usize];
-            let (a, b) = (if x == g { y } else { x }, if z == g { y } else { z });
+            let [a, b] = other_corners(faces[f as usize], g);
             let (a, b) = (on_edge[a as usize] >> 8, on_edge[b as usize] >> 8);
             let (a, b) = (find(parent, a), find(parent, b));
             if a != b {
