@@ -48,8 +48,14 @@ fn bench_reports_spreads_of_every_figure() {
             );
             assert!(v("p90") <= v("max"), "{figure}: {s}");
         }
-        // The raster is part of the total, and the frame without it less than the total.
-        assert!(j["ms"]["raster"]["min"].as_f64() <= j["ms"]["total"]["max"].as_f64());
+        // The raster and the frame without it are each part of the total, frame by frame, so
+        // neither's spread reaches past the total's.
+        let at = |figure: &str, k: &str| j["ms"][figure][k].as_f64().unwrap();
+        for part in ["raster", "without_raster"] {
+            for k in ["min", "median", "max"] {
+                assert!(at(part, k) <= at("total", k), "{part}.{k}: {j}");
+            }
+        }
         if cfg!(unix) {
             assert!(
                 j["ms"]["cpu_without_raster"]["min"].as_f64().unwrap() > 0.0,
