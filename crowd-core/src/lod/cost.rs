@@ -38,6 +38,28 @@ pub struct Quadric {
     w: f64,
 }
 
+/// [`Quadric::eval`]'s sum (before its clamp) on the lanes of SIMD registers, for the kernels
+/// of [`Quadric::means`]: the same operations in the same order, so that every lane is `eval`'s
+/// value bit for bit. `add` and `mul` are the lane operations, `a`, `b`, `c` the quadric's terms
+/// and `two` the constant 2 in every lane, `x`, `y`, `z` the points' coordinates.
+#[cfg(target_arch = "x86_64")]
+macro_rules! eval_lanes {
+    ($add:ident, $mul:ident, $a:expr, $b:expr, $c:expr, $two:expr, $x:expr, $y:expr, $z:expr) => {{
+        let ([a0, a1, a2, a3, a4, a5], [b0, b1, b2]) = ($a, $b);
+        let (c, two, x, y, z) = ($c, $two, $x, $y, $z);
+        let squares = $add(
+            $add($mul($mul(a0, x), x), $mul($mul(a3, y), y)),
+            $mul($mul(a5, z), z),
+        );
+        let cross = $add(
+            $add($mul($mul(a1, x), y), $mul($mul(a2, x), z)),
+            $mul($mul(a4, y), z),
+        );
+        let linear = $add($add($mul(b0, x), $mul(b1, y)), $mul(b2, z));
+        $add($add($add(squares, $mul(two, cross)), $mul(two, linear)), c)
+    }};
+}
+
 impl Quadric {
     /// The squared distance to the plane `n.p + d = 0` (n unit), times `weight`.
     pub fn plane(n: DVec3, d: f64, weight: f64) -> Quadric {
@@ -80,22 +102,86 @@ impl Quadric {
     }
 
     /// [`Quadric::mean`] at the points `positions[vs]`, appended to `out`: the same values, bit
-    /// for bit (on x86_64 two points at a time in the two lanes of SSE2 registers, with the same
-    /// operations in the same order as [`Quadric::eval`]; the clamp and the division as there, per
-    /// point). The evaluations' quadric means were a tenth of the collapse order's instructions.
+    /// for bit (on x86_64 four points at a time in the lanes of AVX registers where the machine
+    /// has AVX, else two at a time in SSE2's, with the same operations in the same order as
+    /// [`Quadric::eval`]; the clamp and the division as there, per point). The evaluations'
+    /// quadric means were a tenth of the collapse order's instructions.
     pub fn means(&self, positions: &[Vec3], vs: &[u32], out: &mut Vec<f64>) {
+        #[cfg(target_arch = "x86_64")]
+        let avx = std::arch::is_x86_feature_detected!("avx");
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx = false;
+        self.means_on(positions, vs, out, avx);
+    }
+
+    /// [`Quadric::means`], with AVX when `avx` (which the machine must then have).
+    #[inline(always)]
+    fn means_on(&self, positions: &[Vec3], vs: &[u32], out: &mut Vec<f64>, avx: bool) {
         let start = out.len();
-        out.resize(start + vs.len(), 0.0);
         // As `mean`: 0 unless the weight is positive (NaN included).
         if self.w.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+            out.resize(start + vs.len(), 0.0);
             return;
         }
+        #[cfg(target_arch = "x86_64")]
+        if avx {
+            // Written in place, without zeroing the room first (for a few values the resize's
+            // memset call cost as much as their arithmetic).
+            out.reserve(vs.len());
+            let room = &mut out.spare_capacity_mut()[..vs.len()];
+            // SAFETY: the machine has AVX (the caller's word), the one requirement.
+            unsafe { self.means_avx(positions, vs, room) };
+            // SAFETY: `means_avx` wrote all of `room`, the `vs.len()` values after `start`.
+            unsafe { out.set_len(start + vs.len()) };
+            return;
+        }
+        let _ = avx;
+        out.resize(start + vs.len(), 0.0);
         let out = &mut out[start..];
         #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
         // SAFETY: the build enables SSE2 (part of every x86_64 target), the one requirement.
         let (vs, out) = unsafe { self.means_sse2(positions, vs, out) };
         for (&v, o) in vs.iter().zip(out) {
             *o = self.eval(positions[v as usize]) / self.w;
+        }
+    }
+
+    /// [`Quadric::means`] of the points of `vs` four by four into `out` (as long; every value
+    /// written), the last four padded with the last point. `w` must be positive.
+    ///
+    /// # Safety
+    /// The machine must have AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn means_avx(
+        &self,
+        positions: &[Vec3],
+        vs: &[u32],
+        out: &mut [std::mem::MaybeUninit<f64>],
+    ) {
+        use std::arch::x86_64::{_mm256_maskstore_pd, _mm256_set_epi64x, _mm256_storeu_pd};
+        debug_assert_eq!(vs.len(), out.len());
+        let q = avx::Splat::of(self);
+        let at = |v: u32| &positions[v as usize];
+        let quads = vs.chunks_exact(4);
+        let rest = quads.remainder();
+        let mut o = out.chunks_exact_mut(4);
+        for (quad, o) in quads.zip(&mut o) {
+            let m = avx::means(&q, [at(quad[0]), at(quad[1]), at(quad[2]), at(quad[3])]);
+            // SAFETY: `o` has room for the four lanes (unaligned store).
+            unsafe { _mm256_storeu_pd(o.as_mut_ptr().cast::<f64>(), m) };
+        }
+        if let Some(&last) = rest.last() {
+            // The last point again in the lanes past the end, which are not stored.
+            let pick = |k: usize| at(rest.get(k).copied().unwrap_or(last));
+            let m = avx::means(&q, [pick(0), pick(1), pick(2), pick(3)]);
+            let n = rest.len() as i64;
+            // A lane is stored where its mask's top bit is set: the first `n`.
+            let lane = |k: i64| -i64::from(k < n);
+            let mask = _mm256_set_epi64x(lane(3), lane(2), lane(1), lane(0));
+            let o = o.into_remainder();
+            // SAFETY: `o` has room for the `n` lanes stored; the others are not touched.
+            unsafe { _mm256_maskstore_pd(o.as_mut_ptr().cast::<f64>(), mask, m) };
         }
     }
 
@@ -128,16 +214,17 @@ impl Quadric {
             let x = _mm_set_pd(f64::from(q.x), f64::from(p.x));
             let y = _mm_set_pd(f64::from(q.y), f64::from(p.y));
             let z = _mm_set_pd(f64::from(q.z), f64::from(p.z));
-            let squares = add(
-                add(mul(mul(a0, x), x), mul(mul(a3, y), y)),
-                mul(mul(a5, z), z),
+            let v = eval_lanes!(
+                add,
+                mul,
+                [a0, a1, a2, a3, a4, a5],
+                [b0, b1, b2],
+                c,
+                two,
+                x,
+                y,
+                z
             );
-            let cross = add(
-                add(mul(mul(a1, x), y), mul(mul(a2, x), z)),
-                mul(mul(a4, y), z),
-            );
-            let linear = add(add(mul(b0, x), mul(b1, y)), mul(b2, z));
-            let v = add(add(add(squares, mul(two, cross)), mul(two, linear)), c);
             // `f64::max(v, 0.0)`: maxpd gives its second operand (0) when either is NaN, as
             // `max` does; the two differ only at v = -0, which `eval` never gives (c is a sum
             // of non-negative terms starting at +0, and x + (+0) is never -0).
@@ -159,6 +246,77 @@ impl Quadric {
             + 2.0 * (self.b[0] * p.x + self.b[1] * p.y + self.b[2] * p.z)
             + self.c;
         v.max(0.0)
+    }
+}
+
+/// The AVX lanes of [`Quadric::means`]: four points at a time.
+#[cfg(target_arch = "x86_64")]
+mod avx {
+    use super::Quadric;
+    use glam::Vec3;
+    use std::arch::x86_64::{
+        __m128, __m128i, __m256d, _mm256_add_pd as add, _mm256_broadcast_sd as splat,
+        _mm256_cvtps_pd, _mm256_div_pd, _mm256_max_pd, _mm256_mul_pd as mul, _mm256_setzero_pd,
+        _mm_castsi128_ps, _mm_load_ss, _mm_loadl_epi64, _mm_movelh_ps, _mm_shuffle_ps,
+        _mm_unpacklo_ps,
+    };
+
+    /// A quadric's terms, each in every lane.
+    pub(super) struct Splat {
+        a: [__m256d; 6],
+        b: [__m256d; 3],
+        c: __m256d,
+        w: __m256d,
+        two: __m256d,
+    }
+
+    impl Splat {
+        /// The terms of `q`.
+        ///
+        /// # Safety
+        /// The machine must have AVX.
+        #[inline]
+        #[target_feature(enable = "avx")]
+        pub(super) unsafe fn of(q: &Quadric) -> Splat {
+            Splat {
+                a: q.a.each_ref().map(|a| splat(a)),
+                b: q.b.each_ref().map(|b| splat(b)),
+                c: splat(&q.c),
+                w: splat(&q.w),
+                two: splat(&2.0),
+            }
+        }
+    }
+
+    /// x and y of a point in the two low lanes (one 8-byte load).
+    #[inline(always)]
+    fn xy(p: &Vec3) -> __m128 {
+        // SAFETY: reads 8 of the point's 12 bytes (x and y), unaligned as the load allows.
+        unsafe { _mm_castsi128_ps(_mm_loadl_epi64((p as *const Vec3).cast::<__m128i>())) }
+    }
+
+    /// [`Quadric::mean`] of `q` at the four points, lane k at `p[k]`: `eval`'s operations in its
+    /// order, the clamp and the division as there.
+    ///
+    /// # Safety
+    /// The machine must have AVX.
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub(super) unsafe fn means(q: &Splat, p: [&Vec3; 4]) -> __m256d {
+        let (xy01, xy23) = (
+            _mm_movelh_ps(xy(p[0]), xy(p[1])),
+            _mm_movelh_ps(xy(p[2]), xy(p[3])),
+        );
+        let x = _mm256_cvtps_pd(_mm_shuffle_ps::<0b10_00_10_00>(xy01, xy23));
+        let y = _mm256_cvtps_pd(_mm_shuffle_ps::<0b11_01_11_01>(xy01, xy23));
+        let z = |k: usize| _mm_load_ss(&p[k].z);
+        let z = _mm256_cvtps_pd(_mm_movelh_ps(
+            _mm_unpacklo_ps(z(0), z(1)),
+            _mm_unpacklo_ps(z(2), z(3)),
+        ));
+        let v = eval_lanes!(add, mul, q.a, q.b, q.c, q.two, x, y, z);
+        // `f64::max(v, 0.0)` as in `Quadric::means_sse2`.
+        _mm256_div_pd(_mm256_max_pd(v, _mm256_setzero_pd()), q.w)
     }
 }
 
@@ -374,8 +532,9 @@ mod tests {
     use super::*;
 
     /// `Quadric::means` gives `Quadric::mean`'s values bit for bit (the collapse order depends on
-    /// every bit), for odd and even counts, on sums of random planes, on the empty quadric and on
-    /// points far outside them.
+    /// every bit), for every count up to 8 (full and short quads, pairs and a point left over),
+    /// on sums of random planes, on the empty quadric and on points far outside them; with the
+    /// SSE2 pairs and, where the machine has it, with AVX.
     #[test]
     fn means_are_mean_bit_for_bit() {
         let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
@@ -401,13 +560,20 @@ mod tests {
                 let vs: Vec<u32> = (0..len)
                     .map(|k| ((k * 13 + planes * 5) % 64) as u32)
                     .collect();
-                let mut out = vec![-1.0];
-                q.means(&positions, &vs, &mut out);
                 let want: Vec<u64> = std::iter::once(-1.0f64)
                     .chain(vs.iter().map(|&v| q.mean(positions[v as usize])))
                     .map(f64::to_bits)
                     .collect();
-                assert_eq!(out.iter().map(|c| c.to_bits()).collect::<Vec<_>>(), want);
+                #[cfg(target_arch = "x86_64")]
+                let kernels = [false, std::arch::is_x86_feature_detected!("avx")];
+                #[cfg(not(target_arch = "x86_64"))]
+                let kernels = [false];
+                for avx in kernels {
+                    let mut out = vec![-1.0];
+                    q.means_on(&positions, &vs, &mut out, avx);
+                    let got: Vec<u64> = out.iter().map(|c| c.to_bits()).collect();
+                    assert_eq!(got, want, "avx {avx}, {planes} planes, {len} points");
+                }
             }
         }
     }
