@@ -234,7 +234,9 @@ const NO_KEY: Key = Key::MAX;
 #[inline(always)]
 fn key_of(tier: u8, cost: f64, v: u32) -> Key {
     let b = cost.to_bits();
-    let ord = (b ^ ((((b as i64) >> 63) as u64) >> 1)) ^ (1 << 63);
+    // `total_cmp`'s map (`b ^ (sign >> 1)`), made unsigned (`^ 1 << 63`), in one mask: all
+    // ones for a negative cost, the top bit for a positive one.
+    let ord = b ^ ((((b as i64) >> 63) as u64) | (1 << 63));
     (Key::from(tier) << 96) | (Key::from(ord) << 32) | Key::from(v)
 }
 
@@ -257,6 +259,14 @@ fn unkey(k: Key) -> Best {
 #[inline(always)]
 fn key_onto(k: Key) -> u32 {
     k as u32
+}
+
+/// The least two of `best`, `second` (`best <= second`) and `k`, as `(best, second)`: by min and
+/// max (whether a candidate beats the best is a coin toss early on; as an `if` the compiler kept
+/// it a branch), the same two keys as `if k < best { .. } else if k < second { .. }`.
+#[inline(always)]
+fn two_least(best: Key, second: Key, k: Key) -> (Key, Key) {
+    (best.min(k), second.min(best.max(k)))
 }
 
 /// Builder state: the welded mesh as it shrinks, and the source vertices' triangles as they move.
@@ -795,18 +805,32 @@ impl Builder<'_> {
     ) -> (Option<Best>, Key, Reject) {
         let (mut best, mut second) = (NO_KEY, NO_KEY);
         let mut reject = Reject::Topology;
-        let border = pu.kind == VertexKind::Border;
-        for (&v, &cost) in nu.iter().zip(costs) {
-            if border && self.edge_faces(u, v) != 1 {
-                reject = Reject::Border;
-                continue;
+        if pu.kind == VertexKind::Border {
+            for (&v, &cost) in nu.iter().zip(costs) {
+                if self.edge_faces(u, v) != 1 {
+                    reject = Reject::Border;
+                    continue;
+                }
+                let k = self.candidate_key(pu, v, cost);
+                (best, second) = two_least(best, second, k);
             }
-            let k = self.candidate_key(pu, v, cost);
-            // By min and max (whether a candidate beats the best is a coin toss early on; as
-            // an `if` the compiler kept it a branch): the same two keys as `if k < best { .. }
-            // else if k < second { .. }`.
-            second = second.min(best.max(k));
-            best = best.min(k);
+        } else {
+            // Every neighbour is a candidate (most evaluations): the loop with only what it
+            // needs in registers, and the tier of a neighbour with u's weights (most) as u's
+            // own, decided once (`candidate`'s rule, without its comparison per candidate).
+            let threshold = self.options.weight_threshold;
+            let own = u8::from(pu.self_difference > threshold);
+            let pts = &self.pts[..];
+            for (&v, &cost) in nu.iter().zip(costs) {
+                let pv = &pts[v as usize];
+                let tier = if pv.weight_class == pu.weight_class {
+                    own
+                } else {
+                    self.candidate(pu, v, cost).0
+                };
+                let cost = if cost.is_finite() { cost } else { f64::MAX };
+                (best, second) = two_least(best, second, key_of(tier, cost, v));
+            }
         }
         if best == NO_KEY {
             (None, NO_KEY, reject)
