@@ -614,23 +614,44 @@ impl Builder<'_> {
 
     /// Sets [`F_ORIENTED`] on the manifold points whose fans have it: the corners after the
     /// point, one per face, are all different (then they are all its neighbours, as a closed
-    /// fan has as many neighbours as faces).
+    /// fan has as many neighbours as faces). The weld found them ([`Welded::oriented`]);
+    /// debug builds check its answer against the rule, which is the answer for a weld without
+    /// it.
     fn mark_oriented(&mut self) {
-        for g in 0..self.pts.len() as u32 {
-            if self.pts[g as usize].kind != VertexKind::Manifold {
-                continue;
+        let w = self.w;
+        if w.oriented.len() == self.pts.len() {
+            for (p, &oriented) in self.pts.iter_mut().zip(&w.oriented) {
+                p.set_flag(F_ORIENTED, oriented && p.kind == VertexKind::Manifold);
             }
-            // Stamped in `mark_v` (4 bytes a point, in the cache), not in the point records.
-            let stamp = self.next_stamp_v();
-            let mut distinct = true;
-            for &f in self.live.group_faces.row(g) {
-                let c = corner_after(self.live.faces[f as usize], g);
-                let mark = &mut self.mark_v[c as usize];
-                distinct &= *mark != stamp;
-                *mark = stamp;
+            if cfg!(debug_assertions) {
+                for g in 0..self.pts.len() as u32 {
+                    let by_rule = self.oriented_by_rule(g);
+                    assert_eq!(self.pts[g as usize].flag(F_ORIENTED), by_rule, "point {g}");
+                }
             }
-            self.pts[g as usize].set_flag(F_ORIENTED, distinct);
+            return;
         }
+        for g in 0..self.pts.len() as u32 {
+            let oriented = self.oriented_by_rule(g);
+            self.pts[g as usize].set_flag(F_ORIENTED, oriented);
+        }
+    }
+
+    /// [`F_ORIENTED`] by its rule, from `g`'s fan at the start.
+    fn oriented_by_rule(&mut self, g: u32) -> bool {
+        if self.pts[g as usize].kind != VertexKind::Manifold {
+            return false;
+        }
+        // Stamped in `mark_v` (4 bytes a point, in the cache), not in the point records.
+        let stamp = self.next_stamp_v();
+        let mut distinct = true;
+        for &f in self.live.group_faces.row(g) {
+            let c = corner_after(self.live.faces[f as usize], g);
+            let mark = &mut self.mark_v[c as usize];
+            distinct &= *mark != stamp;
+            *mark = stamp;
+        }
+        distinct
     }
 
     /// A fresh stamp for `Point::mark` (no point stamped).

@@ -172,6 +172,10 @@ pub struct Welded {
     pub group_faces: Rows,
     /// Kind of each group.
     pub kinds: Vec<VertexKind>,
+    /// Whether each group's faces form one closed fan wound one way (each neighbour follows it
+    /// in exactly one face; such a group is manifold), as `classify` found on the way: the
+    /// builder stamps these groups' neighbours one corner a face.
+    pub oriented: Vec<bool>,
     /// Source vertices that no kept triangle references.
     pub unused: Vec<u32>,
     /// Triangles dropped because two corners are one surface point (zero area by construction).
@@ -295,7 +299,7 @@ impl Welded {
             }
         }
         let group_faces = fill.finish();
-        let kinds = classify(&faces, &group_faces, groups);
+        let (kinds, oriented) = classify(&faces, &group_faces, groups);
         Ok(Welded {
             positions,
             members,
@@ -305,6 +309,7 @@ impl Welded {
             triangle_face,
             group_faces,
             kinds,
+            oriented,
             unused,
             dropped_triangles: dropped,
         })
@@ -417,12 +422,14 @@ fn oriented_cycle(faces: &[[u32; 3]], fs: &[u32], g: u32, next: &mut [u32]) -> b
 }
 
 /// Classifies every group from its fan: the faces around it form a "link" graph on its neighbours (one
-/// link edge per face); one cycle is manifold, one path is a border, anything else is complex.
+/// link edge per face); one cycle is manifold, one path is a border, anything else is complex. And
+/// whether each group is an [`oriented_cycle`] ([`Welded::oriented`]).
 // Not inlined: inlined into `Welded::new` it cost the bunny's weld 1.4 M more instructions
 // (55.7 M against 54.4 M, callgrind; register pressure in its loops).
 #[inline(never)]
-fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<VertexKind> {
+fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> (Vec<VertexKind>, Vec<bool>) {
     let mut kinds = vec![VertexKind::Complex; groups];
+    let mut oriented = vec![false; groups];
     let mut nbrs: Vec<u32> = Vec::new();
     let mut parent: Vec<u32> = Vec::new();
     // While g is classified: for each neighbour n, the faces on edge (g, n) (faces are distinct
@@ -436,6 +443,7 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
         let fs = group_faces.row(g);
         if oriented_cycle(faces, fs, g, &mut next) {
             kinds[g as usize] = VertexKind::Manifold;
+            oriented[g as usize] = true;
             continue;
         }
         // `nbrs` and `parent` have room for every corner and are written by index (their pushes
@@ -508,7 +516,7 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> Vec<Vertex
             };
         }
     }
-    kinds
+    (kinds, oriented)
 }
 
 /// The welded mesh as the builder changes it: faces lose corners as groups collapse.
@@ -711,6 +719,25 @@ mod tests {
     /// `classify` as it was at 5a401be, before session 7 (a saturating count per neighbour, the
     /// border counted in a pass of its own, growing lists), verbatim: a reference written
     /// independently of the packed word the new one keeps per neighbour.
+    /// [`Welded::oriented`] by its definition: manifold, and the corners after the point, one
+    /// a face, all different (a closed fan has as many neighbours as faces).
+    fn oriented_reference(
+        faces: &[[u32; 3]],
+        group_faces: &Rows,
+        kinds: &[VertexKind],
+    ) -> Vec<bool> {
+        (0..kinds.len() as u32)
+            .map(|g| {
+                let mut after: Vec<u32> = (group_faces.row(g).iter())
+                    .map(|&f| corner_after(faces[f as usize], g))
+                    .collect();
+                after.sort_unstable();
+                after.dedup();
+                kinds[g as usize] == VertexKind::Manifold && after.len() == group_faces.row(g).len()
+            })
+            .collect()
+    }
+
     fn classify_reference(
         faces: &[[u32; 3]],
         group_faces: &Rows,
@@ -837,8 +864,9 @@ mod tests {
                 .flat_map(|(f, c)| c.map(|g| (g, f as u32)))
                 .collect();
             let group_faces = Rows::from_pairs(groups, &pairs);
-            let kinds = classify(&faces, &group_faces, groups);
+            let (kinds, oriented) = classify(&faces, &group_faces, groups);
             assert_eq!(kinds, classify_reference(&faces, &group_faces, groups));
+            assert_eq!(oriented, oriented_reference(&faces, &group_faces, &kinds));
             for k in kinds {
                 seen[k as usize] += 1;
             }
@@ -851,8 +879,10 @@ mod tests {
             .flat_map(|(f, c)| c.map(|g| (g, f as u32)))
             .collect();
         let group_faces = Rows::from_pairs(308, &pairs);
-        let kinds = classify(&faces, &group_faces, 308);
+        let (kinds, oriented) = classify(&faces, &group_faces, 308);
         assert_eq!(kinds, classify_reference(&faces, &group_faces, 308));
+        assert_eq!(oriented, oriented_reference(&faces, &group_faces, &kinds));
+        assert!(oriented[302]);
         assert_eq!(kinds[0], VertexKind::Complex);
         assert_eq!(kinds[302], VertexKind::Manifold);
     }
