@@ -1052,7 +1052,10 @@ impl Builder<'_> {
             // As `Live::face_normal` and `Live::face_normal_moved`, on positions read once.
             let c = face.map(|g| live.positions[g as usize]);
             let before = (c[1] - c[0]).cross(c[2] - c[0]);
-            let m = [0, 1, 2].map(|k| if face[k] == u { pv } else { c[k] });
+            // u's corner moved to v (a face of u holds it once): written at its index, not
+            // chosen corner by corner (as selects, three masked blends of whole vectors).
+            let mut m = c;
+            m[usize::from(face[1] == u) + 2 * usize::from(face[2] == u)] = pv;
             let after = (m[1] - m[0]).cross(m[2] - m[0]);
             let lb = before.length();
             if lb <= f32::MIN_POSITIVE {
