@@ -948,37 +948,42 @@ impl Builder<'_> {
         if self.stamped == u {
             return;
         }
-        let mut out = std::mem::take(&mut self.scratch_u);
-        self.next_stamp_u();
-        let live = &self.live;
+        let stamp = self.next_stamp_u();
+        // Borrowed field by field (no taking the list out and putting it back).
+        let Builder {
+            live,
+            pts,
+            scratch_u: out,
+            ..
+        } = self;
         let row = live.group_faces.row(u);
         // Room for every corner (written by index: no capacity check per push).
         if out.len() < 3 * row.len() {
             out.resize(3 * row.len(), 0);
         }
-        let (stamp, mut n) = (self.stamp_u, 0);
-        if self.pts[u as usize].flag(F_ORIENTED) {
+        let n = if pts[u as usize].flag(F_ORIENTED) {
             // The corner after u in each face, each neighbour once: no test for repeats (a
             // coin toss for the branch predictor, the order's largest source of mispredictions
             // when every face gave two corners to test).
-            for &f in row {
+            for (&f, o) in row.iter().zip(out.iter_mut()) {
                 debug_assert!(live.face_alive[f as usize]);
                 let c = corner_after(live.faces[f as usize], u);
-                debug_assert!(self.pts[c as usize].mark != stamp, "point {u}: {c} twice");
-                self.pts[c as usize].mark = stamp;
-                out[n] = c;
-                n += 1;
+                debug_assert!(pts[c as usize].mark != stamp, "point {u}: {c} twice");
+                pts[c as usize].mark = stamp;
+                *o = c;
             }
             // The same set as the general rule below: every corner of every face is stamped.
             debug_assert!(row.iter().all(|&f| other_corners(live.faces[f as usize], u)
                 .iter()
-                .all(|&c| self.pts[c as usize].mark == stamp)));
+                .all(|&c| pts[c as usize].mark == stamp)));
+            row.len()
         } else {
+            let mut n = 0;
             for &f in row {
                 // Every list holds live faces only between steps (see `Builder::apply`).
                 debug_assert!(live.face_alive[f as usize]);
                 for c in other_corners(live.faces[f as usize], u) {
-                    let p = &mut self.pts[c as usize];
+                    let p = &mut pts[c as usize];
                     if p.mark != stamp {
                         p.mark = stamp;
                         out[n] = c;
@@ -986,8 +991,8 @@ impl Builder<'_> {
                     }
                 }
             }
-        }
-        self.scratch_u = out;
+            n
+        };
         self.scratch_n = n;
         self.stamped = u;
     }
