@@ -20,7 +20,17 @@ fn level_at_most(lod: &LodMesh, triangles: usize) -> u32 {
 }
 
 fn hd(a: (&[Vec3], &[[u32; 3]]), b: (&[Vec3], &[[u32; 3]]), samples: usize) -> f32 {
-    measure::hausdorff(
+    hd_seeded(a, b, samples, 0x0005_eeda)
+}
+
+/// [`hd`] with the samples drawn from `seed` ([`measure::hausdorff`]'s seed gives [`hd`]).
+fn hd_seeded(
+    a: (&[Vec3], &[[u32; 3]]),
+    b: (&[Vec3], &[[u32; 3]]),
+    samples: usize,
+    seed: u64,
+) -> f32 {
+    measure::hausdorff_seeded(
         measure::Surface {
             positions: a.0,
             triangles: a.1,
@@ -30,6 +40,7 @@ fn hd(a: (&[Vec3], &[[u32; 3]]), b: (&[Vec3], &[[u32; 3]]), samples: usize) -> f
             triangles: b.1,
         },
         samples,
+        seed,
     )
 }
 
@@ -70,6 +81,43 @@ impl Fixture {
 }
 
 impl Fixture {
+    /// Fixture `name` from the shared assets (None, said loudly, where they are missing), as
+    /// [`Fixture::maybe_unseamed`] gives it.
+    fn for_test(name: &str) -> Option<Fixture> {
+        let path = crowd_core::assets::fixture_for_test(name)?;
+        Some(Fixture::load(&path, name).maybe_unseamed())
+    }
+
+    /// The fixture with `LOD_UNSEAMED=1`: its welded mesh made the source mesh (one vertex per
+    /// surface point, the attributes of the point's first member, no seams), so that our builder is
+    /// given exactly what meshoptimizer is given and no seam rule applies; without it, unchanged.
+    fn maybe_unseamed(self) -> Fixture {
+        if std::env::var_os("LOD_UNSEAMED").is_none() {
+            return self;
+        }
+        let (m, w) = (&self.c.mesh, &self.w);
+        let first: Vec<usize> = (0..w.group_count() as u32)
+            .map(|g| w.members.row(g)[0] as usize)
+            .collect();
+        let mesh = crowd_core::mesh::SourceMesh {
+            positions: w.positions.clone(),
+            normals: first.iter().map(|&i| m.normals[i]).collect(),
+            uvs: first.iter().map(|&i| m.uvs[i]).collect(),
+            joints: first.iter().map(|&i| m.joints[i]).collect(),
+            weights: first.iter().map(|&i| m.weights[i]).collect(),
+            triangles: w.faces.clone(),
+            vertex_materials: first.iter().map(|&i| m.vertex_materials[i]).collect(),
+            source_index: first.iter().map(|&i| m.source_index[i]).collect(),
+            seams: crowd_core::mesh::SeamTable::identity(first.len()),
+            flat_shaded: m.flat_shaded,
+            has_uvs: m.has_uvs,
+        };
+        let c = crowd_core::character::Character { mesh, ..self.c };
+        let w = Welded::new(&c.mesh, "unseamed").unwrap();
+        let flat = w.faces.iter().flatten().copied().collect();
+        Fixture { c, w, flat, ..self }
+    }
+
     /// The welded positions as meshopt reads them.
     fn adapter(&self) -> meshopt::VertexDataAdapter<'_> {
         meshopt::VertexDataAdapter::new(bytemuck::cast_slice(&self.w.positions), 12, 0).unwrap()
@@ -148,10 +196,9 @@ fn quality_against_meshopt() {
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let names = meshes();
     for name in names.split(',') {
-        let Some(path) = crowd_core::assets::fixture_for_test(name) else {
+        let Some(fx) = Fixture::for_test(name) else {
             continue;
         };
-        let fx = Fixture::load(&path, name);
         let (c, w, diag) = (&fx.c, &fx.w, fx.diag);
         let m = &c.mesh;
         let adapter = fx.adapter();
@@ -354,10 +401,9 @@ fn quick_compare() {
     let mut pmet = 0;
     let mut all = Vec::new();
     for name in names.split(',') {
-        let Some(path) = crowd_core::assets::fixture_for_test(name) else {
+        let Some(fx) = Fixture::for_test(name) else {
             continue;
         };
-        let fx = Fixture::load(&path, name);
         let (c, w, diag) = (&fx.c, &fx.w, fx.diag);
         let m = &c.mesh;
         let adapter = fx.adapter();
@@ -389,7 +435,18 @@ fn quick_compare() {
         // LOD_CHAINED=1: each ratio simplified from meshoptimizer's previous result, so that its
         // levels are nested as ours must be (a progressive mesh is one order for every ratio).
         let chained = std::env::var_os("LOD_CHAINED").is_some();
-        let mut from = fx.flat.clone();
+        // LOD_MESHOPT_SEAMS=1: meshoptimizer given the source mesh, split at its seams as its users
+        // give it, so that its own seam rule (a seam point slides along its seam) applies as ours
+        // does, instead of the welded mesh, where it sees no seams.
+        let seams = std::env::var_os("LOD_MESHOPT_SEAMS").is_some();
+        let source_flat: Vec<u32> = m.triangles.iter().flatten().copied().collect();
+        let source_adapter =
+            meshopt::VertexDataAdapter::new(bytemuck::cast_slice(&m.positions), 12, 0).unwrap();
+        let (adapter, mut from, mpos, mfull) = if seams {
+            (source_adapter, source_flat, &m.positions, &m.triangles)
+        } else {
+            (adapter, fx.flat.clone(), &w.positions, &w.faces)
+        };
         for ratio in RATIOS {
             let target = (ratio * w.faces.len() as f32) as usize;
             let mo = meshopt_to(&from, &adapter, target);
@@ -397,16 +454,25 @@ fn quick_compare() {
             if chained {
                 from = mo;
             }
-            let m_err = hd((&w.positions, &w.faces), (&w.positions, &mt), samples) / diag;
+            let m_err = hd((mpos, mfull), (mpos, &mt), samples) / diag;
             let q_err = ours(&qem, mt.len(), &m.positions, samples);
             let r = q_err / m_err.max(1e-9);
             met += usize::from(r <= 1.1);
             all.push(r);
-            line += &format!(" | {ratio}: {r:.2} ({q_err:.5}/{m_err:.5})");
+            line += &format!(
+                " | {ratio}: {r:.2} ({q_err:.5}/{m_err:.5}, {} tris)",
+                mt.len()
+            );
             if let Some(p) = &pose {
                 let mut w3 = [0.0f32; 3];
                 for (pp, gp) in poses.iter().zip(&gposes) {
-                    w3[0] = w3[0].max(hd((gp, &w.faces), (gp, &mt), samples / 4) / diag);
+                    // meshopt's indices are welded points, or source vertices with seams.
+                    let mo_posed = if seams {
+                        hd((pp, &m.triangles), (pp, &mt), samples / 4)
+                    } else {
+                        hd((gp, &w.faces), (gp, &mt), samples / 4)
+                    };
+                    w3[0] = w3[0].max(mo_posed / diag);
                     w3[1] = w3[1].max(ours(&qem, mt.len(), pp, samples));
                     w3[2] = w3[2].max(ours(p, mt.len(), pp, samples));
                 }
@@ -534,4 +600,105 @@ fn bound_tightness() {
             );
         }
     }
+}
+
+/// How far one point of the accuracy table can be trusted: at each ratio, meshoptimizer run
+/// directly to five neighbouring triangle counts (the table's target and 2% and 4% either side of
+/// it, at least 1 and 2 triangles) and our level at each of its results; then the table's point
+/// itself measured with five sample draws. A ratio at one point is one draw from these spreads.
+/// Prints, per point: the errors' ranges, ours / meshopt at the target and its range over the
+/// neighbours, how many neighbours are within 1.1, and the ratio of the neighbourhoods' medians.
+/// `LOD_MESHES`, `LOD_SAMPLES` and the builder's options as in [`quick_compare`]:
+/// `cargo test --release -p crowd-core --test lod_quality spread -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn spread() {
+    use crowd_core::lod::{assemble, builder, cost};
+    let samples = samples();
+    let median = |v: &[f32]| {
+        let mut s = v.to_vec();
+        s.sort_by(f32::total_cmp);
+        s[s.len() / 2]
+    };
+    let range = |v: &[f32]| {
+        let lo = v.iter().copied().fold(f32::MAX, f32::min);
+        let hi = v.iter().copied().fold(f32::MIN, f32::max);
+        (lo, hi)
+    };
+    let (mut met_point, mut met_median, mut met_any, mut points) = (0, 0, 0, 0);
+    for name in meshes().split(',') {
+        let Some(fx) = Fixture::for_test(name) else {
+            continue;
+        };
+        let (c, w, diag) = (&fx.c, &fx.w, fx.diag);
+        let m = &c.mesh;
+        let adapter = fx.adapter();
+        let o = builder::order(m, w, Box::new(cost::QuadricCost::new(w)), &env_options());
+        let qem = assemble::assemble(m, w, &o, &vec![0.0; o.steps.len()]);
+        for ratio in RATIOS {
+            let target = (ratio * w.faces.len() as f32) as usize;
+            let step = |f: f32| ((target as f32 * f).round() as usize).max(1);
+            let targets = [
+                target.saturating_sub(step(0.04).max(2)),
+                target.saturating_sub(step(0.02)),
+                target,
+                target + step(0.02),
+                target + step(0.04).max(2),
+            ];
+            let (mut mo_err, mut our_err) = (Vec::new(), Vec::new());
+            let mut at_target = None;
+            for t in targets {
+                let mt = triangles(&meshopt_to(&fx.flat, &adapter, t));
+                let me = hd((&w.positions, &w.faces), (&w.positions, &mt), samples) / diag;
+                let qe = fx.our_error(&qem, mt.len(), &m.positions, samples).1;
+                if t == target {
+                    at_target = Some(mt);
+                }
+                mo_err.push(me);
+                our_err.push(qe);
+            }
+            let ratios: Vec<f32> = our_err
+                .iter()
+                .zip(&mo_err)
+                .map(|(q, m)| q / m.max(1e-9))
+                .collect();
+            // The table's point with other sample draws: the estimate's own spread.
+            let mt = at_target.expect("the target is one of the five");
+            let n = level_at_most(&qem, mt.len());
+            let mut ours = Vec::new();
+            qem.extract(n, &mut ours);
+            let reordered: Vec<Vec3> = qem
+                .vertex_order
+                .iter()
+                .map(|&i| m.positions[i as usize])
+                .collect();
+            let (mut mo_draws, mut our_draws) = (Vec::new(), Vec::new());
+            for seed in 0..5u64 {
+                let s = 0x0005_eeda + 2 * seed;
+                let seeded = |a, b| hd_seeded(a, b, samples, s) / diag;
+                mo_draws.push(seeded((&w.positions, &w.faces), (&w.positions, &mt)));
+                our_draws.push(seeded((&m.positions, &m.triangles), (&reordered, &ours)));
+            }
+            let within = ratios.iter().filter(|&&r| r <= 1.1).count();
+            let of_medians = median(&our_err) / median(&mo_err).max(1e-9);
+            let (rlo, rhi) = range(&ratios);
+            let ((mlo, mhi), (qlo, qhi)) = (range(&mo_err), range(&our_err));
+            let ((dmlo, dmhi), (dqlo, dqhi)) = (range(&mo_draws), range(&our_draws));
+            points += 1;
+            met_point += usize::from(ratios[2] <= 1.1);
+            met_median += usize::from(of_medians <= 1.1);
+            met_any += usize::from(within > 0);
+            println!(
+                "{name:20} {ratio:4}: targets {targets:?}: meshopt {mlo:.5}..{mhi:.5}, ours \
+                 {qlo:.5}..{qhi:.5}; ours/meshopt {:.2} at the target, {rlo:.2}..{rhi:.2} over \
+                 the five, {within}/5 within 1.1, medians {of_medians:.2}; five draws at the \
+                 target: meshopt {dmlo:.5}..{dmhi:.5}, ours {dqlo:.5}..{dqhi:.5}",
+                ratios[2]
+            );
+        }
+    }
+    println!(
+        "of {points} points: {met_point} within 1.1 at the target, {met_median} by the \
+         neighbourhoods' medians, {met_any} at one neighbour at least"
+    );
 }

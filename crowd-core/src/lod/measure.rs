@@ -83,8 +83,14 @@ pub fn one_sided(from: &[Vec3], to: &Bvh) -> f32 {
 /// The symmetric Hausdorff distance between `a` and `b`, model units, each sampled with `count` random
 /// points besides its vertices.
 pub fn hausdorff(a: Surface<'_>, b: Surface<'_>, count: usize) -> f32 {
-    let sa = sample(a, count, 0x0005_eeda);
-    let sb = sample(b, count, 0x0005_eedb);
+    hausdorff_seeded(a, b, count, 0x0005_eeda)
+}
+
+/// [`hausdorff`] with the random samples drawn from `seed` (and `seed + 1` for `b`), so that the
+/// spread of the estimate over draws can be measured.
+pub fn hausdorff_seeded(a: Surface<'_>, b: Surface<'_>, count: usize, seed: u64) -> f32 {
+    let sa = sample(a, count, seed);
+    let sb = sample(b, count, seed.wrapping_add(1));
     let ba = Bvh::new(a.positions, a.triangles);
     let bb = Bvh::new(b.positions, b.triangles);
     one_sided(&sa, &bb).max(one_sided(&sb, &ba))
