@@ -385,19 +385,23 @@ pub(crate) fn third_corner(face: [u32; 3], a: u32, b: u32) -> u32 {
 /// the corner before `g` to the face where it is the corner after `g` visits every face once
 /// and comes back. Such a point is manifold by [`classify`]'s rule (every neighbour on two
 /// faces, one cycle), found without its counts and union-find, whose tests are coin tosses for
-/// the branch predictor. `next` (one word a point, all 0) is left as it was found.
-fn oriented_cycle(faces: &[[u32; 3]], fs: &[u32], g: u32, next: &mut [u32]) -> bool {
+/// the branch predictor. `next` (one word a point) holds, for each corner a after `g` in a face
+/// (g, a, b), `g` over b: entries of other points are stale, never cleared (a pass of its own
+/// over the fan), as they name another point.
+fn oriented_cycle(faces: &[[u32; 3]], fs: &[u32], g: u32, next: &mut [u64]) -> bool {
     let Some(&first) = fs.first() else {
         return false;
     };
-    // next[a] = b + 1 for each face (g, a, b): each corner after g once, or not this case.
+    // Each corner after g once, or not this case.
+    let mine = u64::from(g) << 32;
     let mut once = true;
     for &f in fs {
         let face = faces[f as usize];
         let a = corner_after(face, g);
         let b = third_corner(face, g, a);
-        once &= next[a as usize] == 0;
-        next[a as usize] = b + 1;
+        let n = &mut next[a as usize];
+        once &= *n >> 32 != u64::from(g);
+        *n = mine | u64::from(b);
     }
     // From the first face's corner after g: back to it after exactly as many steps as faces
     // (then those steps visited every corner after g once, and every corner before g is one
@@ -406,17 +410,14 @@ fn oriented_cycle(faces: &[[u32; 3]], fs: &[u32], g: u32, next: &mut [u32]) -> b
     let (mut x, mut steps) = (start, 0);
     while once && steps < fs.len() {
         let n = next[x as usize];
-        if n == 0 {
+        if n >> 32 != u64::from(g) {
             once = false;
         }
-        x = n.wrapping_sub(1);
+        x = n as u32;
         steps += 1;
         if x == start {
             break;
         }
-    }
-    for &f in fs {
-        next[corner_after(faces[f as usize], g) as usize] = 0;
     }
     once && x == start && steps == fs.len()
 }
@@ -438,7 +439,8 @@ fn classify(faces: &[[u32; 3]], group_faces: &Rows, groups: usize) -> (Vec<Verte
     // after each g; a sort of the neighbours and a map of all edges did the same work at several
     // times the cost.
     let mut on_edge = vec![0u32; groups];
-    let mut next = vec![0u32; groups];
+    // No point's entries at first (`u32::MAX` is no point: groups are counted in u32).
+    let mut next = vec![u64::MAX; groups];
     for g in 0..groups as u32 {
         let fs = group_faces.row(g);
         if oriented_cycle(faces, fs, g, &mut next) {
