@@ -944,10 +944,18 @@ impl Builder<'_> {
     /// The neighbours of `u` into `scratch_u` (unsorted, each once), stamped in `mark_u`; nothing
     /// to do when they are there already (the point at the top of the queue is mostly the one
     /// just evaluated).
+    #[inline(always)]
     fn stamp(&mut self, u: u32) {
-        if self.stamped == u {
-            return;
+        // Tested at the call (a third of the calls find the stamp there, the top point just
+        // evaluated), so that those make no call.
+        if self.stamped != u {
+            self.stamp_new(u);
         }
+    }
+
+    /// [`Builder::stamp`] of a point not stamped now.
+    #[inline(never)]
+    fn stamp_new(&mut self, u: u32) {
         let stamp = self.next_stamp_u();
         // Borrowed field by field (no taking the list out and putting it back).
         let Builder {
