@@ -326,6 +326,29 @@ mod avx {
 /// bunny 1.3 to 1.7 times meshoptimizer's measured error at 25% and 10% of its triangles), each border
 /// edge's perpendicular plane by [`BORDER_WEIGHT`] times its length.
 pub fn group_quadrics(w: &Welded, positions: &[Vec3]) -> Vec<Quadric> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the machine has AVX, the one requirement.
+        return unsafe { group_quadrics_avx(w, positions) };
+    }
+    group_quadrics_in(w, positions)
+}
+
+/// [`group_quadrics`] compiled for AVX: the same operations (the compiler may not reorder
+/// floating-point sums, and AVX has no fused multiply-add), in wider registers with
+/// three-operand forms: the same quadrics bit for bit, in fewer instructions.
+///
+/// # Safety
+/// The machine must have AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn group_quadrics_avx(w: &Welded, positions: &[Vec3]) -> Vec<Quadric> {
+    group_quadrics_in(w, positions)
+}
+
+/// [`group_quadrics`] (inlined into each of its builds).
+#[inline(always)]
+fn group_quadrics_in(w: &Welded, positions: &[Vec3]) -> Vec<Quadric> {
     let mut q = vec![Quadric::default(); w.group_count()];
     for face in &w.faces {
         let p = face.map(|g| positions[g as usize].as_dvec3());
@@ -530,6 +553,64 @@ impl CollapseCost for PoseCost {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The AVX build of `group_quadrics` gives the plain build's quadrics bit for bit (the
+    /// collapse order depends on every bit), on a bumpy open grid (faces and border edges).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn quadrics_of_the_avx_build_are_the_same() {
+        use crate::mesh::{SeamTable, SourceMesh};
+        use glam::Vec2;
+        if !std::arch::is_x86_feature_detected!("avx") {
+            return;
+        }
+        let (nx, nz) = (13u32, 9u32);
+        let mut positions = Vec::new();
+        for j in 0..=nz {
+            for i in 0..=nx {
+                let (x, z) = (i as f32 * 0.37, j as f32 * 0.41);
+                positions.push(Vec3::new(x, (x * 2.3).sin() * (z * 1.7).cos(), z));
+            }
+        }
+        let mut triangles = Vec::new();
+        for j in 0..nz {
+            for i in 0..nx {
+                let a = j * (nx + 1) + i;
+                triangles.push([a, a + nx + 1, a + 1]);
+                triangles.push([a + 1, a + nx + 1, a + nx + 2]);
+            }
+        }
+        let n = positions.len();
+        let mesh = SourceMesh {
+            normals: vec![Vec3::Y; n],
+            uvs: positions.iter().map(|p| Vec2::new(p.x, p.z)).collect(),
+            joints: vec![[0; 4]; n],
+            weights: vec![[1.0, 0.0, 0.0, 0.0]; n],
+            vertex_materials: vec![0; n],
+            source_index: (0..n as u32).collect(),
+            seams: SeamTable::from_groups(&(0..n as u32).collect::<Vec<_>>()),
+            flat_shaded: false,
+            has_uvs: true,
+            triangles,
+            positions,
+        };
+        let w = Welded::new(&mesh, "grid").unwrap();
+        let bits = |q: &[Quadric]| -> Vec<u64> {
+            q.iter()
+                .flat_map(|q| {
+                    q.a.iter()
+                        .chain(&q.b)
+                        .chain([&q.c, &q.w])
+                        .map(|x| x.to_bits())
+                })
+                .collect()
+        };
+        let plain = group_quadrics_in(&w, &w.positions);
+        // SAFETY: the machine has AVX (checked above).
+        let avx = unsafe { group_quadrics_avx(&w, &w.positions) };
+        assert_eq!(bits(&plain), bits(&avx));
+        assert!(plain.iter().any(|q| q.c != 0.0));
+    }
 
     /// `Quadric::means` gives `Quadric::mean`'s values bit for bit (the collapse order depends on
     /// every bit), for every count up to 8 (full and short quads, pairs and a point left over),
