@@ -559,7 +559,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn quadrics_of_the_avx_build_are_the_same() {
-        use crate::mesh::{SeamTable, SourceMesh};
+        use crate::mesh::SourceMesh;
         use glam::Vec2;
         if !std::arch::is_x86_feature_detected!("avx") {
             return;
@@ -580,20 +580,18 @@ mod tests {
                 triangles.push([a + 1, a + nx + 1, a + nx + 2]);
             }
         }
+        // Only the attribute counts matter to the weld (an empty seam table: no seams).
         let n = positions.len();
-        let mesh = SourceMesh {
-            normals: vec![Vec3::Y; n],
-            uvs: positions.iter().map(|p| Vec2::new(p.x, p.z)).collect(),
-            joints: vec![[0; 4]; n],
-            weights: vec![[1.0, 0.0, 0.0, 0.0]; n],
-            vertex_materials: vec![0; n],
-            source_index: (0..n as u32).collect(),
-            seams: SeamTable::from_groups(&(0..n as u32).collect::<Vec<_>>()),
-            flat_shaded: false,
-            has_uvs: true,
-            triangles,
+        let mut mesh = SourceMesh {
             positions,
+            triangles,
+            ..SourceMesh::default()
         };
+        mesh.normals.resize(n, Vec3::Y);
+        mesh.uvs.resize(n, Vec2::ZERO);
+        mesh.joints.resize(n, [0; 4]);
+        mesh.weights.resize(n, [1.0, 0.0, 0.0, 0.0]);
+        mesh.vertex_materials.resize(n, 0);
         let w = Welded::new(&mesh, "grid").unwrap();
         let bits = |q: &[Quadric]| -> Vec<u64> {
             q.iter()
