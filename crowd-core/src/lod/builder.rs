@@ -838,26 +838,42 @@ impl Builder<'_> {
         } else {
             // Every neighbour is a candidate (most evaluations): the loop with only what it
             // needs in registers, and the tier of a neighbour with u's weights (most) as u's
-            // own, decided once (`candidate`'s rule, without its comparison per candidate).
-            let threshold = self.options.weight_threshold;
-            let own = u8::from(pu.self_difference > threshold);
-            let pts = &self.pts[..];
-            for (&v, &cost) in nu.iter().zip(costs) {
-                let pv = &pts[v as usize];
-                let tier = if pv.weight_class == pu.weight_class {
-                    own
-                } else {
-                    self.candidate(pu, v, cost).0
-                };
-                let cost = if cost.is_finite() { cost } else { f64::MAX };
-                (best, second) = two_least(best, second, key_of(tier, cost, v));
-            }
+            // own, decided once (`candidate`'s rule, without its comparison per candidate), as
+            // a constant of the loop.
+            (best, second) = if pu.self_difference > self.options.weight_threshold {
+                self.two_least_off_border::<1>(pu, nu, costs)
+            } else {
+                self.two_least_off_border::<0>(pu, nu, costs)
+            };
         }
         if best == NO_KEY {
             (None, NO_KEY, reject)
         } else {
             (Some(unkey(best)), second, Reject::None)
         }
+    }
+
+    /// [`Builder::cheapest_two`]'s two least keys for a point off the border, whose tier with
+    /// a neighbour of its own weight class is `OWN`.
+    #[inline(always)]
+    fn two_least_off_border<const OWN: u8>(
+        &self,
+        pu: &Point,
+        nu: &[u32],
+        costs: &[f64],
+    ) -> (Key, Key) {
+        let (mut best, mut second) = (NO_KEY, NO_KEY);
+        let pts = &self.pts[..];
+        for (&v, &cost) in nu.iter().zip(costs) {
+            let tier = if pts[v as usize].weight_class == pu.weight_class {
+                OWN
+            } else {
+                self.candidate(pu, v, cost).0
+            };
+            let cost = if cost.is_finite() { cost } else { f64::MAX };
+            (best, second) = two_least(best, second, key_of(tier, cost, v));
+        }
+        (best, second)
     }
 
     /// [`Builder::evaluate`] by the general rule: every candidate listed, seam costs added for a
