@@ -102,6 +102,28 @@ impl Rows {
     /// Each index `i` of `row_of` in row `row_of[i]` (`u32::MAX`: in none), in index order: the
     /// rows [`Rows::from_pairs`] gives for the pairs `(row_of[i], i)`, without the list of pairs.
     pub fn of_indices(rows: usize, row_of: &[u32]) -> Rows {
+        // Most often every row holds one index and the rows come in index order (the bunny's
+        // points, one copy each, and its faces, one triangle each): then the items are the
+        // indices in a row, without the counts and the fill.
+        let mut items = Vec::with_capacity(rows);
+        for (i, &r) in row_of.iter().enumerate() {
+            if r != u32::MAX {
+                if r as usize != items.len() {
+                    break;
+                }
+                items.push(i as u32);
+            }
+        }
+        if items.len() == rows
+            && row_of[items.last().map_or(0, |&i| i as usize + 1)..]
+                .iter()
+                .all(|&r| r == u32::MAX)
+        {
+            return Rows {
+                start: (0..=rows as u32).collect(),
+                items,
+            };
+        }
         let mut fill = Rows::counted(rows, row_of.iter().copied().filter(|&r| r != u32::MAX));
         for (i, &r) in row_of.iter().enumerate() {
             if r != u32::MAX {
@@ -898,12 +920,27 @@ mod tests {
         assert_eq!(rows.row(2), [7, 5, 6]);
         assert_eq!(rows.row(3), [9]);
         assert!(Rows::from_pairs(0, &[]).is_empty());
-        let row_of = [2, u32::MAX, 0, 2, 3, u32::MAX, 2];
-        let pairs: Vec<(u32, u32)> = (row_of.iter().enumerate())
-            .filter(|(_, &r)| r != u32::MAX)
-            .map(|(i, &r)| (r, i as u32))
-            .collect();
-        let (a, b) = (Rows::of_indices(4, &row_of), Rows::from_pairs(4, &pairs));
-        assert_eq!((a.start, a.items), (b.start, b.items));
+        // The general rule, and one index a row in order (`of_indices`' shortcut) with the
+        // cases next to it: a repeat after the last row, a row left empty, none.
+        let x = u32::MAX;
+        for (rows, row_of) in [
+            (4, &[2, x, 0, 2, 3, x, 2][..]),
+            (4, &[0, x, 1, 2, x, 3, x][..]),
+            (3, &[0, 1, 2, 1][..]),
+            (4, &[0, 1, x, 3][..]),
+            (2, &[x, 0, 1][..]),
+            (0, &[x, x][..]),
+            (0, &[][..]),
+        ] {
+            let pairs: Vec<(u32, u32)> = (row_of.iter().enumerate())
+                .filter(|(_, &r)| r != u32::MAX)
+                .map(|(i, &r)| (r, i as u32))
+                .collect();
+            let (a, b) = (
+                Rows::of_indices(rows, row_of),
+                Rows::from_pairs(rows, &pairs),
+            );
+            assert_eq!((a.start, a.items), (b.start, b.items), "{row_of:?}");
+        }
     }
 }
