@@ -303,7 +303,8 @@ struct Builder<'a> {
     mark_v: Vec<u32>,
     stamp_u: u32,
     stamp_v: u32,
-    /// Cost added to a collapse that leaves a seam (see [`SEAM_FLOOR`]).
+    /// Cost added to a collapse that leaves a seam (see [`SEAM_FLOOR`]); 0, unused, when no
+    /// point has copies.
     seam_floor: f64,
     /// [`CollapseCost::pairwise`] of `cost`.
     pairwise: bool,
@@ -392,7 +393,11 @@ pub fn order(
         mark_v: vec![0; groups],
         stamp_u: 0,
         stamp_v: 0,
-        seam_floor: {
+        // Only points with copies pay it (`evaluate_all`): none when every point has one copy
+        // (the bunny), and the pass over the faces (a square root each) is then skipped.
+        seam_floor: if w.members.items.len() == groups {
+            0.0
+        } else {
             let total: f64 = w
                 .faces
                 .iter()
