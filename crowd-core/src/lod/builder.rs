@@ -350,14 +350,19 @@ pub fn order(
             let mut ids: super::topology::FastMap<([u16; 4], [u32; 4]), (u32, f32)> =
                 super::topology::FastMap::default();
             let mut last = None;
-            (0..groups as u32)
-                .map(|g| {
-                    let row = w.members.row(g);
-                    let a = row[0] as usize;
+            // Each point's member row from consecutive starts (one read a point).
+            let members = &w.members;
+            (members.start.windows(2).zip(&w.kinds))
+                .map(|(span, &kind)| {
+                    let a = members.items[span[0] as usize] as usize;
                     let (j, wt) = (&mesh.joints[a], &mesh.weights[a]);
                     let key = (*j, wt.map(f32::to_bits));
                     let next = ids.len() as u32;
-                    let one = if row.len() == 1 { F_ONE_COPY } else { 0 };
+                    let one = if span[1] - span[0] == 1 {
+                        F_ONE_COPY
+                    } else {
+                        0
+                    };
                     // Nearby points mostly share their weights (all of an unskinned mesh's do):
                     // the previous point's class, without hashing, when the key is the same.
                     let (class, self_difference) = match last {
@@ -375,7 +380,7 @@ pub fn order(
                         self_difference,
                         mark: 0,
                         tier: 0,
-                        kind: w.kinds[g as usize],
+                        kind,
                         reject: Reject::None,
                         flags: F_ALIVE | one,
                     }
