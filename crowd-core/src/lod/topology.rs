@@ -740,9 +740,6 @@ impl Fans {
 mod tests {
     use super::*;
 
-    /// `classify` as it was at 5a401be, before session 7 (a saturating count per neighbour, the
-    /// border counted in a pass of its own, growing lists), verbatim: a reference written
-    /// independently of the packed word the new one keeps per neighbour.
     /// [`Welded::oriented`] by its definition: manifold, and the corners after the point, one
     /// a face, all different (a closed fan has as many neighbours as faces).
     fn oriented_reference(
@@ -762,6 +759,9 @@ mod tests {
             .collect()
     }
 
+    /// `classify` as it was at 5a401be, before session 7 (a saturating count per neighbour, the
+    /// border counted in a pass of its own, growing lists), verbatim: a reference written
+    /// independently of the packed word the new one keeps per neighbour.
     fn classify_reference(
         faces: &[[u32; 3]],
         group_faces: &Rows,
