@@ -370,24 +370,36 @@ enum Pair {
     GpuCpu,
 }
 
+/// The frame request of case `c` over `instances` seen by `camera`, with the frame budget
+/// `budget` (vertices) that its [`Budget`] gives.
+fn request_for<'a>(
+    c: &Case,
+    instances: &'a [InstanceRecord],
+    camera: Camera,
+    budget: Option<u64>,
+) -> FrameRequest<'a> {
+    FrameRequest {
+        instances,
+        camera,
+        time: c.time,
+        policy: c.policy,
+        budget,
+        method: c.method,
+        image: c.image,
+    }
+}
+
 /// Runs one case through every pair; the reports of the failing pairs as an error.
 fn check(pool: &CharacterPool, b: &mut Backends, c: &Case) -> Result<(), TestCaseError> {
     let (instances, camera) = scene(pool, c);
     let visible = candidates(pool, &instances, &camera, c.time)
         .map_err(|e| TestCaseError::fail(e.to_string()))?
         .len();
-    let request = FrameRequest {
-        instances: &instances,
-        camera,
-        time: c.time,
-        policy: c.policy,
-        budget: c.budget.map(|b| match b {
-            Budget::PerVisible(f) => ((visible as f32 * f) as u64).max(1),
-            Budget::Vertices(v) => v,
-        }),
-        method: c.method,
-        image: c.image,
-    };
+    let budget = c.budget.map(|b| match b {
+        Budget::PerVisible(f) => ((visible as f32 * f) as u64).max(1),
+        Budget::Vertices(v) => v,
+    });
+    let request = request_for(c, &instances, camera, budget);
     let tol = Tolerances::default();
     if b.pair == Pair::CpuReference {
         let r = run_pair(pool, &request, &mut b.reference, &mut b.cpu, &tol)
@@ -622,6 +634,87 @@ fn gpu_matches_cpu_inside_a_sphere_far_from_the_origin() {
     );
 }
 
+/// The case of session 9's full run: the paper's policy under a vertex budget over 7,337
+/// instances. Instance 2761 is a near tie (82 vertices on the CPU, 80 on the GPU, both within a
+/// nudge's range); the two vertices the GPU saved went to instance 1816 in the remainder pass (57
+/// on the CPU, 59 on the GPU), which the comparison now exempts as passed on
+/// (`compare::passed_on`).
+fn papers_budget_case() -> Case {
+    Case {
+        seed: 14188507213388740380,
+        count: 7337,
+        spread: 13.189939,
+        offset: Vec3::new(-7877.367, 0.0, 765.3552),
+        camera: CameraMode::InsideSphere,
+        fov_deg: 30.717632,
+        width: 114,
+        height: 52,
+        time: 45.549973,
+        policy: PolicySpec::Paper {
+            n: 161551,
+            alpha: 3.9418447,
+        },
+        budget: Some(Budget::Vertices(297388)),
+        method: SkinMethod::Linear,
+        image: false,
+    }
+}
+
+#[test]
+fn gpu_matches_cpu_on_a_big_crowd_under_the_papers_budget() {
+    run_property(
+        "gpu/cpu paper budget, big crowd",
+        Pair::GpuCpu,
+        1,
+        procedural(),
+        Just(papers_budget_case()),
+    );
+}
+
+/// The exemption of levels passed on through the budget cannot hide a wrong level: on the CPU
+/// frame of [`papers_budget_case`], the GPU's pair of changes (2761 down two vertices, 1816 up
+/// two) is exempt, but two vertices moved between instances with no near tie are caught, and so
+/// are changes that add up to more than the near tie moved.
+#[test]
+fn a_level_passed_on_through_the_budget_is_exempt_and_a_planted_one_is_not() {
+    let pool = procedural();
+    let c = papers_budget_case();
+    let (instances, camera) = scene(pool, &c);
+    let request = request_for(&c, &instances, camera, Some(297388));
+    let a = Cpu::new(pool.clone())
+        .expect("cpu")
+        .frame(&request)
+        .expect("cpu frame");
+    let n_of = |id: u32| a.plan.instances.iter().find(|e| e.id == id).map(|e| e.n);
+    assert_eq!(
+        (n_of(2761), n_of(1816)),
+        (Some(82), Some(57)),
+        "the case moved"
+    );
+    // Two other drawn instances, away from any near tie.
+    let (x, y) = (a.plan.instances[10].id, a.plan.instances[20].id);
+    let planted = |changes: &[(u32, i64)]| {
+        let mut b = a.clone();
+        for e in &mut b.plan.instances {
+            if let Some(&(_, d)) = changes.iter().find(|(id, _)| *id == e.id) {
+                e.n = (e.n as i64 + d) as u32;
+            }
+        }
+        let r = crowd::validate::compare::compare(pool, &request, &a, &b, &Tolerances::default());
+        r.quantity(names::N).expect("n_i compared").ok
+    };
+    assert!(planted(&[(2761, -2), (1816, 2)]), "passed on: exempt");
+    assert!(
+        !planted(&[(x, 2), (y, -2)]),
+        "moved without a near tie: caught"
+    );
+    assert!(
+        !planted(&[(2761, -2), (1816, 2), (x, 2), (y, -2)]),
+        "more than the near tie moved: caught"
+    );
+    assert!(!planted(&[(2761, -2), (1816, 4)]), "totals differ: caught");
+}
+
 /// The CPU frame of a hand-made scene: characters 0 and 1 of the procedural pool standing at the
 /// origin and beside it, seen by `camera`.
 fn cpu_frame_of(camera: Camera) -> (Vec<InstanceRecord>, crowd::validate::FrameOutput) {
@@ -801,15 +894,7 @@ fn a_clamped_gpu_frame_is_reported_and_its_prefix_compared() {
         image: true,
     };
     let (instances, camera) = scene(pool, &c);
-    let request = FrameRequest {
-        instances: &instances,
-        camera,
-        time: c.time,
-        policy: c.policy,
-        budget: None,
-        method: c.method,
-        image: true,
-    };
+    let request = request_for(&c, &instances, camera, None);
     let mut cpu = Cpu::new(pool.clone()).expect("cpu");
     let a = cpu.frame(&request).expect("cpu frame");
     let b = gpu.frame(&request).expect("gpu frame");

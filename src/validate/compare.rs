@@ -9,7 +9,9 @@
 //!   least and the largest level the policy gives it when every candidate's distance is nudged by a
 //!   relative `policy_eps` (uniformly up and down, and in two opposite per-instance patterns, so
 //!   both a per-instance rounding and the budget's global threshold move), on the candidate sets of
-//!   both sides (which differ only by cull near ties).
+//!   both sides (which differ only by cull near ties); and where a budget couples the instances,
+//!   an instance whose `n_i` differs because such a near tie handed its vertices on to it
+//!   ([`passed_on`]: the totals equal, the other differences at most what the near ties moved).
 //!
 //! Images ([`compare_images`]): a character pixel agrees when its colour is within `color` and its
 //! depth within [`DepthSlack::allowed`] (1e-5, plus the position tolerance through the depth
@@ -188,6 +190,48 @@ fn level_ranges(
     range
 }
 
+/// The instances whose `n_i` differs only because a near tie elsewhere handed its vertices on
+/// through a budget that couples the instances (the paper's policy, or any policy under a frame
+/// budget): the paper's remainder goes out in instance order, so a near tie that leaves one
+/// side two vertices more lets that side raise another instance by one step (session 9's run:
+/// instance 2761 at 82 or 80 vertices, a nudge's range, and so instance 1816 at 57 or 59).
+/// They are exempt when, over the instances both sides drew, the two totals are equal (the
+/// budget spent the same) and the other differences add up to at most what the near ties moved.
+fn passed_on(
+    request: &FrameRequest<'_>,
+    a: &FramePlan,
+    b: &FramePlan,
+    both: &[(u32, usize, usize)],
+    nudged: impl Fn(u32, u32, u32) -> bool,
+) -> HashSet<u32> {
+    let coupled = request.budget.is_some()
+        || matches!(request.policy, crowd_core::policy::PolicySpec::Paper { .. });
+    if !coupled {
+        return HashSet::new();
+    }
+    let (mut total_a, mut total_b, mut moved, mut rest) = (0u64, 0u64, 0u64, 0u64);
+    let mut others = HashSet::new();
+    for &(id, s, t) in both {
+        let (na, nb) = (a.instances[s].n, b.instances[t].n);
+        total_a += u64::from(na);
+        total_b += u64::from(nb);
+        if na == nb {
+            continue;
+        }
+        if nudged(id, na, nb) {
+            moved += u64::from(na.abs_diff(nb));
+        } else {
+            rest += u64::from(na.abs_diff(nb));
+            others.insert(id);
+        }
+    }
+    if total_a == total_b && rest <= moved {
+        others
+    } else {
+        HashSet::new()
+    }
+}
+
 fn check_offsets(q: &mut Quantity, side: &str, plan: &FramePlan) {
     let (mut v, mut t) = (0u64, 0u64);
     for (slot, e) in plan.instances.iter().enumerate() {
@@ -316,13 +360,17 @@ pub fn compare(
     } else {
         HashMap::new()
     };
+    let nudged = |id: u32, na: u32, nb: u32| {
+        ranges
+            .get(&id)
+            .is_some_and(|&(lo, hi)| (lo..=hi).contains(&nb) && (lo..=hi).contains(&na))
+    };
+    let passed_on = passed_on(request, &a.plan, &b.plan, &both, nudged);
     let mut same_n = Vec::new();
     for &(id, s, t) in &both {
         let (ea, eb) = (&a.plan.instances[s], &b.plan.instances[t]);
         let agree = ea.n == eb.n;
-        let exempt = ranges
-            .get(&id)
-            .is_some_and(|&(lo, hi)| (lo..=hi).contains(&eb.n) && (lo..=hi).contains(&ea.n));
+        let exempt = nudged(id, ea.n, eb.n) || passed_on.contains(&id);
         nq.record(agree, exempt, (ea.n as f64 - eb.n as f64).abs(), || {
             format!(
                 "instance {id}: n {} (a) vs {} (b), nudged range {:?}",
