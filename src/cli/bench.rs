@@ -116,11 +116,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let scene = args.input.load()?;
     let (policy, budget) = args.lod.for_scene(&scene);
     let (pool, _) = super::scene_args::prepare(&scene)?;
-    let config = args.culling.config(policy, budget);
-    let mut crowd = CpuCrowd::new(pool, config)?;
-    crowd.set_margins(false);
     let options = RenderOptions::default();
-    crowd.set_render_options(options);
+    let mut crowd = args.culling.cpu_crowd(pool, policy, budget, options)?;
     let mut target = RenderTarget::new(scene.camera.width, scene.camera.height)?;
     let mut time = args.start - args.warm_up_frames as f32 / 60.0;
     let mut frame = |crowd: &mut CpuCrowd, time: f32| -> anyhow::Result<()> {

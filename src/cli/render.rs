@@ -109,6 +109,23 @@ impl OcclusionFlags {
             ..CpuConfig::default()
         }
     }
+
+    /// The CPU crowd of `pool` as `crowd render` and `crowd bench` draw it: [`Self::config`],
+    /// no cull margins (near-tie checks are `crowd validate`'s own: 4 bytes per instance per
+    /// frame saved), and `options` set before the first `update` (with occlusion on, `update`
+    /// draws the frame with them and `render` hands it over).
+    pub fn cpu_crowd(
+        &self,
+        pool: crowd_core::CharacterPool,
+        policy: PolicySpec,
+        budget: Option<u64>,
+        options: RenderOptions,
+    ) -> anyhow::Result<CpuCrowd> {
+        let mut crowd = CpuCrowd::new(pool, self.config(policy, budget))?;
+        crowd.set_margins(false);
+        crowd.set_render_options(options);
+        Ok(crowd)
+    }
 }
 
 /// On or off.
@@ -153,17 +170,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let (policy, budget) = args.lod.for_scene(&scene);
 
     let (pool, prep) = super::scene_args::prepare(&scene)?;
-    let config = args.culling.config(policy, budget);
-    let mut crowd = CpuCrowd::new(pool, config)?;
-    // Nothing here reads the cull margins (near-tie checks are `crowd validate`'s own): skip
-    // writing them, 4 bytes per instance per frame.
-    crowd.set_margins(false);
     let options = RenderOptions {
         debug_lod: args.debug == Some(Debug::Lod),
         ..RenderOptions::default()
     };
-    // With occlusion on, `update` draws the frame with these options and `render` hands it over.
-    crowd.set_render_options(options);
+    let mut crowd = args.culling.cpu_crowd(pool, policy, budget, options)?;
     for k in (1..=args.warm_up_frames).rev() {
         crowd.update(&scene.instances, &scene.camera, args.time - k as f32 / 60.0)?;
     }
