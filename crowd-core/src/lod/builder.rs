@@ -261,6 +261,17 @@ fn key_onto(k: Key) -> u32 {
     k as u32
 }
 
+/// A candidate's cost as its key orders it: a NaN or infinite cost (a degenerate quadric) as the
+/// largest finite one, so that such a collapse waits for every other.
+#[inline(always)]
+fn finite_cost(cost: f64) -> f64 {
+    if cost.is_finite() {
+        cost
+    } else {
+        f64::MAX
+    }
+}
+
 /// The least two of `best`, `second` (`best <= second`) and `k`, as `(best, second)`: by min and
 /// max (whether a candidate beats the best is a coin toss early on; as an `if` the compiler kept
 /// it a branch), the same two keys as `if k < best { .. } else if k < second { .. }`.
@@ -779,7 +790,7 @@ impl Builder<'_> {
             weight_difference(&m.joints[mu], &m.weights[mu], &m.joints[mv], &m.weights[mv])
         };
         let weight_broken = difference > self.options.weight_threshold;
-        let cost = if cost.is_finite() { cost } else { f64::MAX };
+        let cost = finite_cost(cost);
         (u8::from(weight_broken), cost, v, weight_broken, false)
     }
 
@@ -880,8 +891,7 @@ impl Builder<'_> {
             } else {
                 self.candidate(pu, v, cost).0
             };
-            let cost = if cost.is_finite() { cost } else { f64::MAX };
-            (best, second) = two_least(best, second, key_of(tier, cost, v));
+            (best, second) = two_least(best, second, key_of(tier, finite_cost(cost), v));
         }
         (best, second)
     }
