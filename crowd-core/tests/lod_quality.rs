@@ -140,17 +140,23 @@ impl Fixture {
         positions: &[Vec3],
         samples: usize,
     ) -> (usize, f32) {
-        let n = level_at_most(l, tris);
-        let mut out = Vec::new();
-        l.extract(n, &mut out);
-        let reordered: Vec<Vec3> = l
-            .vertex_order
-            .iter()
-            .map(|&i| positions[i as usize])
-            .collect();
+        let (reordered, out) = our_level(l, tris, positions);
         let full = (positions, &self.c.mesh.triangles[..]);
         (out.len(), hd(full, (&reordered, &out), samples) / self.diag)
     }
+}
+
+/// `l`'s largest level with at most `tris` triangles as a surface: the positions (per source
+/// vertex, bind pose or skinned) in the level's vertex order, and its triangles.
+fn our_level(l: &LodMesh, tris: usize, positions: &[Vec3]) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    let mut out = Vec::new();
+    l.extract(level_at_most(l, tris), &mut out);
+    let reordered = l
+        .vertex_order
+        .iter()
+        .map(|&i| positions[i as usize])
+        .collect();
+    (reordered, out)
 }
 
 /// The builder's options, with `LOD_NOSEAM=1` (no seam cost) and `LOD_WEIGHT` (the skin-weight
@@ -664,14 +670,7 @@ fn spread() {
                 .collect();
             // The table's point with other sample draws: the estimate's own spread.
             let mt = at_target.expect("the target is one of the five");
-            let n = level_at_most(&qem, mt.len());
-            let mut ours = Vec::new();
-            qem.extract(n, &mut ours);
-            let reordered: Vec<Vec3> = qem
-                .vertex_order
-                .iter()
-                .map(|&i| m.positions[i as usize])
-                .collect();
+            let (reordered, ours) = our_level(&qem, mt.len(), &m.positions);
             let (mut mo_draws, mut our_draws) = (Vec::new(), Vec::new());
             for seed in 0..5u64 {
                 let s = 0x0005_eeda + 2 * seed;
