@@ -445,11 +445,11 @@ fn quick_compare() {
         // give it, so that its own seam rule (a seam point slides along its seam) applies as ours
         // does, instead of the welded mesh, where it sees no seams.
         let seams = std::env::var_os("LOD_MESHOPT_SEAMS").is_some();
-        let source_flat: Vec<u32> = m.triangles.iter().flatten().copied().collect();
-        let source_adapter =
-            meshopt::VertexDataAdapter::new(bytemuck::cast_slice(&m.positions), 12, 0).unwrap();
         let (adapter, mut from, mpos, mfull) = if seams {
-            (source_adapter, source_flat, &m.positions, &m.triangles)
+            let source =
+                meshopt::VertexDataAdapter::new(bytemuck::cast_slice(&m.positions), 12, 0).unwrap();
+            let flat = m.triangles.iter().flatten().copied().collect();
+            (source, flat, &m.positions, &m.triangles)
         } else {
             (adapter, fx.flat.clone(), &w.positions, &w.faces)
         };
