@@ -1,7 +1,7 @@
 //! The progressive-mesh builder on hand-built, random and adversarial meshes (issue 3, "Done when"),
 //! the bound against measured Hausdorff distance, the cache, and the real fixtures.
 
-use crowd_core::lod::{self, measure, CostKind, LodMesh, LodOptions};
+use crowd_core::lod::{self, measure, CostKind, LodMesh, LodOptions, PassOptions, Schedule};
 use crowd_core::{SeamTable, SourceMesh};
 use glam::{Vec2, Vec3};
 use proptest::prelude::*;
@@ -323,9 +323,14 @@ fn a_triangle_soup_simplifies_as_one_surface() {
         "soup only went down to {t} of {} triangles",
         m.triangle_count()
     );
-    // No hole opens: every edge of every level's welded surface still has two faces.
+    no_hole_opens(&m, &lod, 7);
+}
+
+/// Every edge of the welded surface of every `step`-th offered level of a closed mesh still has
+/// two faces.
+fn no_hole_opens(m: &SourceMesh, lod: &LodMesh, step: usize) {
     let group = |i: u32| m.seams.group_of[lod.vertex_order[i as usize] as usize];
-    for &n in lod.offered_levels().iter().step_by(7) {
+    for &n in lod.offered_levels().iter().step_by(step) {
         let tris = lod.check_level(n).unwrap();
         let mut edges = std::collections::HashMap::new();
         for t in &tris {
@@ -341,8 +346,9 @@ fn a_triangle_soup_simplifies_as_one_surface() {
     }
 }
 
-#[test]
-fn adversarial_meshes_do_not_break_it() {
+/// A grid with junk: duplicate faces, a degenerate and a zero-area one, a non-manifold edge, an
+/// isolated vertex and a second component.
+fn adversarial() -> SourceMesh {
     let base = grid(4, 4, |x, z| x * z * 0.05);
     let mut p = base.positions.clone();
     let mut t = base.triangles.clone();
@@ -359,7 +365,12 @@ fn adversarial_meshes_do_not_break_it() {
         Vec3::new(10.0, 1.0, 0.0),
     ]);
     t.push([off, off + 1, off + 2]);
-    let m = mesh_from(p, t);
+    mesh_from(p, t)
+}
+
+#[test]
+fn adversarial_meshes_do_not_break_it() {
+    let m = adversarial();
     let (lod, report) = lod::build_with_report(&m, &LodOptions::default(), "adversarial").unwrap();
     check(&m, &lod, usize::MAX);
     assert_eq!(report.dropped_triangles, 1);
@@ -477,7 +488,131 @@ fn cache_hits_and_rebuilds_a_corrupt_file() {
         ..o.clone()
     };
     assert_ne!(lod::cache::key(&m, &o), lod::cache::key(&m, &melax));
+    // A cached greedy order is never served for passes, nor one pass variant for another.
+    let keys: Vec<[u64; 2]> = std::iter::once(Schedule::Greedy)
+        .chain(PASSES)
+        .map(|schedule| {
+            lod::cache::key(
+                &m,
+                &LodOptions {
+                    schedule,
+                    ..o.clone()
+                },
+            )
+        })
+        .collect();
+    for (i, a) in keys.iter().enumerate() {
+        assert!(keys[i + 1..].iter().all(|b| b != a), "schedule {i}'s key");
+    }
+    let passes = LodOptions {
+        schedule: PASSES[0],
+        ..o.clone()
+    };
+    let (e, _, fifth) = lod::cache::build_cached(&m, &passes, "sphere", Some(&dir)).unwrap();
+    assert!(
+        matches!(fifth, lod::cache::CacheOutcome::Built(_)),
+        "{fifth:?}"
+    );
+    assert_eq!(e, lod::build(&m, &passes).unwrap());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The pass schedules the tests run: meshoptimizer's (the coarsest level as the target, its
+/// 12-bit sort), and each pass aiming at half its triangles with an exact sort.
+const PASSES: [Schedule; 2] = [
+    Schedule::Passes(PassOptions {
+        halve: false,
+        coarse_sort: true,
+        goal_factor: 1.5,
+        aim: 0,
+    }),
+    Schedule::Passes(PassOptions {
+        halve: true,
+        coarse_sort: false,
+        goal_factor: 1.5,
+        aim: 0,
+    }),
+];
+
+/// The pass schedule keeps every invariant that the greedy one is tested for, on the hand-built
+/// and adversarial meshes of the tests above (each cost on the sphere): every offered level
+/// extracts, no degenerate or coincident face, monotone tables, no crack, no hole in the soup,
+/// and it goes as far down as the greedy order (debug builds also check that no legal collapse
+/// is left where the passes stop).
+#[test]
+fn passes_keep_every_invariant() {
+    let meshes = [
+        ("sphere", sphere(12, 16, 0.1)),
+        (
+            "grid",
+            grid(12, 12, |x, z| 0.3 * (x * 0.7).sin() * (z * 0.5).cos()),
+        ),
+        ("seams", with_seam(&sphere(10, 14, 0.05), 0.1)),
+        ("soup", soup(&sphere(10, 12, 0.1))),
+        ("adversarial", adversarial()),
+    ];
+    for schedule in PASSES {
+        for (name, m) in &meshes {
+            let costs: &[CostKind] = if *name == "sphere" {
+                &[CostKind::Quadric, CostKind::Melax, CostKind::Pose]
+            } else {
+                &[CostKind::Quadric]
+            };
+            for &cost in costs {
+                let greedy = LodOptions {
+                    cost,
+                    ..LodOptions::default()
+                };
+                let options = LodOptions {
+                    schedule,
+                    ..greedy.clone()
+                };
+                let (lod, report) = lod::build_with_report(m, &options, name).unwrap();
+                check(m, &lod, usize::MAX);
+                let coarsest = lod.level_at_least(0);
+                let t = lod.tri_count[coarsest as usize];
+                let g = lod::build(m, &greedy).unwrap();
+                let gt = g.tri_count[g.level_at_least(0) as usize];
+                // The same rules stop both, so both get about as far (a few triangles apart:
+                // which collapses are left at the end depends on the order).
+                assert!(
+                    t <= gt + 4,
+                    "{name} {cost:?} {schedule:?}: {t} triangles left, greedy {gt} ({})",
+                    report.stop
+                );
+                if *name == "soup" {
+                    no_hole_opens(m, &lod, 5);
+                }
+            }
+        }
+    }
+}
+
+/// The pass schedule on the skinned fixtures (seams, skin weights, a soup): every invariant at
+/// 30 levels, and down to 2% of the triangles.
+#[test]
+fn passes_on_the_skinned_fixtures() {
+    for name in ["Fox.glb", "CesiumMan.glb"] {
+        let Some(path) = crowd_core::assets::fixture_for_test(name) else {
+            continue;
+        };
+        let c = crowd_core::import::load(&path).unwrap();
+        for schedule in PASSES {
+            let options = LodOptions {
+                schedule,
+                ..LodOptions::default()
+            };
+            let (lod, report) = lod::build_for_character_with_report(&c, &options).unwrap();
+            check(&c.mesh, &lod, 30);
+            let t = lod.tri_count[lod.level_at_least(0) as usize] as usize;
+            assert!(
+                t * 50 <= c.mesh.triangle_count(),
+                "{name} {schedule:?}: stopped at {t} of {} triangles: {}",
+                c.mesh.triangle_count(),
+                report.stop
+            );
+        }
+    }
 }
 
 /// Random meshes: a perturbed grid with holes punched, maybe seams, maybe a soup, maybe junk.
@@ -526,6 +661,24 @@ proptest! {
     fn random_meshes_keep_every_invariant(m in random_mesh(), cost in 0u8..3) {
         let cost = [CostKind::Quadric, CostKind::Melax, CostKind::Pose][cost as usize];
         let lod = lod::build(&m, &LodOptions { cost, ..LodOptions::default() }).unwrap();
+        check(&m, &lod, 40);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 16, ..ProptestConfig::default() })]
+
+    /// The same random meshes by the pass schedules (fewer cases: the greedy test above covers
+    /// the builder's rules, this the passes' use of them).
+    #[test]
+    fn random_meshes_keep_every_invariant_by_passes(
+        m in random_mesh(),
+        cost in 0u8..3,
+        schedule in 0usize..2,
+    ) {
+        let cost = [CostKind::Quadric, CostKind::Melax, CostKind::Pose][cost as usize];
+        let options = LodOptions { cost, schedule: PASSES[schedule], ..LodOptions::default() };
+        let lod = lod::build(&m, &options).unwrap();
         check(&m, &lod, 40);
     }
 }

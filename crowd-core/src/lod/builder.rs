@@ -1,13 +1,20 @@
 //! The collapse loop: repeatedly the cheapest legal half-edge collapse of a welded point onto a
 //! neighbour, with a heap of each point's best collapse (one entry per point, updated in place),
 //! until no legal collapse remains. The result is an [`Order`]: the steps, each moving every copy of one point.
+//! [`Schedule::Passes`] orders them by meshoptimizer's passes instead (`passes.rs`), with the same
+//! candidates, legality and collapses.
 
 use super::cost::CollapseCost;
-use super::options::{LodOptions, StopReasons};
+use super::options::{LodOptions, Schedule, StopReasons};
 use super::topology::{corner_after, other_corners, third_corner, Live, VertexKind, Welded};
 use crate::mesh::SourceMesh;
 use queue::Queue;
 use std::cell::Cell;
+
+// meshoptimizer's pass schedule ([`Schedule::Passes`]), in `lod/passes.rs`: a child of this
+// module, so that it drives the same `Builder` (its evaluation, legality and apply).
+#[path = "passes.rs"]
+mod passes;
 
 /// One collapse: welded point `group` onto `onto`, each copy `(vertex, target)` of it onto a copy of
 /// `onto`.
@@ -339,91 +346,18 @@ const SEAM_FLOOR: f64 = 0.25;
 /// triangles was 1.7 times meshoptimizer's (1.0 with this and the quadrics of `cost.rs`).
 const FLIP_COS: f32 = 0.25;
 
-/// Orders the collapses of `w` (welded from `mesh`) with `cost`.
+/// Orders the collapses of `w` (welded from `mesh`) with `cost`, by `options.schedule`.
 pub fn order(
     mesh: &SourceMesh,
     w: &Welded,
     cost: Box<dyn CollapseCost + '_>,
     options: &LodOptions,
 ) -> Order {
+    let mut b = Builder::new(mesh, w, cost, options);
+    if let Schedule::Passes(p) = options.schedule {
+        return passes::order(&mut b, p);
+    }
     let groups = w.group_count();
-    let mut b = Builder {
-        mesh,
-        w,
-        live: Live::new(w, w.positions.clone()),
-        pairwise: cost.pairwise(),
-        last_shared: (u32::MAX, u32::MAX, 0),
-        cost,
-        options,
-        moved_to: (0..mesh.vertex_count() as u32).map(Cell::new).collect(),
-        pts: {
-            // Weight class ids and each class's difference with itself (computed once per class).
-            let mut ids: super::topology::FastMap<([u16; 4], [u32; 4]), (u32, f32)> =
-                super::topology::FastMap::default();
-            let mut last = None;
-            // Each point's member row from consecutive starts (one read a point).
-            let members = &w.members;
-            (members.start.windows(2).zip(&w.kinds))
-                .map(|(span, &kind)| {
-                    let a = members.items[span[0] as usize] as usize;
-                    let (j, wt) = (&mesh.joints[a], &mesh.weights[a]);
-                    let key = (*j, wt.map(f32::to_bits));
-                    let next = ids.len() as u32;
-                    let one = if span[1] - span[0] == 1 {
-                        F_ONE_COPY
-                    } else {
-                        0
-                    };
-                    // Nearby points mostly share their weights (all of an unskinned mesh's do):
-                    // the previous point's class, without hashing, when the key is the same.
-                    let (class, self_difference) = match last {
-                        Some((k, c)) if k == key => c,
-                        _ => *ids
-                            .entry(key)
-                            .or_insert_with(|| (next, weight_difference(j, wt, j, wt))),
-                    };
-                    last = Some((key, (class, self_difference)));
-                    Point {
-                        cost: 0.0,
-                        onto: NO_BEST,
-                        weight_class: class,
-                        first: a as u32,
-                        self_difference,
-                        mark: 0,
-                        tier: 0,
-                        kind,
-                        reject: Reject::None,
-                        flags: F_ALIVE | one,
-                    }
-                })
-                .collect()
-        },
-        // Built from the first evaluations below.
-        heap: Queue::new(0),
-        second: vec![NO_KEY; groups],
-        scratch_u: Vec::new(),
-        scratch_n: 0,
-        scratch_c: Vec::new(),
-        scratch_cost: Vec::new(),
-        stamped: u32::MAX,
-        mark_v: vec![0; groups],
-        stamp_u: 0,
-        stamp_v: 0,
-        // Only points with copies pay it (`evaluate_all`): none when every point has one copy
-        // (the bunny), and the pass over the faces (a square root each) is then skipped.
-        seam_floor: if w.members.items.len() == groups {
-            0.0
-        } else {
-            let total: f64 = w
-                .faces
-                .iter()
-                .map(|f| (w.positions[f[1] as usize] - w.positions[f[0] as usize]).length() as f64)
-                .sum();
-            let mean = total / w.faces.len().max(1) as f64;
-            (SEAM_FLOOR * mean).powi(2)
-        },
-    };
-    b.mark_oriented();
     // Every point's first entry, and the queue built from them at once (in linear time; a push
     // each sifted up. The points come out in the same order: (key, point) orders them totally).
     let mut first = Vec::with_capacity(groups);
@@ -433,13 +367,7 @@ pub fn order(
         }
     }
     b.heap = Queue::from_entries(groups, first);
-    let mut out = Order {
-        // Room for a step per point (at most one each): growing by doubling copied the steps
-        // (about 3 M of the bunny's instructions with the fans' growth, callgrind).
-        steps: Vec::with_capacity(groups),
-        face_death: vec![u32::MAX; w.faces.len()],
-        ..Order::default()
-    };
+    let mut out = b.new_order();
     let (mut dead, mut changed, mut nbrs) = (Vec::new(), Vec::new(), Vec::new());
     // The point at the top stays in the queue until it collapses: a re-evaluation (dirty, or
     // illegal) updates its entry in place, and mostly it stays at the top (a pairwise cost has
@@ -525,22 +453,128 @@ pub fn order(
             }
         }
     }
-    for g in 0..groups {
-        if !b.live.group_alive[g] {
-            continue;
-        }
-        let s = &mut out.stop;
-        match b.pts[g].reject {
-            Reject::None => {}
-            Reject::Locked => s.locked += 1,
-            Reject::Border => s.border += 1,
-            Reject::Topology => s.topology += 1,
-            Reject::Flip => s.flip += 1,
-            Reject::Material => s.material += 1,
-            Reject::LastFace => s.last_face += 1,
+    b.stop_reasons(&mut out.stop);
+    out
+}
+
+impl<'a> Builder<'a> {
+    /// The builder at full detail, before any evaluation.
+    fn new(
+        mesh: &'a SourceMesh,
+        w: &'a Welded,
+        cost: Box<dyn CollapseCost + 'a>,
+        options: &'a LodOptions,
+    ) -> Builder<'a> {
+        let groups = w.group_count();
+        let mut b = Builder {
+            mesh,
+            w,
+            live: Live::new(w, w.positions.clone()),
+            pairwise: cost.pairwise(),
+            last_shared: (u32::MAX, u32::MAX, 0),
+            cost,
+            options,
+            moved_to: (0..mesh.vertex_count() as u32).map(Cell::new).collect(),
+            pts: {
+                // Weight class ids and each class's difference with itself (computed once per class).
+                let mut ids: super::topology::FastMap<([u16; 4], [u32; 4]), (u32, f32)> =
+                    super::topology::FastMap::default();
+                let mut last = None;
+                // Each point's member row from consecutive starts (one read a point).
+                let members = &w.members;
+                (members.start.windows(2).zip(&w.kinds))
+                    .map(|(span, &kind)| {
+                        let a = members.items[span[0] as usize] as usize;
+                        let (j, wt) = (&mesh.joints[a], &mesh.weights[a]);
+                        let key = (*j, wt.map(f32::to_bits));
+                        let next = ids.len() as u32;
+                        let one = if span[1] - span[0] == 1 {
+                            F_ONE_COPY
+                        } else {
+                            0
+                        };
+                        // Nearby points mostly share their weights (all of an unskinned mesh's do):
+                        // the previous point's class, without hashing, when the key is the same.
+                        let (class, self_difference) = match last {
+                            Some((k, c)) if k == key => c,
+                            _ => *ids
+                                .entry(key)
+                                .or_insert_with(|| (next, weight_difference(j, wt, j, wt))),
+                        };
+                        last = Some((key, (class, self_difference)));
+                        Point {
+                            cost: 0.0,
+                            onto: NO_BEST,
+                            weight_class: class,
+                            first: a as u32,
+                            self_difference,
+                            mark: 0,
+                            tier: 0,
+                            kind,
+                            reject: Reject::None,
+                            flags: F_ALIVE | one,
+                        }
+                    })
+                    .collect()
+            },
+            // Built from the first evaluations below.
+            heap: Queue::new(0),
+            second: vec![NO_KEY; groups],
+            scratch_u: Vec::new(),
+            scratch_n: 0,
+            scratch_c: Vec::new(),
+            scratch_cost: Vec::new(),
+            stamped: u32::MAX,
+            mark_v: vec![0; groups],
+            stamp_u: 0,
+            stamp_v: 0,
+            // Only points with copies pay it (`evaluate_all`): none when every point has one copy
+            // (the bunny), and the pass over the faces (a square root each) is then skipped.
+            seam_floor: if w.members.items.len() == groups {
+                0.0
+            } else {
+                let total: f64 = w
+                    .faces
+                    .iter()
+                    .map(|f| {
+                        (w.positions[f[1] as usize] - w.positions[f[0] as usize]).length() as f64
+                    })
+                    .sum();
+                let mean = total / w.faces.len().max(1) as f64;
+                (SEAM_FLOOR * mean).powi(2)
+            },
+        };
+        b.mark_oriented();
+        b
+    }
+
+    /// An empty [`Order`] for this mesh (room for a step per point: growing by doubling copied
+    /// the steps, about 3 M of the bunny's instructions with the fans' growth, callgrind).
+    fn new_order(&self) -> Order {
+        Order {
+            steps: Vec::with_capacity(self.pts.len()),
+            face_death: vec![u32::MAX; self.w.faces.len()],
+            ..Order::default()
         }
     }
-    out
+
+    /// Counts the points left by why their last evaluation found no legal collapse.
+    fn stop_reasons(&self, s: &mut StopReasons) {
+        for g in 0..self.pts.len() {
+            if !self.live.group_alive[g] {
+                continue;
+            }
+            match self.pts[g].reject {
+                Reject::None => {}
+                Reject::Locked => s.locked += 1,
+                Reject::Border => s.border += 1,
+                Reject::Topology => s.topology += 1,
+                Reject::Flip => s.flip += 1,
+                Reject::Material => s.material += 1,
+                Reject::LastFace => s.last_face += 1,
+            }
+        }
+    }
 }
 
 /// Half the L1 distance between two joint-weight maps (0: same weights, 1: disjoint joints).
@@ -896,17 +930,18 @@ impl Builder<'_> {
         (best, second)
     }
 
-    /// [`Builder::evaluate`] by the general rule: every candidate listed, seam costs added for a
-    /// point with copies, the cheapest (unchecked) or the cheapest legal one (`check`).
-    fn evaluate_all(
-        &mut self,
+    /// Every candidate collapse of `u` (record `pu`) onto its neighbours `nu` at `costs` into
+    /// `cands` (cleared first), ranked as [`Builder::evaluate`] ranks them: a border point only
+    /// along its border (returns [`Reject::Border`] when that left a neighbour out, else
+    /// [`Reject::None`]), the seam cost added for a point with copies. Legality is not checked.
+    fn candidates(
+        &self,
         u: u32,
         pu: &Point,
         nu: &[u32],
         costs: &[f64],
-        check: bool,
-    ) -> Option<Best> {
-        let mut cands = std::mem::take(&mut self.scratch_c);
+        cands: &mut Vec<Cand>,
+    ) -> Reject {
         cands.clear();
         let mut reject = Reject::None;
         for (&v, &cost) in nu.iter().zip(costs) {
@@ -929,6 +964,21 @@ impl Builder<'_> {
                 }
             }
         }
+        reject
+    }
+
+    /// [`Builder::evaluate`] by the general rule: every candidate listed, seam costs added for a
+    /// point with copies, the cheapest (unchecked) or the cheapest legal one (`check`).
+    fn evaluate_all(
+        &mut self,
+        u: u32,
+        pu: &Point,
+        nu: &[u32],
+        costs: &[f64],
+        check: bool,
+    ) -> Option<Best> {
+        let mut cands = std::mem::take(&mut self.scratch_c);
+        let mut reject = self.candidates(u, pu, nu, costs, &mut cands);
         if check {
             cands.sort_unstable_by(by_rank);
         } else if let Some(k) = (0..cands.len()).min_by(|&a, &b| by_rank(&cands[a], &cands[b])) {

@@ -61,6 +61,17 @@ pub fn key(mesh: &SourceMesh, options: &LodOptions) -> [u64; 2] {
                 .flatten()
                 .flat_map(|p| p.to_array().map(f32::to_bits)),
         );
+        // The schedule only when it is not the default, so that the greedy order's keys (and
+        // the files cached under them) are those of the builder before the option.
+        if let super::options::Schedule::Passes(p) = options.schedule {
+            h.bytes(options.schedule.name().as_bytes());
+            h.u32s([
+                u32::from(p.halve),
+                u32::from(p.coarse_sort),
+                p.goal_factor.to_bits(),
+                p.aim,
+            ]);
+        }
         out[k] = h.0;
     }
     out

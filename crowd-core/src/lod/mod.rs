@@ -4,7 +4,8 @@
 //! The builder ([`build`]) works on the welded mesh ([`topology`]): one point per seam group, so
 //! copies of a point (UV or normal seams, a triangle soup's corners) move in one step, each onto the
 //! copy of the target that shares its triangle (or the one with its material and the nearest UV),
-//! and no crack opens. [`builder`] orders the collapses with a heap and the rules of issue 3 (flip,
+//! and no crack opens. [`builder`] orders the collapses with a heap (or, as a research option,
+//! meshoptimizer's passes: [`LodOptions::schedule`]) and the rules of issue 3 (flip,
 //! border sliding, link condition, materials, skin weights, never stopping while a legal collapse
 //! remains); [`cost`] has the costs; [`bound`] replays the order to track the stored error;
 //! [`assemble`] renumbers everything into a [`LodMesh`]; [`measure`] is the independent Hausdorff
@@ -30,7 +31,7 @@ pub mod measure;
 pub mod options;
 pub mod topology;
 
-pub use options::{CostKind, LodOptions, LodReport, StopReasons};
+pub use options::{CostKind, LodOptions, LodReport, PassOptions, Schedule, StopReasons};
 
 use crate::character::Character;
 use crate::error::{CoreError, Result};

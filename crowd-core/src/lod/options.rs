@@ -35,6 +35,68 @@ impl CostKind {
     }
 }
 
+/// How the builder schedules its collapses (see [`LodOptions::schedule`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum Schedule {
+    /// The cheapest legal collapse at every step, from a heap (`builder::order`; the default).
+    #[default]
+    Greedy,
+    /// meshoptimizer's passes (`builder::passes`): each pass ranks one collapse per edge,
+    /// performs them in that order with both ends of each locked for the pass, and stops at an
+    /// error goal; a research option, to compare the two schedules under the same constraints.
+    Passes(PassOptions),
+}
+
+/// The parameters of [`Schedule::Passes`] (the defaults are meshoptimizer's, with the coarsest
+/// level as the target).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PassOptions {
+    /// Each pass aims at half its starting triangles (`true`) instead of at none (the coarsest
+    /// level, as meshoptimizer asked for the coarsest level would aim).
+    pub halve: bool,
+    /// Sort the candidates by meshoptimizer's 12 bits of the error (8 of exponent, 4 of
+    /// mantissa: errors within about 6% tie and keep their edge order) instead of exactly.
+    pub coarse_sort: bool,
+    /// A pass stops at a candidate whose error is over this times the error of the candidate at
+    /// the pass's edge goal (and over the largest error so far), once it has removed a sixth of
+    /// its triangle goal (meshoptimizer: 1.5).
+    pub goal_factor: f32,
+    /// The passes aim at this many triangles (as meshoptimizer asked for one level would) until
+    /// they have reached it, then at the coarsest level; 0 (the default): the coarsest from the
+    /// start. For comparing one level with meshoptimizer's result at the same target.
+    pub aim: u32,
+}
+
+impl Default for PassOptions {
+    fn default() -> Self {
+        PassOptions {
+            halve: false,
+            coarse_sort: true,
+            goal_factor: 1.5,
+            aim: 0,
+        }
+    }
+}
+
+impl Schedule {
+    /// The CLI name: `greedy` or `passes`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Schedule::Greedy => "greedy",
+            Schedule::Passes(_) => "passes",
+        }
+    }
+
+    /// Parses a CLI name (see [`Schedule::name`]; `passes` with the default [`PassOptions`]).
+    pub fn parse(s: &str) -> Option<Schedule> {
+        match s {
+            "greedy" => Some(Schedule::Greedy),
+            "passes" => Some(Schedule::Passes(PassOptions::default())),
+            _ => None,
+        }
+    }
+}
+
 /// Options of [`super::build`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct LodOptions {
@@ -53,6 +115,8 @@ pub struct LodOptions {
     /// Skinned poses, each with one position per source vertex: the stored bound is taken over the
     /// bind pose and all of them, and the `pose` cost sums quadrics over them.
     pub poses: Vec<Vec<Vec3>>,
+    /// The schedule of the collapses: the greedy heap (default) or meshoptimizer's passes.
+    pub schedule: Schedule,
 }
 
 impl Default for LodOptions {
@@ -62,6 +126,7 @@ impl Default for LodOptions {
             weight_threshold: 0.8,
             keep_seams: true,
             poses: Vec::new(),
+            schedule: Schedule::Greedy,
         }
     }
 }
