@@ -4,6 +4,7 @@
 //! skinned poses. Prints a table; slow, so ignored by default:
 //! `cargo test --release -p crowd-core --test lod_quality -- --ignored --nocapture`.
 
+use crowd_core::lod::options::{PassOptions, Schedule};
 use crowd_core::lod::{self, measure, topology::Welded, CostKind, LodMesh, LodOptions};
 use glam::Vec3;
 
@@ -159,10 +160,37 @@ fn our_level(l: &LodMesh, tris: usize, positions: &[Vec3]) -> (Vec<Vec3>, Vec<[u
     (reordered, out)
 }
 
-/// The builder's options, with `LOD_NOSEAM=1` (no seam cost) and `LOD_WEIGHT` (the skin-weight
-/// limit) from the environment.
+/// The schedule from the environment: `LOD_SCHEDULE=passes` for meshoptimizer's passes
+/// (`LOD_PASS_HALVE=1`: each pass aims at half its triangles; `LOD_PASS_EXACT=1`: an exact sort
+/// instead of the 12-bit one; `LOD_PASS_FACTOR`: the error goal's factor, 1.5; `quick_compare`'s
+/// `LOD_PASS_AIM=1`: each ratio's own build aimed at meshoptimizer's target), else greedy.
+fn env_schedule() -> Schedule {
+    let Some(s) = std::env::var("LOD_SCHEDULE").ok() else {
+        return Schedule::Greedy;
+    };
+    match Schedule::parse(&s).expect("LOD_SCHEDULE: greedy or passes") {
+        Schedule::Passes(_) => Schedule::Passes(PassOptions {
+            halve: std::env::var_os("LOD_PASS_HALVE").is_some(),
+            coarse_sort: std::env::var_os("LOD_PASS_EXACT").is_none(),
+            goal_factor: std::env::var("LOD_PASS_FACTOR")
+                .ok()
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(PassOptions::default().goal_factor),
+            ..PassOptions::default()
+        }),
+        greedy => greedy,
+    }
+}
+
+/// The builder's options, with `LOD_NOSEAM=1` (no seam cost), `LOD_WEIGHT` (the skin-weight
+/// limit) and the schedule ([`env_schedule`]) from the environment.
 fn env_options() -> LodOptions {
+    let schedule = env_schedule();
+    if schedule != Schedule::Greedy {
+        eprintln!("schedule: {schedule:?}");
+    }
     LodOptions {
+        schedule,
         keep_seams: std::env::var_os("LOD_NOSEAM").is_none(),
         weight_threshold: std::env::var("LOD_WEIGHT")
             .ok()
@@ -353,6 +381,11 @@ fn order_speed() {
         .unwrap_or(5);
     let names = std::env::var("LOD_MESHES")
         .unwrap_or("stanford-bunny.obj,CesiumMan.glb,Fox.glb,spot.obj".into());
+    // `LOD_SCHEDULE` as in `quick_compare`.
+    let options = LodOptions {
+        schedule: env_schedule(),
+        ..LodOptions::default()
+    };
     for name in names.split(',') {
         let Some(path) = crowd_core::assets::fixture_for_test(name) else {
             continue;
@@ -364,12 +397,7 @@ fn order_speed() {
         for _ in 0..runs {
             let t = std::time::Instant::now();
             let w = Welded::new(m, name).unwrap();
-            let o = builder::order(
-                m,
-                &w,
-                Box::new(cost::QuadricCost::new(&w)),
-                &LodOptions::default(),
-            );
+            let o = builder::order(m, &w, Box::new(cost::QuadricCost::new(&w)), &options);
             std::hint::black_box(o);
             ours = ours.min(t.elapsed().as_secs_f64());
             if std::env::var_os("LOD_NO_PEER").is_some() {
@@ -453,6 +481,10 @@ fn quick_compare() {
         } else {
             (adapter, fx.flat.clone(), &w.positions, &w.faces)
         };
+        // LOD_PASS_AIM=1 (with LOD_SCHEDULE=passes): a build for each ratio whose passes aim at
+        // meshoptimizer's target first, as its run to that ratio does: the same algorithm's level
+        // at the same target, which checks the port (not nested: not a progressive mesh).
+        let aimed = std::env::var_os("LOD_PASS_AIM").is_some();
         for ratio in RATIOS {
             let target = (ratio * w.faces.len() as f32) as usize;
             let mo = meshopt_to(&from, &adapter, target);
@@ -461,7 +493,26 @@ fn quick_compare() {
                 from = mo;
             }
             let m_err = hd((mpos, mfull), (mpos, &mt), samples) / diag;
-            let q_err = ours(&qem, mt.len(), &m.positions, samples);
+            let aim_level = match options.schedule {
+                Schedule::Passes(p) if aimed => {
+                    let o = LodOptions {
+                        schedule: Schedule::Passes(PassOptions {
+                            aim: target as u32,
+                            ..p
+                        }),
+                        ..options.clone()
+                    };
+                    let ord = builder::order(m, w, Box::new(cost::QuadricCost::new(w)), &o);
+                    Some(assemble::assemble(m, w, &ord, &vec![0.0; ord.steps.len()]))
+                }
+                _ => None,
+            };
+            let q_err = ours(
+                aim_level.as_ref().unwrap_or(&qem),
+                mt.len(),
+                &m.positions,
+                samples,
+            );
             let r = q_err / m_err.max(1e-9);
             met += usize::from(r <= 1.1);
             all.push(r);
