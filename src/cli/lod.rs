@@ -1,7 +1,7 @@
 //! `crowd lod`: build a character's progressive mesh and print its LOD curve (issue 3, item 6).
 
 use anyhow::{bail, Context};
-use crowd_core::lod::{self, measure, CostKind, LodMesh, LodOptions};
+use crowd_core::lod::{self, measure, CostKind, LodMesh, LodOptions, Schedule};
 use crowd_core::{Character, SourceMesh};
 use glam::Vec3;
 use std::io::Write;
@@ -26,6 +26,10 @@ pub struct Args {
     /// Collapse cost: qem (quadric error, default), melax or pose (quadrics over clip poses).
     #[arg(long, default_value = "qem")]
     cost: String,
+    /// Collapse schedule: greedy (the cheapest legal collapse at every step, default) or passes
+    /// (meshoptimizer's passes, a research option: crowd-core/LOD.md, "Session 10").
+    #[arg(long, default_value = "greedy")]
+    schedule: String,
     /// Print JSON: {"levels": [{"ratio", "vertices", "triangles", "bound", "measured"}], "build_ms"}.
     #[arg(long)]
     json: bool,
@@ -62,8 +66,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             args.cost
         )
     })?;
+    let schedule = Schedule::parse(&args.schedule).with_context(|| {
+        format!(
+            "unknown --schedule '{}': expected greedy or passes",
+            args.schedule
+        )
+    })?;
     let mut options = LodOptions {
         cost,
+        schedule,
         ..LodOptions::default()
     };
     // The bound is tracked in the clips' poses too (the screen policy trusts it on moving
@@ -116,6 +127,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let out = serde_json::json!({
             "character": character.name,
             "cost": cost.name(),
+            "schedule": schedule.name(),
             "vertices": mesh.vertex_count(),
             "triangles": mesh.triangle_count(),
             "levels": levels,
@@ -126,11 +138,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         println!(
-            "{}: {} vertices, {} triangles, cost {}, built in {build_ms:.1} ms{}",
+            "{}: {} vertices, {} triangles, cost {}, schedule {}, built in {build_ms:.1} ms{}",
             character.name,
             mesh.vertex_count(),
             mesh.triangle_count(),
             cost.name(),
+            schedule.name(),
             if cached { " (cache)" } else { "" }
         );
         if let Some(r) = &report {
