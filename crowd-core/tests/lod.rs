@@ -405,18 +405,28 @@ fn bound_holds_against_measured_hausdorff() {
         sphere(14, 18, 0.15),
         grid(14, 14, |x, z| 0.6 * (x * 0.6).sin() * (z * 0.45).cos()),
     ] {
-        let lod = lod::build(&m, &LodOptions::default()).unwrap();
-        let t = m.triangle_count() as f32;
-        let levels = lod.offered_levels();
-        for ratio in [0.5f32, 0.25, 0.1, 0.05] {
-            let n = *levels
-                .iter()
-                .rev()
-                .find(|&&n| lod.tri_count[n as usize] as f32 <= ratio * t)
-                .unwrap_or(&levels[0]);
-            let d = measured(&m, &lod, n, 20_000);
-            let bound = lod.error[n as usize];
-            assert!(d <= bound, "ratio {ratio}: measured {d} > bound {bound}");
+        // The bound replays whatever order it is given: the pass schedule's too.
+        for schedule in [Schedule::Greedy, PASSES[0]] {
+            let options = LodOptions {
+                schedule,
+                ..LodOptions::default()
+            };
+            let lod = lod::build(&m, &options).unwrap();
+            let t = m.triangle_count() as f32;
+            let levels = lod.offered_levels();
+            for ratio in [0.5f32, 0.25, 0.1, 0.05] {
+                let n = *levels
+                    .iter()
+                    .rev()
+                    .find(|&&n| lod.tri_count[n as usize] as f32 <= ratio * t)
+                    .unwrap_or(&levels[0]);
+                let d = measured(&m, &lod, n, 20_000);
+                let bound = lod.error[n as usize];
+                assert!(
+                    d <= bound,
+                    "{schedule:?} ratio {ratio}: measured {d} > bound {bound}"
+                );
+            }
         }
     }
 }
