@@ -528,17 +528,24 @@ fn cache_hits_and_rebuilds_a_corrupt_file() {
 }
 
 /// The pass schedules the tests run: meshoptimizer's (the coarsest level as the target, its
-/// 12-bit sort), and each pass aiming at half its triangles with an exact sort.
-const PASSES: [Schedule; 2] = [
+/// 12-bit sort), each pass aiming at half its triangles with an exact sort, and small passes
+/// (an eighth of the triangles each at most, many passes).
+const PASSES: [Schedule; 3] = [
     Schedule::Passes(PassOptions {
-        halve: false,
+        keep: 0.0,
         coarse_sort: true,
         goal_factor: 1.5,
         aim: 0,
     }),
     Schedule::Passes(PassOptions {
-        halve: true,
+        keep: 0.5,
         coarse_sort: false,
+        goal_factor: 1.5,
+        aim: 0,
+    }),
+    Schedule::Passes(PassOptions {
+        keep: 0.875,
+        coarse_sort: true,
         goal_factor: 1.5,
         aim: 0,
     }),
@@ -684,7 +691,7 @@ proptest! {
     fn random_meshes_keep_every_invariant_by_passes(
         m in random_mesh(),
         cost in 0u8..3,
-        schedule in 0usize..2,
+        schedule in 0usize..3,
     ) {
         let cost = [CostKind::Quadric, CostKind::Melax, CostKind::Pose][cost as usize];
         let options = LodOptions { cost, schedule: PASSES[schedule], ..LodOptions::default() };

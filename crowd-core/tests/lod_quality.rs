@@ -161,7 +161,8 @@ fn our_level(l: &LodMesh, tris: usize, positions: &[Vec3]) -> (Vec<Vec3>, Vec<[u
 }
 
 /// The schedule from the environment: `LOD_SCHEDULE=passes` for meshoptimizer's passes
-/// (`LOD_PASS_HALVE=1`: each pass aims at half its triangles; `LOD_PASS_EXACT=1`: an exact sort
+/// (`LOD_PASS_KEEP=f`: each pass aims at that fraction of its triangles, `LOD_PASS_HALVE=1` at
+/// half; `LOD_PASS_EXACT=1`: an exact sort
 /// instead of the 12-bit one; `LOD_PASS_FACTOR`: the error goal's factor, 1.5; `quick_compare`'s
 /// `LOD_PASS_AIM=1`: each ratio's own build aimed at meshoptimizer's target), else greedy.
 fn env_schedule() -> Schedule {
@@ -170,7 +171,11 @@ fn env_schedule() -> Schedule {
     };
     match Schedule::parse(&s).expect("LOD_SCHEDULE: greedy or passes") {
         Schedule::Passes(_) => Schedule::Passes(PassOptions {
-            halve: std::env::var_os("LOD_PASS_HALVE").is_some(),
+            keep: match std::env::var("LOD_PASS_KEEP") {
+                Ok(s) => s.parse().expect("LOD_PASS_KEEP: a fraction"),
+                Err(_) if std::env::var_os("LOD_PASS_HALVE").is_some() => 0.5,
+                Err(_) => 0.0,
+            },
             coarse_sort: std::env::var_os("LOD_PASS_EXACT").is_none(),
             goal_factor: std::env::var("LOD_PASS_FACTOR")
                 .ok()

@@ -66,7 +66,7 @@ pub fn key(mesh: &SourceMesh, options: &LodOptions) -> [u64; 2] {
         if let super::options::Schedule::Passes(p) = options.schedule {
             h.bytes(options.schedule.name().as_bytes());
             h.u32s([
-                u32::from(p.halve),
+                p.keep.to_bits(),
                 u32::from(p.coarse_sort),
                 p.goal_factor.to_bits(),
                 p.aim,

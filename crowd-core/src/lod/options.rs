@@ -51,9 +51,9 @@ pub enum Schedule {
 /// level as the target).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PassOptions {
-    /// Each pass aims at half its starting triangles (`true`) instead of at none (the coarsest
-    /// level, as meshoptimizer asked for the coarsest level would aim).
-    pub halve: bool,
+    /// Each pass aims at this fraction of its starting triangles (0.5: half), or, at 0, at none
+    /// (the coarsest level, as meshoptimizer asked for the coarsest level aims).
+    pub keep: f32,
     /// Sort the candidates by meshoptimizer's 12 bits of the error (8 of exponent, 4 of
     /// mantissa: errors within about 6% tie and keep their edge order) instead of exactly.
     pub coarse_sort: bool,
@@ -70,7 +70,7 @@ pub struct PassOptions {
 impl Default for PassOptions {
     fn default() -> Self {
         PassOptions {
-            halve: false,
+            keep: 0.0,
             coarse_sort: true,
             goal_factor: 1.5,
             aim: 0,

@@ -15,7 +15,7 @@
 //!   exactly ([`PassOptions::coarse_sort`]);
 //! - **perform** in that order, stopping when the pass's triangle goal is met (the triangles
 //!   left less [`PassOptions::aim`] while above it, or half of them with
-//!   [`PassOptions::halve`]), or at a candidate whose error is over
+//!   a fraction of them with [`PassOptions::keep`]), or at a candidate whose error is over
 //!   [`PassOptions::goal_factor`] times that of the candidate at sorted position `goal / 2` (the
 //!   edge goal, moved up by one for every candidate found illegal) and over the largest error so
 //!   far, once a sixth of the goal is removed. A candidate with an end moved or moved onto in
@@ -167,14 +167,15 @@ pub(super) fn order(b: &mut Builder, p: PassOptions) -> Order {
                 a.tier.cmp(&c.tier).then(a.cost.total_cmp(&c.cost))
             });
         }
-        let target = if p.halve {
-            live_faces / 2
+        let target = if p.keep > 0.0 {
+            (live_faces as f64 * f64::from(p.keep)) as usize
         } else if live_faces > p.aim as usize {
             p.aim as usize
         } else {
             0
         };
-        let goal = live_faces - target;
+        // At least one triangle to remove while any is left (a fraction of 1 would stop here).
+        let goal = live_faces - target.min(live_faces.saturating_sub(1));
         let mut edge_goal = goal / 2;
         let (mut removed, mut made) = (0usize, 0usize);
         locked.fill(false);
