@@ -14,8 +14,8 @@
 //!   exponent, 4 of mantissa: errors within about 6% tie, and ties keep their edge order), or
 //!   exactly ([`PassOptions::coarse_sort`]);
 //! - **perform** in that order, stopping when the pass's triangle goal is met (the triangles
-//!   left less [`PassOptions::aim`] while above it, or half of them with
-//!   a fraction of them with [`PassOptions::keep`]), or at a candidate whose error is over
+//!   left, less [`PassOptions::aim`] while above it; or, with [`PassOptions::keep`], all but
+//!   that fraction of them), or at a candidate whose error is over
 //!   [`PassOptions::goal_factor`] times that of the candidate at sorted position `goal / 2` (the
 //!   edge goal, moved up by one for every candidate found illegal) and over the largest error so
 //!   far, once a sixth of the goal is removed. A candidate with an end moved or moved onto in
@@ -36,8 +36,8 @@
 //!   `CollapseCost::collapsed`), not after the pass: with both ends locked, no later candidate of
 //!   the pass reads either, so the order is the same;
 //! - the triangles removed are counted as they die (meshoptimizer estimates 1 for a border
-//!   collapse, 2 for the others); the target is the coarsest level (or half of each pass's
-//!   triangles), not one level: every level is a prefix of the one order.
+//!   collapse, 2 for the others); the target is the coarsest level (or a fraction of each
+//!   pass's triangles), not one level: every level is a prefix of the one order.
 
 use super::{Best, Builder, Cand, Order, Reject, F_ALIVE};
 use crate::lod::options::PassOptions;
