@@ -320,6 +320,10 @@ struct Builder<'a> {
     /// neighbour of one candidate (`Point::mark` likewise for the point being evaluated).
     mark_v: Vec<u32>,
     stamp_u: u32,
+    /// Every point's first member has the same joints and weights (one weight class; every
+    /// unskinned mesh): a candidate's tier is then its point's own, with no neighbour's record
+    /// read ([`Builder::two_least_off_border`]).
+    one_class: bool,
     stamp_v: u32,
     /// Cost added to a collapse that leaves a seam (see [`SEAM_FLOOR`]); 0, unused, when no
     /// point has copies.
@@ -466,6 +470,8 @@ impl<'a> Builder<'a> {
         options: &'a LodOptions,
     ) -> Builder<'a> {
         let groups = w.group_count();
+        // The number of weight classes (set where the point records are made).
+        let classes: usize;
         let mut b = Builder {
             mesh,
             w,
@@ -482,7 +488,7 @@ impl<'a> Builder<'a> {
                 let mut last = None;
                 // Each point's member row from consecutive starts (one read a point).
                 let members = &w.members;
-                (members.start.windows(2).zip(&w.kinds))
+                let pts = (members.start.windows(2).zip(&w.kinds))
                     .map(|(span, &kind)| {
                         let a = members.items[span[0] as usize] as usize;
                         let (j, wt) = (&mesh.joints[a], &mesh.weights[a]);
@@ -515,7 +521,9 @@ impl<'a> Builder<'a> {
                             flags: F_ALIVE | one,
                         }
                     })
-                    .collect()
+                    .collect();
+                classes = ids.len();
+                pts
             },
             // Built from the first evaluations below.
             heap: Queue::new(0),
@@ -527,6 +535,7 @@ impl<'a> Builder<'a> {
             stamped: u32::MAX,
             mark_v: vec![0; groups],
             stamp_u: 0,
+            one_class: classes <= 1,
             stamp_v: 0,
             // Only points with copies pay it (`evaluate_all`): none when every point has one copy
             // (the bunny), and the pass over the faces (a square root each) is then skipped.
@@ -918,6 +927,13 @@ impl Builder<'_> {
         costs: &[f64],
     ) -> (Key, Key) {
         let (mut best, mut second) = (NO_KEY, NO_KEY);
+        if self.one_class {
+            // Every neighbour is of u's class: no record read.
+            for (&v, &cost) in nu.iter().zip(costs) {
+                (best, second) = two_least(best, second, key_of(OWN, finite_cost(cost), v));
+            }
+            return (best, second);
+        }
         let pts = &self.pts[..];
         for (&v, &cost) in nu.iter().zip(costs) {
             let tier = if pts[v as usize].weight_class == pu.weight_class {
