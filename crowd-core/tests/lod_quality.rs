@@ -47,10 +47,7 @@ fn hd_seeded(
 
 /// Samples per surface for the measured error: `LOD_SAMPLES`, 100,000 by default.
 fn samples() -> usize {
-    std::env::var("LOD_SAMPLES")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(100_000)
+    env_number("LOD_SAMPLES").unwrap_or(100_000)
 }
 
 /// The fixtures compared: `LOD_MESHES` (comma-separated), the four of the issue by default.
@@ -161,30 +158,34 @@ fn our_level(l: &LodMesh, tris: usize, positions: &[Vec3]) -> (Vec<Vec3>, Vec<[u
 }
 
 /// The schedule from the environment: `LOD_SCHEDULE=passes` for meshoptimizer's passes
-/// (`LOD_PASS_KEEP=f`: each pass aims at that fraction of its triangles, `LOD_PASS_HALVE=1` at
-/// half; `LOD_PASS_EXACT=1`: an exact sort
-/// instead of the 12-bit one; `LOD_PASS_FACTOR`: the error goal's factor, 1.5; `quick_compare`'s
-/// `LOD_PASS_AIM=1`: each ratio's own build aimed at meshoptimizer's target), else greedy.
+/// (`LOD_PASS_KEEP=f`: each pass aims at that fraction of its triangles, 0.5 to halve, 0 by
+/// default; `LOD_PASS_EXACT=1`: an exact sort instead of the 12-bit one; `LOD_PASS_FACTOR`: the
+/// error goal's factor, 1.5; `quick_compare`'s `LOD_PASS_AIM=1`: each ratio's own build aimed at
+/// meshoptimizer's target), else greedy.
 fn env_schedule() -> Schedule {
     let Some(s) = std::env::var("LOD_SCHEDULE").ok() else {
         return Schedule::Greedy;
     };
     match Schedule::parse(&s).expect("LOD_SCHEDULE: greedy or passes") {
         Schedule::Passes(_) => Schedule::Passes(PassOptions {
-            keep: match std::env::var("LOD_PASS_KEEP") {
-                Ok(s) => s.parse().expect("LOD_PASS_KEEP: a fraction"),
-                Err(_) if std::env::var_os("LOD_PASS_HALVE").is_some() => 0.5,
-                Err(_) => 0.0,
-            },
+            keep: env_number("LOD_PASS_KEEP").unwrap_or(PassOptions::default().keep),
             coarse_sort: std::env::var_os("LOD_PASS_EXACT").is_none(),
-            goal_factor: std::env::var("LOD_PASS_FACTOR")
-                .ok()
-                .and_then(|s| s.parse().ok())
+            goal_factor: env_number("LOD_PASS_FACTOR")
                 .unwrap_or(PassOptions::default().goal_factor),
             ..PassOptions::default()
         }),
         greedy => greedy,
     }
+}
+
+/// A number from the environment variable `name`, if set (a value that is not one stops the
+/// run rather than being ignored).
+fn env_number<T: std::str::FromStr>(name: &str) -> Option<T> {
+    let s = std::env::var(name).ok()?;
+    Some(
+        s.parse()
+            .unwrap_or_else(|_| panic!("{name}: not a number: {s}")),
+    )
 }
 
 /// The builder's options, with `LOD_NOSEAM=1` (no seam cost), `LOD_WEIGHT` (the skin-weight
@@ -197,9 +198,7 @@ fn env_options() -> LodOptions {
     LodOptions {
         schedule,
         keep_seams: std::env::var_os("LOD_NOSEAM").is_none(),
-        weight_threshold: std::env::var("LOD_WEIGHT")
-            .ok()
-            .and_then(|s| s.parse().ok())
+        weight_threshold: env_number("LOD_WEIGHT")
             .unwrap_or(LodOptions::default().weight_threshold),
         ..LodOptions::default()
     }
@@ -311,10 +310,7 @@ fn debug_bunny_bound() {
 fn worst_samples() {
     use crowd_core::lod::geom::Bvh;
     let name = std::env::var("LOD_MESHES").unwrap_or("stanford-bunny.obj".into());
-    let ratio: f32 = std::env::var("LOD_RATIO")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(0.1);
+    let ratio: f32 = env_number("LOD_RATIO").unwrap_or(0.1);
     let Some(path) = crowd_core::assets::fixture_for_test(&name) else {
         return;
     };
@@ -380,10 +376,7 @@ fn worst_samples() {
 #[ignore]
 fn order_speed() {
     use crowd_core::lod::{builder, cost};
-    let runs: usize = std::env::var("LOD_RUNS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(5);
+    let runs: usize = env_number("LOD_RUNS").unwrap_or(5);
     let names = std::env::var("LOD_MESHES")
         .unwrap_or("stanford-bunny.obj,CesiumMan.glb,Fox.glb,spot.obj".into());
     // `LOD_SCHEDULE` as in `quick_compare`.
