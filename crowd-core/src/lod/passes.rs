@@ -113,14 +113,13 @@ pub(super) fn order(b: &mut Builder, p: PassOptions) -> Order {
                     if sweep == 0 && a < c && b.edge_faces(a, c) != 1 {
                         continue;
                     }
+                    // An edge with no candidate either way, or listed already, is passed over.
                     let (ia, ic) = (find(a, c), find(c, a));
-                    if ia.or(ic).is_none() || ia.is_some_and(|i| listed[i]) {
+                    let both = [ia, ic].into_iter().flatten();
+                    if ia.or(ic).is_none() || both.clone().any(|i| listed[i]) {
                         continue;
                     }
-                    if ic.is_some_and(|i| listed[i]) {
-                        continue;
-                    }
-                    for i in [ia, ic].into_iter().flatten() {
+                    for i in both {
                         listed[i] = true;
                     }
                     // Within the weight limit only, while any candidate is.
