@@ -1,28 +1,16 @@
 //! End to end: `crowd inspect` on real files, as a user runs it.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
+use std::path::Path;
+
+use common::{crowd, crowd_json};
 use crowd_core::assets::fixture_for_test;
 use serde_json::Value;
 
-fn crowd(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_crowd"))
-        .args(args)
-        .output()
-        .expect("run crowd")
-}
-
 /// Runs `crowd inspect PATH --json`, expecting success, and parses the one JSON object.
 fn inspect_json(path: &Path) -> Value {
-    let out = crowd(&["inspect", path.to_str().unwrap(), "--json"]);
-    assert!(
-        out.status.success(),
-        "crowd inspect {} failed: {}",
-        path.display(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("one JSON object")
+    crowd_json(&["inspect", path.to_str().unwrap(), "--json"])
 }
 
 fn has_key_fields(j: &Value) {

@@ -1,19 +1,13 @@
 //! End to end: `crowd lod` on a small procedural character, as a user runs it.
 
-use std::process::{Command, Output};
+mod common;
 
+use common::{crowd, crowd_json};
 use serde_json::Value;
-
-fn crowd(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_crowd"))
-        .args(args)
-        .output()
-        .expect("run crowd")
-}
 
 /// `crowd lod --procedural humanoid --json` with the schedule named, parsed.
 fn lod_json(schedule: &str) -> Value {
-    let out = crowd(&[
+    crowd_json(&[
         "lod",
         "--procedural",
         "humanoid",
@@ -25,13 +19,7 @@ fn lod_json(schedule: &str) -> Value {
         "--json",
         "--schedule",
         schedule,
-    ]);
-    assert!(
-        out.status.success(),
-        "crowd lod --schedule {schedule} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("one JSON object")
+    ])
 }
 
 #[test]
